@@ -1,0 +1,653 @@
+//! The rig config (TOML): rotor geometry, materials, supports, measurement points, speeds and
+//! analysis settings; parsing and validation with errors that name the file and the field.
+//!
+//! Lengths are in millimetres in the file (`*_mm`), everything else in SI units named in the
+//! key (`*_pa`, `*_kg`, `*_kg_m2`, `*_n_m`, `*_ns_m`, `*_rpm`, `*_hz`). Unknown keys are errors,
+//! so a misspelt key is reported rather than silently ignored. Positions are measured along the
+//! shaft from the start of its first segment.
+
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Positions and diameters closer than this (mm) are taken as equal.
+const TOLERANCE_MM: f64 = 1e-6;
+
+/// A problem with one field of a config.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// Path of the field, e.g. `shaft.segments[2].inner_diameter_mm`.
+    pub field: String,
+    pub message: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.field, self.message)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read the rig config: {source}")]
+    Read {
+        file: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{file}: {message}")]
+    Parse { file: PathBuf, message: String },
+    #[error("{file}: invalid rig config:\n{}", list(problems))]
+    Invalid {
+        file: PathBuf,
+        problems: Vec<Problem>,
+    },
+}
+
+fn list(problems: &[Problem]) -> String {
+    problems
+        .iter()
+        .map(|p| format!("  {p}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RigSection {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Maximum operating speed; required for a supported rotor.
+    pub max_speed_rpm: Option<f64>,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSection {
+    #[serde(default = "default_element_length_mm")]
+    pub max_element_length_mm: f64,
+}
+
+fn default_element_length_mm() -> f64 {
+    1.0
+}
+
+impl Default for MeshSection {
+    fn default() -> Self {
+        Self {
+            max_element_length_mm: default_element_length_mm(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    pub youngs_modulus_pa: f64,
+    pub density_kg_m3: f64,
+    pub poisson_ratio: f64,
+    #[serde(default)]
+    pub loss_factor: f64,
+    /// Ultimate tensile strength, needed for the burst speed of an active part of this material.
+    pub tensile_strength_pa: Option<f64>,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SegmentSpec {
+    pub length_mm: f64,
+    pub outer_diameter_mm: f64,
+    #[serde(default)]
+    pub inner_diameter_mm: f64,
+    pub material: String,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ShaftSection {
+    /// Contiguous segments from the shaft's start.
+    pub segments: Vec<SegmentSpec>,
+}
+
+/// How the laminated active part contributes to the rotor (seed, 3.3).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ActivePartModel {
+    /// Mass and inertia only.
+    NonStructural,
+    /// Mass and inertia, with the shaft under it stiffened to `semi_structural_youngs_modulus_pa`.
+    SemiStructural,
+    /// Full stiffness of the part's own material, bonded to the shaft.
+    Structural,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ActivePartSpec {
+    pub model: ActivePartModel,
+    pub start_mm: f64,
+    pub length_mm: f64,
+    pub inner_diameter_mm: f64,
+    pub outer_diameter_mm: f64,
+    pub material: String,
+    /// Young's modulus of the shaft under the part, for the semi-structural model.
+    pub semi_structural_youngs_modulus_pa: Option<f64>,
+    /// Safety factor on the tensile strength for the burst speed.
+    #[serde(default = "default_safety_factor")]
+    pub burst_safety_factor: f64,
+}
+
+fn default_safety_factor() -> f64 {
+    1.4
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PointMassSpec {
+    pub name: String,
+    pub position_mm: f64,
+    pub mass_kg: f64,
+    #[serde(default)]
+    pub transverse_inertia_kg_m2: f64,
+    #[serde(default)]
+    pub polar_inertia_kg_m2: f64,
+}
+
+/// A non-structural annulus carried by the shaft (a spacer mounted with play).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SleeveSpec {
+    pub name: String,
+    pub start_mm: f64,
+    pub length_mm: f64,
+    pub inner_diameter_mm: f64,
+    pub outer_diameter_mm: f64,
+    pub material: String,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BranchSpec {
+    pub stiffness_n_m: f64,
+    pub damping_ns_m: f64,
+}
+
+/// Maxwell-Wiechert parameters of one O-ring (eq 4.13).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MaxwellWiechertSpec {
+    pub k0_n_m: f64,
+    pub branches: Vec<BranchSpec>,
+}
+
+/// Geometry and compound of one O-ring, for the data-driven model (eqs 4.4-4.11).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ORingSpec {
+    pub inner_diameter_mm: f64,
+    pub cross_section_mm: f64,
+    pub case_bore_mm: f64,
+    pub bearing_outer_diameter_mm: f64,
+    pub shore_a: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SupportSpec {
+    pub name: String,
+    pub position_mm: f64,
+    /// O-rings of this support, acting in parallel.
+    pub orings: u32,
+    pub bearing_mass_kg: f64,
+    pub ball_stiffness_n_m: f64,
+    #[serde(default)]
+    pub viscous_damping_ns_m: f64,
+    /// Per O-ring.
+    pub maxwell_wiechert: MaxwellWiechertSpec,
+    pub oring: Option<ORingSpec>,
+}
+
+/// Residual unbalance for the unbalance response (ISO 21940-11: `e = G / Omega_max`).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct UnbalanceSpec {
+    pub balance_grade_mm_s: f64,
+    /// Correction planes; the permissible unbalance is shared equally between them.
+    pub planes_mm: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MeasurementPointSpec {
+    pub name: String,
+    pub position_mm: f64,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct AnalysisSpec {
+    /// Top of the Campbell sweep; default 5/3 of the maximum operating speed.
+    pub campbell_max_speed_rpm: Option<f64>,
+    #[serde(default = "default_campbell_speeds")]
+    pub campbell_speeds: usize,
+    /// Branches that stay above this frequency over the whole sweep are not reported.
+    #[serde(default = "default_max_freq_hz")]
+    pub campbell_max_freq_hz: f64,
+    #[serde(default = "default_unbalance_speeds")]
+    pub unbalance_speeds: usize,
+    /// Free-free modes reported up to this frequency (the accelerometer's range).
+    #[serde(default = "default_max_freq_hz")]
+    pub free_free_max_freq_hz: f64,
+    /// Standstill modes kept in the reduced-order model.
+    #[serde(default = "default_reduction_hz")]
+    pub reduction_max_mode_freq_hz: f64,
+}
+
+fn default_campbell_speeds() -> usize {
+    101
+}
+fn default_unbalance_speeds() -> usize {
+    500
+}
+fn default_max_freq_hz() -> f64 {
+    10_000.0
+}
+fn default_reduction_hz() -> f64 {
+    40_000.0
+}
+
+impl Default for AnalysisSpec {
+    fn default() -> Self {
+        Self {
+            campbell_max_speed_rpm: None,
+            campbell_speeds: default_campbell_speeds(),
+            campbell_max_freq_hz: default_max_freq_hz(),
+            unbalance_speeds: default_unbalance_speeds(),
+            free_free_max_freq_hz: default_max_freq_hz(),
+            reduction_max_mode_freq_hz: default_reduction_hz(),
+        }
+    }
+}
+
+/// A rig config as written, after validation.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RigConfig {
+    pub rig: RigSection,
+    #[serde(default)]
+    pub mesh: MeshSection,
+    pub materials: BTreeMap<String, MaterialSpec>,
+    pub shaft: ShaftSection,
+    pub active_part: Option<ActivePartSpec>,
+    #[serde(default)]
+    pub point_masses: Vec<PointMassSpec>,
+    #[serde(default)]
+    pub sleeves: Vec<SleeveSpec>,
+    #[serde(default)]
+    pub supports: Vec<SupportSpec>,
+    pub unbalance: Option<UnbalanceSpec>,
+    #[serde(default)]
+    pub measurement_points: Vec<MeasurementPointSpec>,
+    #[serde(default)]
+    pub analysis: AnalysisSpec,
+}
+
+impl RigConfig {
+    /// Reads, parses and validates a rig config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates config text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        let config: RigConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            file: origin.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let problems = config.problems();
+        if problems.is_empty() {
+            Ok(config)
+        } else {
+            Err(ConfigError::Invalid {
+                file: origin.to_path_buf(),
+                problems,
+            })
+        }
+    }
+
+    /// Length of the shaft, mm.
+    pub fn shaft_length_mm(&self) -> f64 {
+        self.shaft.segments.iter().map(|s| s.length_mm).sum()
+    }
+
+    /// Shaft segments with their start and end positions, mm.
+    pub fn segment_spans_mm(&self) -> Vec<(f64, f64, &SegmentSpec)> {
+        let mut z = 0.0;
+        self.shaft
+            .segments
+            .iter()
+            .map(|s| {
+                let start = z;
+                z += s.length_mm;
+                (start, z, s)
+            })
+            .collect()
+    }
+
+    pub fn is_supported(&self) -> bool {
+        !self.supports.is_empty()
+    }
+
+    /// Top of the Campbell sweep, rpm.
+    pub fn campbell_max_speed_rpm(&self) -> f64 {
+        self.analysis
+            .campbell_max_speed_rpm
+            .unwrap_or(self.rig.max_speed_rpm.unwrap_or(0.0) * 5.0 / 3.0)
+    }
+
+    /// Every problem found, in file order.
+    pub fn problems(&self) -> Vec<Problem> {
+        let mut v = Validator::default();
+        self.check(&mut v);
+        v.problems
+    }
+
+    fn check(&self, v: &mut Validator) {
+        if self.rig.name.trim().is_empty() {
+            v.add("rig.name", "must not be empty");
+        }
+        if let Some(s) = self.rig.max_speed_rpm {
+            v.positive("rig.max_speed_rpm", s);
+        } else if self.is_supported() {
+            v.add(
+                "rig.max_speed_rpm",
+                "required for a supported rotor (it has supports)",
+            );
+        }
+        v.positive(
+            "mesh.max_element_length_mm",
+            self.mesh.max_element_length_mm,
+        );
+        for (name, m) in &self.materials {
+            let f = format!("materials.{name}");
+            v.positive(&format!("{f}.youngs_modulus_pa"), m.youngs_modulus_pa);
+            v.positive(&format!("{f}.density_kg_m3"), m.density_kg_m3);
+            if !(m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
+                v.add(
+                    &format!("{f}.poisson_ratio"),
+                    format!("{} is outside (-1, 0.5)", m.poisson_ratio),
+                );
+            }
+            v.non_negative(&format!("{f}.loss_factor"), m.loss_factor);
+            if let Some(s) = m.tensile_strength_pa {
+                v.positive(&format!("{f}.tensile_strength_pa"), s);
+            }
+        }
+        if self.shaft.segments.is_empty() {
+            v.add("shaft.segments", "the shaft needs at least one segment");
+        }
+        for (i, s) in self.shaft.segments.iter().enumerate() {
+            let f = format!("shaft.segments[{i}]");
+            v.positive(&format!("{f}.length_mm"), s.length_mm);
+            v.annulus(&f, s.inner_diameter_mm, s.outer_diameter_mm);
+            v.material(&format!("{f}.material"), &s.material, &self.materials);
+        }
+        let length = self.shaft_length_mm();
+        if let Some(a) = &self.active_part {
+            v.positive("active_part.length_mm", a.length_mm);
+            v.annulus("active_part", a.inner_diameter_mm, a.outer_diameter_mm);
+            v.material("active_part.material", &a.material, &self.materials);
+            v.span("active_part", a.start_mm, a.length_mm, length);
+            self.check_seat(
+                v,
+                "active_part",
+                a.start_mm,
+                a.length_mm,
+                a.inner_diameter_mm,
+            );
+            match (a.model, a.semi_structural_youngs_modulus_pa) {
+                (ActivePartModel::SemiStructural, None) => v.add(
+                    "active_part.semi_structural_youngs_modulus_pa",
+                    "required with model = \"semi_structural\"",
+                ),
+                (_, Some(e)) => v.positive("active_part.semi_structural_youngs_modulus_pa", e),
+                _ => {}
+            }
+            if a.burst_safety_factor.is_nan() || a.burst_safety_factor < 1.0 {
+                v.add(
+                    "active_part.burst_safety_factor",
+                    format!("{} is below 1", a.burst_safety_factor),
+                );
+            }
+        }
+        v.unique(
+            "point_masses",
+            self.point_masses.iter().map(|p| p.name.as_str()),
+        );
+        for (i, p) in self.point_masses.iter().enumerate() {
+            let f = format!("point_masses[{i}]");
+            v.position(&format!("{f}.position_mm"), p.position_mm, length);
+            v.positive(&format!("{f}.mass_kg"), p.mass_kg);
+            v.non_negative(
+                &format!("{f}.transverse_inertia_kg_m2"),
+                p.transverse_inertia_kg_m2,
+            );
+            v.non_negative(&format!("{f}.polar_inertia_kg_m2"), p.polar_inertia_kg_m2);
+        }
+        v.unique("sleeves", self.sleeves.iter().map(|p| p.name.as_str()));
+        for (i, s) in self.sleeves.iter().enumerate() {
+            let f = format!("sleeves[{i}]");
+            v.positive(&format!("{f}.length_mm"), s.length_mm);
+            v.annulus(&f, s.inner_diameter_mm, s.outer_diameter_mm);
+            v.material(&format!("{f}.material"), &s.material, &self.materials);
+            v.span(&f, s.start_mm, s.length_mm, length);
+            self.check_seat(v, &f, s.start_mm, s.length_mm, s.inner_diameter_mm);
+        }
+        if self.supports.len() == 1 {
+            v.add(
+                "supports",
+                "a supported rotor needs at least two supports (on one it is free to rock)",
+            );
+        }
+        v.unique("supports", self.supports.iter().map(|p| p.name.as_str()));
+        for (i, s) in self.supports.iter().enumerate() {
+            let f = format!("supports[{i}]");
+            v.position(&format!("{f}.position_mm"), s.position_mm, length);
+            if s.orings == 0 {
+                v.add(&format!("{f}.orings"), "must be at least 1");
+            }
+            v.positive(&format!("{f}.bearing_mass_kg"), s.bearing_mass_kg);
+            v.positive(&format!("{f}.ball_stiffness_n_m"), s.ball_stiffness_n_m);
+            v.non_negative(&format!("{f}.viscous_damping_ns_m"), s.viscous_damping_ns_m);
+            v.non_negative(
+                &format!("{f}.maxwell_wiechert.k0_n_m"),
+                s.maxwell_wiechert.k0_n_m,
+            );
+            for (j, b) in s.maxwell_wiechert.branches.iter().enumerate() {
+                let g = format!("{f}.maxwell_wiechert.branches[{j}]");
+                v.positive(&format!("{g}.stiffness_n_m"), b.stiffness_n_m);
+                v.positive(&format!("{g}.damping_ns_m"), b.damping_ns_m);
+            }
+            if let Some(o) = &s.oring {
+                let g = format!("{f}.oring");
+                v.positive(&format!("{g}.inner_diameter_mm"), o.inner_diameter_mm);
+                v.positive(&format!("{g}.cross_section_mm"), o.cross_section_mm);
+                v.positive(
+                    &format!("{g}.bearing_outer_diameter_mm"),
+                    o.bearing_outer_diameter_mm,
+                );
+                if o.case_bore_mm.partial_cmp(&o.bearing_outer_diameter_mm)
+                    != Some(std::cmp::Ordering::Greater)
+                {
+                    v.add(
+                        &format!("{g}.case_bore_mm"),
+                        "must be larger than bearing_outer_diameter_mm",
+                    );
+                }
+                let gap = 0.5 * (o.case_bore_mm - o.bearing_outer_diameter_mm);
+                if gap.partial_cmp(&o.cross_section_mm) != Some(std::cmp::Ordering::Less) {
+                    v.add(
+                        &format!("{g}.cross_section_mm"),
+                        "must exceed the radial gap (no squeeze otherwise)",
+                    );
+                }
+                if o.shore_a != 70.0 {
+                    v.add(
+                        &format!("{g}.shore_a"),
+                        "the data-driven O-ring model has published coefficients for NBR 70 only",
+                    );
+                }
+            }
+        }
+        if let Some(u) = &self.unbalance {
+            v.positive("unbalance.balance_grade_mm_s", u.balance_grade_mm_s);
+            if u.planes_mm.is_empty() {
+                v.add("unbalance.planes_mm", "needs at least one plane");
+            }
+            for (i, &z) in u.planes_mm.iter().enumerate() {
+                v.position(&format!("unbalance.planes_mm[{i}]"), z, length);
+            }
+        }
+        v.unique(
+            "measurement_points",
+            self.measurement_points.iter().map(|p| p.name.as_str()),
+        );
+        for (i, p) in self.measurement_points.iter().enumerate() {
+            v.position(
+                &format!("measurement_points[{i}].position_mm"),
+                p.position_mm,
+                length,
+            );
+        }
+        let a = &self.analysis;
+        if let Some(s) = a.campbell_max_speed_rpm {
+            v.positive("analysis.campbell_max_speed_rpm", s);
+        }
+        if a.campbell_speeds < 2 {
+            v.add("analysis.campbell_speeds", "needs at least 2 speeds");
+        }
+        if a.unbalance_speeds < 2 {
+            v.add("analysis.unbalance_speeds", "needs at least 2 speeds");
+        }
+        v.positive("analysis.campbell_max_freq_hz", a.campbell_max_freq_hz);
+        v.positive("analysis.free_free_max_freq_hz", a.free_free_max_freq_hz);
+        let needed_hz = 2.0 * a.campbell_max_freq_hz.max(a.free_free_max_freq_hz);
+        if a.reduction_max_mode_freq_hz.is_nan() || a.reduction_max_mode_freq_hz < needed_hz {
+            v.add(
+                "analysis.reduction_max_mode_freq_hz",
+                "must be at least twice campbell_max_freq_hz and free_free_max_freq_hz (the reduced model must hold the band)",
+            );
+        }
+    }
+
+    /// A part mounted on the shaft must not overlap it: its bore is at least the shaft's outer
+    /// diameter everywhere under it.
+    fn check_seat(
+        &self,
+        v: &mut Validator,
+        field: &str,
+        start_mm: f64,
+        length_mm: f64,
+        bore_mm: f64,
+    ) {
+        let end = start_mm + length_mm;
+        for (i, (s0, s1, seg)) in self.segment_spans_mm().into_iter().enumerate() {
+            let overlaps = s0 < end - TOLERANCE_MM && s1 > start_mm + TOLERANCE_MM;
+            if overlaps && bore_mm < seg.outer_diameter_mm - TOLERANCE_MM {
+                v.add(
+                    &format!("{field}.inner_diameter_mm"),
+                    format!(
+                        "{bore_mm} mm is smaller than the shaft under it (shaft.segments[{i}] is {} mm)",
+                        seg.outer_diameter_mm
+                    ),
+                );
+            }
+        }
+    }
+}
+
+#[derive(Default)]
+struct Validator {
+    problems: Vec<Problem>,
+}
+
+impl Validator {
+    fn add(&mut self, field: &str, message: impl Into<String>) {
+        self.problems.push(Problem {
+            field: field.to_string(),
+            message: message.into(),
+        });
+    }
+    fn positive(&mut self, field: &str, x: f64) {
+        if !(x.is_finite() && x > 0.0) {
+            self.add(field, format!("must be positive, got {x}"));
+        }
+    }
+    fn non_negative(&mut self, field: &str, x: f64) {
+        if !(x.is_finite() && x >= 0.0) {
+            self.add(field, format!("must not be negative, got {x}"));
+        }
+    }
+    fn annulus(&mut self, field: &str, inner: f64, outer: f64) {
+        self.positive(&format!("{field}.outer_diameter_mm"), outer);
+        self.non_negative(&format!("{field}.inner_diameter_mm"), inner);
+        if inner >= outer {
+            self.add(
+                &format!("{field}.inner_diameter_mm"),
+                format!("{inner} mm is not smaller than outer_diameter_mm ({outer} mm)"),
+            );
+        }
+    }
+    fn material(&mut self, field: &str, name: &str, materials: &BTreeMap<String, MaterialSpec>) {
+        if !materials.contains_key(name) {
+            let known: Vec<&str> = materials.keys().map(String::as_str).collect();
+            self.add(
+                field,
+                format!("unknown material '{name}' (defined: {})", known.join(", ")),
+            );
+        }
+    }
+    fn position(&mut self, field: &str, z: f64, length: f64) {
+        if !(z.is_finite() && z >= -TOLERANCE_MM && z <= length + TOLERANCE_MM) {
+            self.add(
+                field,
+                format!("{z} mm is outside the shaft (0 to {length} mm)"),
+            );
+        }
+    }
+    fn span(&mut self, field: &str, start: f64, len: f64, length: f64) {
+        self.position(&format!("{field}.start_mm"), start, length);
+        if start + len > length + TOLERANCE_MM {
+            self.add(
+                &format!("{field}.length_mm"),
+                format!(
+                    "ends at {} mm, beyond the shaft's end at {length} mm",
+                    start + len
+                ),
+            );
+        }
+    }
+    fn unique<'a>(&mut self, field: &str, names: impl Iterator<Item = &'a str>) {
+        let mut seen = std::collections::BTreeSet::new();
+        for (i, n) in names.enumerate() {
+            if n.trim().is_empty() {
+                self.add(&format!("{field}[{i}].name"), "must not be empty");
+            } else if !seen.insert(n) {
+                self.add(
+                    &format!("{field}[{i}].name"),
+                    format!("'{n}' is used twice"),
+                );
+            }
+        }
+    }
+}
+
+/// The embedded default rig config: the supported etc-prototype machine.
+pub const DEFAULT_CONFIG: &str = include_str!("../rig-configs/etc-prototype.toml");
+/// How the embedded default is named in messages.
+pub const DEFAULT_CONFIG_NAME: &str = "rig-configs/etc-prototype.toml (embedded default)";

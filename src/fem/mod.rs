@@ -1,0 +1,31 @@
+//! The embedded rotordynamic finite-element model: pure numerics, no I/O, no async.
+//!
+//! `element` gives the Timoshenko beam matrices, `rotor` meshes a geometry and assembles the free
+//! rotor, `modes` gives its free-free modes and FRFs, `support` and `supported` join it to ground
+//! through viscoelastic mounts, `system` is the linear system both full and reduced models share,
+//! `campbell` sweeps speed for whirl branches and critical speeds, `response` computes unbalance
+//! responses and receptances, `burst` the centrifugal strength of the active part, `oring` the
+//! O-ring identification. Inputs are SI; the rig config is translated into them elsewhere.
+
+pub mod burst;
+pub mod campbell;
+pub mod eigen;
+pub mod element;
+pub mod modes;
+pub mod oring;
+pub mod response;
+pub mod rotor;
+pub mod support;
+pub mod supported;
+pub mod system;
+
+/// What can go wrong inside the model.
+#[derive(Debug, thiserror::Error)]
+pub enum FemError {
+    /// The geometry cannot be meshed or assembled.
+    #[error("rotor geometry: {0}")]
+    Geometry(String),
+    /// A numerical step failed (a singular matrix, an eigen-solver that did not converge).
+    #[error("numerical failure: {0}")]
+    Numerical(String),
+}

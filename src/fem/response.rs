@@ -1,0 +1,116 @@
+//! Forced responses of the supported rotor: unbalance response over a speed range, and
+//! receptance between two shaft points at a given speed.
+//!
+//! Both solve the dynamic stiffness of `system` (mount states condensed exactly, so the mounts
+//! act with their frequency-dependent complex stiffness). Unbalance forces rotate with the
+//! shaft, `f = Omega^2 U e^{j alpha}` on the translation of the unbalance plane's node.
+
+use super::FemError;
+use super::eigen::C64;
+use super::supported::{Fidelity, SupportedRotor};
+use nalgebra::DVector;
+
+/// A point unbalance: amount `U = m e` at a node, at an angle on the rotor.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Unbalance {
+    pub node: usize,
+    pub amount_kg_m: f64,
+    pub phase_rad: f64,
+}
+
+/// Unbalance response at each speed of a sweep.
+#[derive(Clone, Debug)]
+pub struct UnbalanceResponse {
+    pub speeds_rad_s: Vec<f64>,
+    /// Complex shaft displacement amplitude at every node, per speed (m).
+    pub shaft_displacement_m: Vec<Vec<C64>>,
+    /// Force transmitted to the case by each support's mount, per speed (N).
+    pub transmitted_force_n: Vec<Vec<C64>>,
+}
+
+impl UnbalanceResponse {
+    pub fn compute(
+        model: &SupportedRotor,
+        fidelity: Fidelity,
+        unbalance: &[Unbalance],
+        speeds_rad_s: &[f64],
+    ) -> Result<Self, FemError> {
+        let sys = model.system(fidelity);
+        let n_full = model.full.dof_count();
+        let nodes = model.rotor.node_count();
+        let mut shaft_displacement_m = Vec::with_capacity(speeds_rad_s.len());
+        let mut transmitted_force_n = Vec::with_capacity(speeds_rad_s.len());
+        for &w in speeds_rad_s {
+            let mut f = DVector::<C64>::zeros(n_full);
+            for u in unbalance {
+                f[2 * u.node] += C64::from_polar(w * w * u.amount_kg_m, u.phase_rad);
+            }
+            let q = if w == 0.0 {
+                DVector::zeros(n_full)
+            } else {
+                let d = sys.dynamic_stiffness(w, w);
+                let x = d.lu().solve(&model.load(fidelity, &f)).ok_or_else(|| {
+                    FemError::Numerical(format!("dynamic stiffness singular at {w} rad/s"))
+                })?;
+                model.to_physical(fidelity, &x)
+            };
+            shaft_displacement_m.push((0..nodes).map(|i| q[2 * i]).collect());
+            transmitted_force_n.push(
+                model
+                    .supports
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| s.mount_stiffness(C64::new(0.0, w)) * q[model.bearing_dof(i)])
+                    .collect(),
+            );
+        }
+        Ok(Self {
+            speeds_rad_s: speeds_rad_s.to_vec(),
+            shaft_displacement_m,
+            transmitted_force_n,
+        })
+    }
+
+    /// Largest shaft displacement amplitude: `(amplitude m, speed index, node)`.
+    pub fn peak(&self) -> (f64, usize, usize) {
+        let mut best = (0.0, 0, 0);
+        for (k, row) in self.shaft_displacement_m.iter().enumerate() {
+            for (node, u) in row.iter().enumerate() {
+                if u.norm() > best.0 {
+                    best = (u.norm(), k, node);
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Receptance (m/N) at the translation of `response_node` for a force at `excitation_node`,
+/// at spin speed `speed_rad_s`, for each frequency (negative frequencies: backward whirl).
+pub fn receptance(
+    model: &SupportedRotor,
+    fidelity: Fidelity,
+    speed_rad_s: f64,
+    response_node: usize,
+    excitation_node: usize,
+    freqs_hz: &[f64],
+) -> Result<Vec<C64>, FemError> {
+    let sys = model.system(fidelity);
+    let mut f = DVector::<C64>::zeros(model.full.dof_count());
+    f[2 * excitation_node] = C64::new(1.0, 0.0);
+    let load = model.load(fidelity, &f);
+    freqs_hz
+        .iter()
+        .map(|&hz| {
+            let w = 2.0 * std::f64::consts::PI * hz;
+            let x = sys
+                .dynamic_stiffness(w, speed_rad_s)
+                .lu()
+                .solve(&load)
+                .ok_or_else(|| {
+                    FemError::Numerical(format!("dynamic stiffness singular at {hz} Hz"))
+                })?;
+            Ok(model.to_physical(fidelity, &x)[2 * response_node])
+        })
+        .collect()
+}

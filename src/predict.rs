@@ -1,0 +1,323 @@
+//! `spinrig predict`: every prediction of the embedded model for one rig config, as one
+//! serialisable report (free-free modes, Campbell diagram, critical speeds, separation margin,
+//! unbalance response, burst speed, O-ring identification).
+
+use crate::config::RigConfig;
+use crate::fem::FemError;
+use crate::fem::burst::RotatingDisk;
+use crate::fem::campbell::{Campbell, Whirl};
+use crate::fem::modes::FreeFreeModes;
+use crate::fem::oring::{self, FitError};
+use crate::fem::response::UnbalanceResponse;
+use crate::fem::support::MaxwellWiechert;
+use crate::fem::supported::Fidelity;
+use crate::rig::{Arrangement, RPM, RigModel, configured_oring_element, oring_geometry};
+use serde::Serialize;
+
+/// Frequency points of the O-ring fit over its valid band.
+const ORING_FIT_POINTS: usize = 100;
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PredictOptions {
+    /// Identify the O-ring parameters from the data-driven model and use them.
+    pub fit_supports: bool,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CriticalSpeedReport {
+    pub rpm: f64,
+    pub whirl: Whirl,
+    pub damping_ratio: f64,
+    pub mode: String,
+    pub stable: bool,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct BranchReport {
+    pub mode: String,
+    pub whirl: Whirl,
+    /// Damped natural frequency at each speed (negative for backward whirl).
+    pub freq_hz: Vec<f64>,
+    pub damping_ratio: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CampbellReport {
+    pub speeds_rpm: Vec<f64>,
+    pub branches: Vec<BranchReport>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct UnbalanceCase {
+    pub arrangement: Arrangement,
+    pub peak_um: f64,
+    pub at_rpm: f64,
+    pub at_mm: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct UnbalanceReport {
+    pub balance_grade_mm_s: f64,
+    /// Mass eccentricity `e = G / Omega_max`.
+    pub eccentricity_um: f64,
+    pub total_unbalance_kg_m: f64,
+    pub planes_mm: Vec<f64>,
+    /// Speed range of the response (standstill to the maximum operating speed).
+    pub max_rpm: f64,
+    pub cases: Vec<UnbalanceCase>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct BurstReport {
+    pub tensile_strength_mpa: f64,
+    pub safety_factor: f64,
+    pub burst_speed_rpm: f64,
+    /// Largest von Mises stress at the maximum operating speed, if the rig has one.
+    pub stress_at_max_speed_mpa: Option<f64>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ReducedModelReport {
+    pub full_dofs: usize,
+    pub reduced_dofs: usize,
+    pub kept_standstill_modes: usize,
+    pub internal_states: usize,
+    pub full_states: usize,
+    pub reduced_states: usize,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct MaxwellWiechertReport {
+    pub k0_n_m: f64,
+    pub k1_n_m: f64,
+    pub c1_ns_m: f64,
+    pub k2_n_m: f64,
+    pub c2_ns_m: f64,
+}
+
+impl MaxwellWiechertReport {
+    fn of(mw: &MaxwellWiechert) -> Option<Self> {
+        match mw.branches.as_slice() {
+            [b1, b2] => Some(Self {
+                k0_n_m: mw.k0_n_m,
+                k1_n_m: b1.stiffness_n_m,
+                c1_ns_m: b1.damping_ns_m,
+                k2_n_m: b2.stiffness_n_m,
+                c2_ns_m: b2.damping_ns_m,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// O-ring identification of one support, per O-ring.
+#[derive(Clone, Debug, Serialize)]
+pub struct SupportFitReport {
+    pub support: String,
+    pub band_hz: (f64, f64),
+    pub squeeze_pct: f64,
+    pub configured: Option<MaxwellWiechertReport>,
+    pub configured_error: FitError,
+    pub fitted: Option<MaxwellWiechertReport>,
+    pub fitted_error: FitError,
+}
+
+/// Everything `spinrig predict` reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct Prediction {
+    pub rig: String,
+    pub supported: bool,
+    pub rotor_mass_kg: f64,
+    /// Free-free bending frequencies in the accelerometer's band, ascending.
+    pub free_free_hz: Vec<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub burst_speed_rpm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub burst: Option<BurstReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_speed_rpm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub critical_speeds: Option<Vec<CriticalSpeedReport>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_flexural_critical_rpm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub separation_margin_pct: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stable: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unbalance_peak_um: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unbalance: Option<UnbalanceReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub campbell: Option<CampbellReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reduced_model: Option<ReducedModelReport>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub support_fit: Option<Vec<SupportFitReport>>,
+}
+
+/// Runs every analysis the config allows.
+pub fn predict(config: &RigConfig, options: PredictOptions) -> Result<Prediction, FemError> {
+    let (model, support_fit) = if options.fit_supports && config.is_supported() {
+        let (elements, reports) = fit_supports(config)?;
+        (
+            RigModel::build_with_orings(config, &elements)?,
+            Some(reports),
+        )
+    } else {
+        (RigModel::build(config)?, None)
+    };
+    let free = FreeFreeModes::of(&model.free_rotor())?;
+    let mut p = Prediction {
+        rig: config.rig.name.clone(),
+        supported: config.is_supported(),
+        rotor_mass_kg: model.rotor_mass_kg(),
+        free_free_hz: free.elastic_freqs_below(config.analysis.free_free_max_freq_hz),
+        burst_speed_rpm: None,
+        burst: burst(config),
+        max_speed_rpm: config.rig.max_speed_rpm,
+        critical_speeds: None,
+        first_flexural_critical_rpm: None,
+        separation_margin_pct: None,
+        stable: None,
+        unbalance_peak_um: None,
+        unbalance: None,
+        campbell: None,
+        reduced_model: None,
+        support_fit,
+    };
+    p.burst_speed_rpm = p.burst.as_ref().map(|b| b.burst_speed_rpm);
+    if let Some(sr) = &model.supported {
+        let a = &config.analysis;
+        let top = config.campbell_max_speed_rpm() * RPM;
+        let n = a.campbell_speeds;
+        let speeds: Vec<f64> = (0..n).map(|i| top * i as f64 / (n - 1) as f64).collect();
+        let camp = Campbell::sweep(sr, Fidelity::Reduced, &speeds)?;
+        let crit = camp.critical_speeds(sr)?;
+        let max_rpm = config.rig.max_speed_rpm.unwrap_or(0.0);
+        p.first_flexural_critical_rpm = crit
+            .iter()
+            .find(|c| c.whirl == Whirl::Forward && c.kind.is_flexural())
+            .map(|c| c.speed_rpm());
+        p.separation_margin_pct = p
+            .first_flexural_critical_rpm
+            .map(|f| 100.0 * f / max_rpm - 100.0);
+        p.critical_speeds = Some(
+            crit.iter()
+                .map(|c| CriticalSpeedReport {
+                    rpm: c.speed_rpm(),
+                    whirl: c.whirl,
+                    damping_ratio: c.damping_ratio,
+                    mode: c.kind.to_string(),
+                    stable: c.stable(),
+                })
+                .collect(),
+        );
+        p.stable = Some(camp.max_real_part() < 0.0);
+        p.campbell = Some(CampbellReport {
+            speeds_rpm: speeds.iter().map(|s| s / RPM).collect(),
+            branches: camp
+                .whirl_branches(a.campbell_max_freq_hz)
+                .into_iter()
+                .map(|(_, b)| BranchReport {
+                    mode: b.kind.to_string(),
+                    whirl: b.whirl,
+                    freq_hz: b.freq_hz(),
+                    damping_ratio: b.damping_ratios(),
+                })
+                .collect(),
+        });
+        p.reduced_model = Some(ReducedModelReport {
+            full_dofs: sr.full.dof_count(),
+            reduced_dofs: sr.reduced.dof_count(),
+            kept_standstill_modes: sr.kept_modes,
+            internal_states: sr.full.internal_state_count(),
+            full_states: sr.full.state_dim(),
+            reduced_states: sr.reduced.state_dim(),
+        });
+        if let Some(u) = &config.unbalance {
+            let n = a.unbalance_speeds;
+            let top = max_rpm * RPM;
+            let speeds: Vec<f64> = (0..n).map(|i| top * i as f64 / (n - 1) as f64).collect();
+            let mut cases = Vec::new();
+            let mut total = 0.0;
+            for arrangement in [Arrangement::Static, Arrangement::Couple] {
+                let Some((t, loads)) = model.unbalance(arrangement) else {
+                    continue;
+                };
+                total = t;
+                let r = UnbalanceResponse::compute(sr, Fidelity::Reduced, &loads, &speeds)?;
+                let (peak, k, node) = r.peak();
+                cases.push(UnbalanceCase {
+                    arrangement,
+                    peak_um: peak * 1e6,
+                    at_rpm: speeds[k] / RPM,
+                    at_mm: model.rotor.node_z_m[node] * 1e3,
+                });
+                if u.planes_mm.len() < 2 {
+                    break;
+                }
+            }
+            p.unbalance_peak_um = cases.iter().map(|c| c.peak_um).reduce(f64::max);
+            p.unbalance = Some(UnbalanceReport {
+                balance_grade_mm_s: u.balance_grade_mm_s,
+                eccentricity_um: total / model.rotor_mass_kg() * 1e6,
+                total_unbalance_kg_m: total,
+                planes_mm: u.planes_mm.clone(),
+                max_rpm,
+                cases,
+            });
+        }
+    }
+    Ok(p)
+}
+
+fn burst(config: &RigConfig) -> Option<BurstReport> {
+    let a = config.active_part.as_ref()?;
+    let m = config.materials.get(&a.material)?;
+    let strength = m.tensile_strength_pa?;
+    let disk = RotatingDisk {
+        inner_radius_m: 0.5e-3 * a.inner_diameter_mm,
+        outer_radius_m: 0.5e-3 * a.outer_diameter_mm,
+        density_kg_m3: m.density_kg_m3,
+        poisson_ratio: m.poisson_ratio,
+    };
+    Some(BurstReport {
+        tensile_strength_mpa: strength / 1e6,
+        safety_factor: a.burst_safety_factor,
+        burst_speed_rpm: disk.burst_speed_rad_s(strength / a.burst_safety_factor) / RPM,
+        stress_at_max_speed_mpa: config
+            .rig
+            .max_speed_rpm
+            .map(|s| disk.max_equivalent_stress_pa(s * RPM).0 / 1e6),
+    })
+}
+
+/// Identifies each support's O-ring from its geometry; supports without geometry keep their
+/// configured element.
+fn fit_supports(
+    config: &RigConfig,
+) -> Result<(Vec<MaxwellWiechert>, Vec<SupportFitReport>), FemError> {
+    let freqs = oring::band_freqs_hz(ORING_FIT_POINTS);
+    let mut elements = Vec::new();
+    let mut reports = Vec::new();
+    for (i, s) in config.supports.iter().enumerate() {
+        let configured = configured_oring_element(config, i);
+        let Some(geom) = oring_geometry(config, i) else {
+            elements.push(configured);
+            continue;
+        };
+        let fitted = oring::identify(&geom, configured.k0_n_m, &freqs)?;
+        reports.push(SupportFitReport {
+            support: s.name.clone(),
+            band_hz: oring::VALID_BAND_HZ,
+            squeeze_pct: geom.squeeze_pct(),
+            configured: MaxwellWiechertReport::of(&configured),
+            configured_error: oring::fit_error(&geom, &configured, &freqs),
+            fitted: MaxwellWiechertReport::of(&fitted),
+            fitted_error: oring::fit_error(&geom, &fitted, &freqs),
+        });
+        elements.push(fitted);
+    }
+    Ok((elements, reports))
+}

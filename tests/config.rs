@@ -1,0 +1,154 @@
+//! Rig config validation: every committed config loads; broken ones are refused with the file
+//! and the field named, never a panic.
+
+use spinrig::config::{ConfigError, RigConfig};
+use std::path::{Path, PathBuf};
+
+fn committed(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("rig-configs")
+        .join(name)
+}
+
+fn prototype_text() -> String {
+    std::fs::read_to_string(committed("etc-prototype.toml")).unwrap()
+}
+
+/// Parses `text` as `broken.toml` and returns the error's text.
+fn error_of(text: &str) -> String {
+    match RigConfig::parse(text, Path::new("broken.toml")) {
+        Ok(_) => panic!("a broken config was accepted"),
+        Err(e) => {
+            let s = e.to_string();
+            assert!(s.starts_with("broken.toml"), "the file is named first: {s}");
+            s
+        }
+    }
+}
+
+#[test]
+fn committed_configs_load() {
+    for name in [
+        "etc-prototype.toml",
+        "free-free.toml",
+        "free-free-spacer.toml",
+    ] {
+        let c = RigConfig::load(&committed(name)).unwrap_or_else(|e| panic!("{e}"));
+        assert!(!c.rig.name.is_empty());
+    }
+}
+
+#[test]
+fn a_missing_field_is_named() {
+    let text = prototype_text().replacen("bearing_mass_kg = 0.007\n", "", 1);
+    let e = error_of(&text);
+    assert!(e.contains("bearing_mass_kg"), "{e}");
+}
+
+#[test]
+fn a_negative_value_is_named_with_its_path() {
+    let text = prototype_text().replacen(
+        "ball_stiffness_n_m = 3.0e8",
+        "ball_stiffness_n_m = -3.0e8",
+        1,
+    );
+    let e = error_of(&text);
+    assert!(
+        e.contains("supports[0].ball_stiffness_n_m: must be positive"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_support_outside_the_shaft_is_refused() {
+    let text = prototype_text().replacen("position_mm = ", "position_mm = 900.0 # ", 1);
+    let e = error_of(&text);
+    assert!(
+        e.contains("position_mm: 900 mm is outside the shaft"),
+        "{e}"
+    );
+}
+
+#[test]
+fn an_inner_diameter_above_the_outer_is_refused() {
+    let text = prototype_text().replacen("inner_diameter_mm = 8.0", "inner_diameter_mm = 40.0", 1);
+    let e = error_of(&text);
+    assert!(
+        e.contains("active_part.inner_diameter_mm: 40 mm is not smaller than outer_diameter_mm"),
+        "{e}"
+    );
+}
+
+#[test]
+fn an_unknown_material_is_refused_with_the_known_ones() {
+    let text = prototype_text().replacen("material = \"crovac\"", "material = \"unobtainium\"", 1);
+    let e = error_of(&text);
+    assert!(
+        e.contains("active_part.material: unknown material 'unobtainium'"),
+        "{e}"
+    );
+    assert!(e.contains("crovac"), "lists the defined materials: {e}");
+}
+
+#[test]
+fn a_misspelt_key_is_refused() {
+    let text = prototype_text().replacen("max_speed_rpm", "max_sped_rpm", 1);
+    let e = error_of(&text);
+    assert!(e.contains("max_sped_rpm"), "{e}");
+}
+
+#[test]
+fn a_part_bored_smaller_than_its_seat_is_refused() {
+    let text = prototype_text().replacen("inner_diameter_mm = 8.0", "inner_diameter_mm = 6.0", 1);
+    let e = error_of(&text);
+    assert!(
+        e.contains("active_part.inner_diameter_mm: 6 mm is smaller than the shaft under it"),
+        "{e}"
+    );
+}
+
+#[test]
+fn semi_structural_needs_its_modulus() {
+    let text = prototype_text().replacen(
+        "semi_structural_youngs_modulus_pa",
+        "# semi_structural_youngs_modulus_pa",
+        1,
+    );
+    let e = error_of(&text);
+    assert!(
+        e.contains("active_part.semi_structural_youngs_modulus_pa: required"),
+        "{e}"
+    );
+}
+
+#[test]
+fn all_problems_are_reported_at_once() {
+    let text = prototype_text()
+        .replacen("ball_stiffness_n_m = 3.0e8", "ball_stiffness_n_m = -1.0", 2)
+        .replacen("bearing_mass_kg = 0.007", "bearing_mass_kg = 0.0", 1);
+    match RigConfig::parse(&text, Path::new("broken.toml")) {
+        Err(ConfigError::Invalid { problems, .. }) => assert_eq!(problems.len(), 3, "{problems:?}"),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn garbage_is_a_parse_error_not_a_panic() {
+    for text in [
+        "",
+        "[[[",
+        "rig = 3",
+        "\u{0}\u{1}binary",
+        "[rig]\nname = \"x\"\n",
+    ] {
+        let _ = error_of(text);
+    }
+}
+
+#[test]
+fn a_missing_file_is_named() {
+    let e = RigConfig::load(Path::new("/nonexistent/rig.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.starts_with("/nonexistent/rig.toml: cannot read"), "{e}");
+}
