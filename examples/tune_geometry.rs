@@ -20,7 +20,7 @@ use spinrig::optim::{Bound, least_squares};
 use spinrig::rig::{RPM, RigModel};
 use std::collections::BTreeMap;
 
-const NAMES: [&str; 11] = [
+const NAMES: [&str; 14] = [
     "left stub length",
     "left journal length",
     "left shoulder diameter",
@@ -32,6 +32,9 @@ const NAMES: [&str; 11] = [
     "right stub length",
     "spacer outer diameter",
     "spacer length",
+    "bearing B offset in journal",
+    "spacer gap to active part",
+    "left stub diameter",
 ];
 
 fn seg(length_mm: f64, outer_diameter_mm: f64) -> SegmentSpec {
@@ -51,12 +54,50 @@ pub enum Kind {
     Supported,
 }
 
+/// Where the spacer and the accelerometer go.
+#[derive(Clone, Copy, Debug)]
+pub struct Topology {
+    /// Spacer outboard of bearing B (on the right stub) instead of between the active part and
+    /// bearing B.
+    pub spacer_outboard: bool,
+    /// Accelerometer at the left (bearing A) end instead of the right end.
+    pub accel_left: bool,
+}
+
+pub fn topology() -> Topology {
+    let args: Vec<String> = std::env::args().collect();
+    Topology {
+        spacer_outboard: args.iter().any(|a| a == "outboard"),
+        accel_left: args.iter().any(|a| a == "accel-left"),
+    }
+}
+
 pub fn config(p: &[f64], kind: Kind) -> RigConfig {
-    let [ls, l0, d1, l1, d3, l3, l4, d5, l5, spacer_od, spacer_len] = [
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10],
+    config_meshed(p, kind, 1.0)
+}
+
+/// The rig with elements of at most `element_mm`.
+pub fn config_meshed(p: &[f64], kind: Kind, element_mm: f64) -> RigConfig {
+    let [
+        ls,
+        l0,
+        d1,
+        l1,
+        d3,
+        l3,
+        l4,
+        d5,
+        l5,
+        spacer_od,
+        spacer_len,
+        b_offset,
+        gap,
+        ds,
+    ] = [
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13],
     ];
     let segments = vec![
-        seg(ls, 6.0),
+        seg(ls, ds),
         seg(l0, 7.0),
         seg(l1, d1),
         seg(25.0, 8.0),
@@ -65,8 +106,10 @@ pub fn config(p: &[f64], kind: Kind) -> RigConfig {
         seg(l5, d5),
     ];
     let total: f64 = segments.iter().map(|s| s.length_mm).sum();
+    let topo = topology();
     let bearing_a = ls + l0 / 2.0;
-    let bearing_b = ls + l0 + l1 + 25.0 + l3 + l4 / 2.0;
+    // bearing B (6 mm wide) anywhere on its journal: offset 0 at its inner end, 1 at its outer
+    let bearing_b = ls + l0 + l1 + 25.0 + l3 + 3.0 + b_offset * (l4 - 6.0);
     let active_start = ls + l0 + l1;
     let mut materials = BTreeMap::new();
     materials.insert(
@@ -108,18 +151,29 @@ pub fn config(p: &[f64], kind: Kind) -> RigConfig {
     };
     let accel = PointMassSpec {
         name: "accelerometer".into(),
-        position_mm: total,
+        position_mm: if topo.accel_left { 0.0 } else { total },
         mass_kg: 0.0014,
         transverse_inertia_kg_m2: 0.0,
         polar_inertia_kg_m2: 0.0,
     };
-    let spacer = SleeveSpec {
-        name: "spacer".into(),
-        start_mm: active_start + 25.0 + 1.0,
-        length_mm: spacer_len.min(l3 - 1.0),
-        inner_diameter_mm: d3,
-        outer_diameter_mm: spacer_od,
-        material: "al1060".into(),
+    let spacer = if topo.spacer_outboard {
+        SleeveSpec {
+            name: "spacer".into(),
+            start_mm: total - l5 + 0.5,
+            length_mm: spacer_len.min(l5 - 1.0),
+            inner_diameter_mm: d5,
+            outer_diameter_mm: spacer_od,
+            material: "al1060".into(),
+        }
+    } else {
+        SleeveSpec {
+            name: "spacer".into(),
+            start_mm: active_start + 25.0 + gap.min(l3 - 1.0),
+            length_mm: spacer_len.min(l3 - gap.min(l3 - 1.0)),
+            inner_diameter_mm: d3,
+            outer_diameter_mm: spacer_od,
+            material: "al1060".into(),
+        }
     };
     let support = |name: &str, z: f64| SupportSpec {
         name: name.into(),
@@ -167,7 +221,7 @@ pub fn config(p: &[f64], kind: Kind) -> RigConfig {
             max_speed_rpm: Some(150_000.0),
         },
         mesh: MeshSection {
-            max_element_length_mm: 1.0,
+            max_element_length_mm: element_mm,
         },
         materials,
         shaft: ShaftSection { segments },
@@ -193,10 +247,11 @@ pub fn config(p: &[f64], kind: Kind) -> RigConfig {
     }
 }
 
-/// `[f1, f2, f1 spacer, f2 spacer, mass g]`: the free-free rigs only (cheap).
-pub fn free_free_figures(p: &[f64]) -> Option<[f64; 5]> {
+/// `[f1, f2, f1 spacer, f2 spacer, mass g]`: the free-free rigs only (cheap), with elements of
+/// at most `element_mm`.
+pub fn free_free_figures(p: &[f64], element_mm: f64) -> Option<[f64; 5]> {
     let ff = |kind| -> Option<(f64, f64, f64)> {
-        let m = RigModel::build(&config(p, kind)).ok()?;
+        let m = RigModel::build(&config_meshed(p, kind, element_mm)).ok()?;
         let r = m.free_rotor();
         let f = FreeFreeModes::of(&r).ok()?;
         Some((
@@ -211,13 +266,21 @@ pub fn free_free_figures(p: &[f64]) -> Option<[f64; 5]> {
     Some([f1, f2, s1, s2, (spacer_mass - 0.0014) * 1e3])
 }
 
-/// `[f1, f2, f1 spacer, f2 spacer, mass g, conical krpm, flexural krpm]`
-pub fn figures(p: &[f64]) -> Option<[f64; 7]> {
-    let [f1, f2, s1, s2, mass] = free_free_figures(p)?;
-    let m = RigModel::build(&config(p, Kind::Supported)).ok()?;
+/// `[f1, f2, f1 spacer, f2 spacer, mass g, conical krpm, flexural krpm, shaft length mm]` on the
+/// configured mesh.
+pub fn figures(p: &[f64]) -> Option<[f64; 8]> {
+    figures_meshed(p, 1.0, 32)
+}
+
+/// The figures with elements of at most `element_mm` and a Campbell sweep of `intervals`.
+pub fn figures_meshed(p: &[f64], element_mm: f64, intervals: usize) -> Option<[f64; 8]> {
+    let [f1, f2, s1, s2, mass] = free_free_figures(p, element_mm)?;
+    let m = RigModel::build(&config_meshed(p, Kind::Supported, element_mm)).ok()?;
     let sr = m.supported.as_ref()?;
     let top = 400_000.0 * RPM;
-    let speeds: Vec<f64> = (0..=32).map(|i| top * i as f64 / 32.0).collect();
+    let speeds: Vec<f64> = (0..=intervals)
+        .map(|i| top * i as f64 / intervals as f64)
+        .collect();
     let camp = Campbell::sweep(sr, Fidelity::Reduced, &speeds).ok()?;
     let crit = camp.critical_speeds(sr).ok()?;
     // a forward branch that never meets 1X in the sweep counts by its frequency at the top
@@ -235,10 +298,11 @@ pub fn figures(p: &[f64]) -> Option<[f64; 7]> {
     };
     let conical = fwd(&|k| k == ModeKind::Conical)?;
     let flexural = fwd(&|k| k.is_flexural())?;
-    Some([f1, f2, s1, s2, mass, conical, flexural])
+    let length: f64 = m.config.shaft_length_mm();
+    Some([f1, f2, s1, s2, mass, conical, flexural, length])
 }
 
-const TARGETS: [(&str, f64, f64); 7] = [
+const TARGETS: [(&str, f64, f64); 8] = [
     ("free-free f1 Hz", 2957.0, 0.02),
     ("free-free f2 Hz", 5151.0, 0.02),
     ("spacer f1 Hz", 2800.0, 0.05),
@@ -246,25 +310,33 @@ const TARGETS: [(&str, f64, f64); 7] = [
     ("rotating mass g", 244.6, 0.02),
     ("forward conical krpm", 137.0, 0.05),
     ("first flexural krpm", 250.0, 0.10),
+    // FACTS.md: "a plausible profile (7 mm at the bearings, ~100 mm long)"
+    ("shaft length mm", 100.0, 0.10),
 ];
 
 fn main() {
+    println!("{:?}", topology());
     let bounds = [
         (0.5, 25.0),
         (6.0, 14.0),
-        (7.5, 12.0),
+        (5.5, 12.0),
         (3.0, 35.0),
-        (7.5, 12.0),
+        (5.5, 12.0),
         (6.0, 40.0),
         (6.0, 14.0),
         (5.0, 7.0),
         (2.0, 30.0),
-        (12.0, 32.0),
-        (3.0, 30.0),
+        (12.0, 34.0),
+        (3.0, 35.0),
+        (0.0, 1.0),
+        (0.0, 5.0),
+        (5.0, 7.0),
     ]
     .map(|(lo, hi)| Bound { lo, hi, log: false });
-    // stage 1: many starts on the cheap free-free and mass targets
-    let mut seed = 0x5eed_u64;
+    // stage 1: differential evolution (DE/rand/1/bin) on the coarse mesh, all targets
+    let mut seed = std::env::args()
+        .find_map(|a| a.strip_prefix("seed=").and_then(|v| v.parse().ok()))
+        .unwrap_or(0x5eed_u64);
     let mut uniform = move || {
         seed = seed
             .wrapping_mul(6364136223846793005)
@@ -279,22 +351,54 @@ fn main() {
                 .map(|(x, (_, t, tol))| (x / t - 1.0) / tol),
         )
     };
-    let mut cheap = |p: &[f64]| free_free_figures(p).map(|f| scaled(&f, 5));
-    let mut stage1: Vec<_> = (0..40)
-        .filter_map(|_| {
-            let s: Vec<f64> = bounds
+    let coarse_cost = |p: &[f64]| {
+        figures_meshed(p, 2.0, 16)
+            .map_or(f64::INFINITY, |f| scaled(&f, TARGETS.len()).norm_squared())
+    };
+    let (pop, generations, cr, weight) = (50, 200, 0.9, 0.7);
+    let mut members: Vec<Vec<f64>> = (0..pop)
+        .map(|_| {
+            bounds
                 .iter()
-                .map(|b| b.lo + (b.hi - b.lo) * (0.1 + 0.8 * uniform()))
-                .collect();
-            least_squares(&mut cheap, &s, &bounds, 40)
+                .map(|b| b.lo + (b.hi - b.lo) * uniform())
+                .collect()
         })
         .collect();
-    stage1.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-    for f in stage1.iter().take(6) {
+    let mut costs: Vec<f64> = members.iter().map(|m| coarse_cost(m)).collect();
+    for generation in 0..generations {
+        for i in 0..pop {
+            let pick = |u: &mut dyn FnMut() -> f64| ((u() * pop as f64) as usize).min(pop - 1);
+            let (a, b, c) = (pick(&mut uniform), pick(&mut uniform), pick(&mut uniform));
+            let forced = (uniform() * bounds.len() as f64) as usize;
+            let trial: Vec<f64> = (0..bounds.len())
+                .map(|k| {
+                    let x = if k == forced || uniform() < cr {
+                        members[a][k] + weight * (members[b][k] - members[c][k])
+                    } else {
+                        members[i][k]
+                    };
+                    x.clamp(bounds[k].lo, bounds[k].hi)
+                })
+                .collect();
+            let ct = coarse_cost(&trial);
+            if ct <= costs[i] {
+                members[i] = trial;
+                costs[i] = ct;
+            }
+        }
+        if generation % 10 == 9 {
+            let best = costs.iter().cloned().fold(f64::INFINITY, f64::min);
+            println!("generation {}: best cost {best:.4}", generation + 1);
+        }
+    }
+    let mut order: Vec<usize> = (0..pop).collect();
+    order.sort_by(|&a, &b| costs[a].total_cmp(&costs[b]));
+    let stage1: Vec<Vec<f64>> = order.iter().take(2).map(|&i| members[i].clone()).collect();
+    for &i in order.iter().take(2) {
         println!(
             "stage 1 cost {:.4}: {:?}",
-            f.cost,
-            f.params
+            costs[i],
+            members[i]
                 .iter()
                 .map(|x| (x * 100.0).round() / 100.0)
                 .collect::<Vec<_>>()
@@ -304,8 +408,8 @@ fn main() {
     let mut residuals = |p: &[f64]| figures(p).map(|f| scaled(&f, TARGETS.len()));
     let fit = stage1
         .iter()
-        .take(4)
-        .filter_map(|s| least_squares(&mut residuals, &s.params, &bounds, 25))
+        .take(2)
+        .filter_map(|s| least_squares(&mut residuals, s, &bounds, 15))
         .inspect(|f| println!("stage 2 cost {:.4}", f.cost))
         .min_by(|a, b| a.cost.total_cmp(&b.cost))
         .expect("a start point must evaluate");

@@ -10,7 +10,7 @@ use crate::fem::modes::FreeFreeModes;
 use crate::fem::oring::{self, FitError};
 use crate::fem::response::UnbalanceResponse;
 use crate::fem::support::MaxwellWiechert;
-use crate::fem::supported::Fidelity;
+use crate::fem::supported::{Fidelity, SupportedRotor};
 use crate::rig::{Arrangement, RPM, RigModel, configured_oring_element, oring_geometry};
 use serde::Serialize;
 
@@ -134,26 +134,29 @@ pub struct Prediction {
     pub burst_speed_rpm: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub burst: Option<BurstReport>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub max_speed_rpm: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub critical_speeds: Option<Vec<CriticalSpeedReport>>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub first_flexural_critical_rpm: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub separation_margin_pct: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub stable: Option<bool>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub unbalance_peak_um: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub unbalance: Option<UnbalanceReport>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub campbell: Option<CampbellReport>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub reduced_model: Option<ReducedModelReport>,
+    /// The rotordynamics of a supported rotor; its keys are all present (null where there is no
+    /// value) for a supported rig and absent for a free-free one.
+    #[serde(flatten)]
+    pub rotordynamics: Option<Rotordynamics>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub support_fit: Option<Vec<SupportFitReport>>,
+}
+
+/// Predictions of the rotor on its supports.
+#[derive(Clone, Debug, Serialize)]
+pub struct Rotordynamics {
+    pub max_speed_rpm: f64,
+    pub critical_speeds: Vec<CriticalSpeedReport>,
+    /// Lowest forward bending critical in the Campbell sweep.
+    pub first_flexural_critical_rpm: Option<f64>,
+    /// First flexural critical over the maximum operating speed, minus 100 %.
+    pub separation_margin_pct: Option<f64>,
+    /// Every whirl pole has a negative real part over the whole sweep.
+    pub stable: bool,
+    pub unbalance_peak_um: Option<f64>,
+    pub unbalance: Option<UnbalanceReport>,
+    pub campbell: CampbellReport,
+    pub reduced_model: ReducedModelReport,
 }
 
 /// Runs every analysis the config allows.
@@ -168,53 +171,70 @@ pub fn predict(config: &RigConfig, options: PredictOptions) -> Result<Prediction
         (RigModel::build(config)?, None)
     };
     let free = FreeFreeModes::of(&model.free_rotor())?;
-    let mut p = Prediction {
+    let burst = burst(config);
+    let rotordynamics = match &model.supported {
+        Some(sr) => Some(rotordynamics(config, &model, sr)?),
+        None => None,
+    };
+    Ok(Prediction {
         rig: config.rig.name.clone(),
         supported: config.is_supported(),
         rotor_mass_kg: model.rotor_mass_kg(),
         free_free_hz: free.elastic_freqs_below(config.analysis.free_free_max_freq_hz),
-        burst_speed_rpm: None,
-        burst: burst(config),
-        max_speed_rpm: config.rig.max_speed_rpm,
-        critical_speeds: None,
-        first_flexural_critical_rpm: None,
-        separation_margin_pct: None,
-        stable: None,
-        unbalance_peak_um: None,
-        unbalance: None,
-        campbell: None,
-        reduced_model: None,
+        burst_speed_rpm: burst.as_ref().map(|b| b.burst_speed_rpm),
+        burst,
+        rotordynamics,
         support_fit,
+    })
+}
+
+fn rotordynamics(
+    config: &RigConfig,
+    model: &RigModel,
+    sr: &SupportedRotor,
+) -> Result<Rotordynamics, FemError> {
+    let a = &config.analysis;
+    let max_rpm = config.rig.max_speed_rpm.unwrap_or(0.0);
+    let top = config.campbell_max_speed_rpm() * RPM;
+    let n = a.campbell_speeds;
+    let speeds: Vec<f64> = (0..n).map(|i| top * i as f64 / (n - 1) as f64).collect();
+    let camp = Campbell::sweep(sr, Fidelity::Reduced, &speeds)?;
+    let crit = camp.critical_speeds(sr)?;
+    let first_flexural_critical_rpm = crit
+        .iter()
+        .find(|c| c.whirl == Whirl::Forward && c.kind.is_flexural())
+        .map(|c| c.speed_rpm());
+    let unbalance = match &config.unbalance {
+        Some(u) => Some(unbalance(
+            model,
+            sr,
+            u.balance_grade_mm_s,
+            &u.planes_mm,
+            max_rpm,
+            a.unbalance_speeds,
+        )?),
+        None => None,
     };
-    p.burst_speed_rpm = p.burst.as_ref().map(|b| b.burst_speed_rpm);
-    if let Some(sr) = &model.supported {
-        let a = &config.analysis;
-        let top = config.campbell_max_speed_rpm() * RPM;
-        let n = a.campbell_speeds;
-        let speeds: Vec<f64> = (0..n).map(|i| top * i as f64 / (n - 1) as f64).collect();
-        let camp = Campbell::sweep(sr, Fidelity::Reduced, &speeds)?;
-        let crit = camp.critical_speeds(sr)?;
-        let max_rpm = config.rig.max_speed_rpm.unwrap_or(0.0);
-        p.first_flexural_critical_rpm = crit
+    Ok(Rotordynamics {
+        max_speed_rpm: max_rpm,
+        critical_speeds: crit
             .iter()
-            .find(|c| c.whirl == Whirl::Forward && c.kind.is_flexural())
-            .map(|c| c.speed_rpm());
-        p.separation_margin_pct = p
-            .first_flexural_critical_rpm
-            .map(|f| 100.0 * f / max_rpm - 100.0);
-        p.critical_speeds = Some(
-            crit.iter()
-                .map(|c| CriticalSpeedReport {
-                    rpm: c.speed_rpm(),
-                    whirl: c.whirl,
-                    damping_ratio: c.damping_ratio,
-                    mode: c.kind.to_string(),
-                    stable: c.stable(),
-                })
-                .collect(),
-        );
-        p.stable = Some(camp.max_real_part() < 0.0);
-        p.campbell = Some(CampbellReport {
+            .map(|c| CriticalSpeedReport {
+                rpm: c.speed_rpm(),
+                whirl: c.whirl,
+                damping_ratio: c.damping_ratio,
+                mode: c.kind.to_string(),
+                stable: c.stable(),
+            })
+            .collect(),
+        first_flexural_critical_rpm,
+        separation_margin_pct: first_flexural_critical_rpm.map(|f| 100.0 * f / max_rpm - 100.0),
+        stable: camp.max_real_part() < 0.0,
+        unbalance_peak_um: unbalance
+            .as_ref()
+            .and_then(|u| u.cases.iter().map(|c| c.peak_um).reduce(f64::max)),
+        unbalance,
+        campbell: CampbellReport {
             speeds_rpm: speeds.iter().map(|s| s / RPM).collect(),
             branches: camp
                 .whirl_branches(a.campbell_max_freq_hz)
@@ -226,50 +246,61 @@ pub fn predict(config: &RigConfig, options: PredictOptions) -> Result<Prediction
                     damping_ratio: b.damping_ratios(),
                 })
                 .collect(),
-        });
-        p.reduced_model = Some(ReducedModelReport {
+        },
+        reduced_model: ReducedModelReport {
             full_dofs: sr.full.dof_count(),
             reduced_dofs: sr.reduced.dof_count(),
             kept_standstill_modes: sr.kept_modes,
             internal_states: sr.full.internal_state_count(),
             full_states: sr.full.state_dim(),
             reduced_states: sr.reduced.state_dim(),
+        },
+    })
+}
+
+/// Unbalance response from standstill to `max_rpm` for both arrangements (only the static one
+/// with a single plane).
+fn unbalance(
+    model: &RigModel,
+    sr: &SupportedRotor,
+    grade_mm_s: f64,
+    planes_mm: &[f64],
+    max_rpm: f64,
+    points: usize,
+) -> Result<UnbalanceReport, FemError> {
+    let top = max_rpm * RPM;
+    let speeds: Vec<f64> = (0..points)
+        .map(|i| top * i as f64 / (points - 1) as f64)
+        .collect();
+    let arrangements: &[Arrangement] = if planes_mm.len() < 2 {
+        &[Arrangement::Static]
+    } else {
+        &[Arrangement::Static, Arrangement::Couple]
+    };
+    let mut cases = Vec::new();
+    let mut total = 0.0;
+    for &arrangement in arrangements {
+        let Some((t, loads)) = model.unbalance(arrangement) else {
+            continue;
+        };
+        total = t;
+        let r = UnbalanceResponse::compute(sr, Fidelity::Reduced, &loads, &speeds)?;
+        let (peak, k, node) = r.peak();
+        cases.push(UnbalanceCase {
+            arrangement,
+            peak_um: peak * 1e6,
+            at_rpm: speeds[k] / RPM,
+            at_mm: model.rotor.node_z_m[node] * 1e3,
         });
-        if let Some(u) = &config.unbalance {
-            let n = a.unbalance_speeds;
-            let top = max_rpm * RPM;
-            let speeds: Vec<f64> = (0..n).map(|i| top * i as f64 / (n - 1) as f64).collect();
-            let mut cases = Vec::new();
-            let mut total = 0.0;
-            for arrangement in [Arrangement::Static, Arrangement::Couple] {
-                let Some((t, loads)) = model.unbalance(arrangement) else {
-                    continue;
-                };
-                total = t;
-                let r = UnbalanceResponse::compute(sr, Fidelity::Reduced, &loads, &speeds)?;
-                let (peak, k, node) = r.peak();
-                cases.push(UnbalanceCase {
-                    arrangement,
-                    peak_um: peak * 1e6,
-                    at_rpm: speeds[k] / RPM,
-                    at_mm: model.rotor.node_z_m[node] * 1e3,
-                });
-                if u.planes_mm.len() < 2 {
-                    break;
-                }
-            }
-            p.unbalance_peak_um = cases.iter().map(|c| c.peak_um).reduce(f64::max);
-            p.unbalance = Some(UnbalanceReport {
-                balance_grade_mm_s: u.balance_grade_mm_s,
-                eccentricity_um: total / model.rotor_mass_kg() * 1e6,
-                total_unbalance_kg_m: total,
-                planes_mm: u.planes_mm.clone(),
-                max_rpm,
-                cases,
-            });
-        }
     }
-    Ok(p)
+    Ok(UnbalanceReport {
+        balance_grade_mm_s: grade_mm_s,
+        eccentricity_um: total / model.rotor_mass_kg() * 1e6,
+        total_unbalance_kg_m: total,
+        planes_mm: planes_mm.to_vec(),
+        max_rpm,
+        cases,
+    })
 }
 
 fn burst(config: &RigConfig) -> Option<BurstReport> {

@@ -1,6 +1,6 @@
 //! Human-readable renderings of results: the tables `spinrig predict` prints.
 
-use crate::predict::Prediction;
+use crate::predict::{Prediction, Rotordynamics};
 use std::fmt::Write;
 
 /// Tables of a prediction, for people at a terminal.
@@ -9,6 +9,95 @@ pub fn predict_table(p: &Prediction) -> String {
     // writing to a String cannot fail
     let _ = write_prediction(&mut s, p);
     s
+}
+
+fn write_rotordynamics(s: &mut String, p: &Rotordynamics) -> std::fmt::Result {
+    writeln!(s, "max operating speed   {:.1} krpm", p.max_speed_rpm / 1e3)?;
+    {
+        let crit = &p.critical_speeds;
+        writeln!(s, "\ncritical speeds (1X crossings)")?;
+        writeln!(
+            s,
+            "  {:>10}  {:<9} {:<14} {:>8}  stable",
+            "krpm", "whirl", "mode", "zeta"
+        )?;
+        for c in crit {
+            writeln!(
+                s,
+                "  {:>10.2}  {:<9} {:<14} {:>8.4}  {}",
+                c.rpm / 1e3,
+                c.whirl.to_string(),
+                c.mode,
+                c.damping_ratio,
+                if c.stable { "yes" } else { "NO" }
+            )?;
+        }
+        match (p.first_flexural_critical_rpm, p.separation_margin_pct) {
+            (Some(f), Some(m)) => writeln!(
+                s,
+                "first flexural critical {:.1} krpm, separation margin {m:.1} %",
+                f / 1e3
+            )?,
+            _ => writeln!(s, "first flexural critical: none in the Campbell sweep")?,
+        }
+    }
+    writeln!(
+        s,
+        "stable over the sweep: {}",
+        if p.stable { "yes" } else { "NO" }
+    )?;
+    if let Some(u) = &p.unbalance {
+        writeln!(
+            s,
+            "\nunbalance response, G {} mm/s (e = {:.3} um, U = {:.3e} kg m over {} planes), 0 to {:.0} krpm",
+            u.balance_grade_mm_s,
+            u.eccentricity_um,
+            u.total_unbalance_kg_m,
+            u.planes_mm.len(),
+            u.max_rpm / 1e3
+        )?;
+        for c in &u.cases {
+            writeln!(
+                s,
+                "  {:<7} peak {:.2} um at {:.1} krpm, {:.1} mm",
+                format!("{:?}", c.arrangement).to_lowercase(),
+                c.peak_um,
+                c.at_rpm / 1e3,
+                c.at_mm
+            )?;
+        }
+    }
+    {
+        let c = &p.campbell;
+        writeln!(
+            s,
+            "\nCampbell branches at 0 / {:.0} krpm",
+            c.speeds_rpm.last().copied().unwrap_or(0.0) / 1e3
+        )?;
+        for b in &c.branches {
+            let (f0, f1) = (
+                b.freq_hz.first().copied().unwrap_or(0.0),
+                b.freq_hz.last().copied().unwrap_or(0.0),
+            );
+            writeln!(
+                s,
+                "  {:<9} {:<14} {:>9.1} Hz -> {:>9.1} Hz",
+                b.whirl.to_string(),
+                b.mode,
+                f0,
+                f1
+            )?;
+        }
+    }
+    {
+        let r = &p.reduced_model;
+        writeln!(
+            s,
+            "\nreduced model: {} of {} DOFs ({} standstill modes), {} of {} states",
+            r.reduced_dofs, r.full_dofs, r.kept_standstill_modes, r.reduced_states, r.full_states
+        )?;
+    }
+    Ok(())
 }
 
 fn write_prediction(s: &mut String, p: &Prediction) -> std::fmt::Result {
@@ -46,91 +135,8 @@ fn write_prediction(s: &mut String, p: &Prediction) -> std::fmt::Result {
             None => writeln!(s)?,
         }
     }
-    if let Some(max) = p.max_speed_rpm {
-        writeln!(s, "max operating speed   {:.1} krpm", max / 1e3)?;
-    }
-    if let Some(crit) = &p.critical_speeds {
-        writeln!(s, "\ncritical speeds (1X crossings)")?;
-        writeln!(
-            s,
-            "  {:>10}  {:<9} {:<14} {:>8}  stable",
-            "krpm", "whirl", "mode", "zeta"
-        )?;
-        for c in crit {
-            writeln!(
-                s,
-                "  {:>10.2}  {:<9} {:<14} {:>8.4}  {}",
-                c.rpm / 1e3,
-                c.whirl.to_string(),
-                c.mode,
-                c.damping_ratio,
-                if c.stable { "yes" } else { "NO" }
-            )?;
-        }
-        match (p.first_flexural_critical_rpm, p.separation_margin_pct) {
-            (Some(f), Some(m)) => writeln!(
-                s,
-                "first flexural critical {:.1} krpm, separation margin {m:.1} %",
-                f / 1e3
-            )?,
-            _ => writeln!(s, "first flexural critical: none in the Campbell sweep")?,
-        }
-    }
-    if let Some(stable) = p.stable {
-        writeln!(
-            s,
-            "stable over the sweep: {}",
-            if stable { "yes" } else { "NO" }
-        )?;
-    }
-    if let Some(u) = &p.unbalance {
-        writeln!(
-            s,
-            "\nunbalance response, G {} mm/s (e = {:.3} um, U = {:.3e} kg m over {} planes), 0 to {:.0} krpm",
-            u.balance_grade_mm_s,
-            u.eccentricity_um,
-            u.total_unbalance_kg_m,
-            u.planes_mm.len(),
-            u.max_rpm / 1e3
-        )?;
-        for c in &u.cases {
-            writeln!(
-                s,
-                "  {:<7} peak {:.2} um at {:.1} krpm, {:.1} mm",
-                format!("{:?}", c.arrangement).to_lowercase(),
-                c.peak_um,
-                c.at_rpm / 1e3,
-                c.at_mm
-            )?;
-        }
-    }
-    if let Some(c) = &p.campbell {
-        writeln!(
-            s,
-            "\nCampbell branches at 0 / {:.0} krpm",
-            c.speeds_rpm.last().copied().unwrap_or(0.0) / 1e3
-        )?;
-        for b in &c.branches {
-            let (f0, f1) = (
-                b.freq_hz.first().copied().unwrap_or(0.0),
-                b.freq_hz.last().copied().unwrap_or(0.0),
-            );
-            writeln!(
-                s,
-                "  {:<9} {:<14} {:>9.1} Hz -> {:>9.1} Hz",
-                b.whirl.to_string(),
-                b.mode,
-                f0,
-                f1
-            )?;
-        }
-    }
-    if let Some(r) = &p.reduced_model {
-        writeln!(
-            s,
-            "\nreduced model: {} of {} DOFs ({} standstill modes), {} of {} states",
-            r.reduced_dofs, r.full_dofs, r.kept_standstill_modes, r.reduced_states, r.full_states
-        )?;
+    if let Some(r) = &p.rotordynamics {
+        write_rotordynamics(s, r)?;
     }
     if let Some(fits) = &p.support_fit {
         writeln!(
