@@ -1,12 +1,21 @@
-//! How the committed rig configs' shaft profile was chosen: a least-squares fit of the profile
-//! (segment lengths and diameters, bearing positions, spacer size) to the seed's figures.
+//! How the committed rig configs' shaft profile was chosen: a fit of the profile (segment
+//! lengths and diameters, bearing B's place on its journal, the spacer) to the seed's figures.
 //!
-//! The seed gives no shaft geometry. This fits nine profile parameters so that, with the
-//! semi-structural active part at 350 GPa, the model meets: free-free bending 2957 and 5151 Hz
-//! (shaft, active part, shrink-fit bearing, accelerometer), 2800 and 4350 Hz with the spacer
-//! and second bearing, rotating mass 244.6 g, forward conical critical 137 krpm and first
-//! flexural critical 250 krpm on the O-rings of Table 4.5. Each residual is scaled by its
-//! tolerance. The supports are not tuned. Run: `cargo run --release --example tune_geometry`.
+//! The seed gives no shaft geometry. This fits fourteen profile parameters so that, with the
+//! semi-structural active part at 350 GPa, the model meets (each residual scaled by its
+//! tolerance): free-free bending 2957 and 5151 Hz (shaft, active part, shrink-fit bearing,
+//! accelerometer), 2800 and 4350 Hz with the spacer and second bearing, rotating mass 244.6 g,
+//! forward conical critical 137 krpm and first flexural critical 250 krpm on the O-rings of
+//! Table 4.5 (the supports are not tuned), with a shaft of about 100 mm. Stage 1 is
+//! differential evolution on a 2 mm mesh with a coarse Campbell sweep; stage 2 polishes the two
+//! best by Levenberg-Marquardt on the configured 1 mm mesh.
+//!
+//! Topology arguments: `inboard` or `outboard` (spacer between the active part and bearing B,
+//! or beyond bearing B), `accel-left` or not (accelerometer at the bearing-A end or the other),
+//! `seed=N`. The committed geometry came from
+//! `cargo run --release --example tune_geometry -- inboard accel-left seed=3` (about 25 minutes
+//! on one core) and was rounded to 0.1 mm; the outboard spacer could not reach the conical
+//! critical, and with the accelerometer at the far end the spacer rig's first mode stayed low.
 
 use spinrig::config::{
     ActivePartModel, ActivePartSpec, AnalysisSpec, BranchSpec, MaterialSpec, MaxwellWiechertSpec,

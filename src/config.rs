@@ -254,7 +254,7 @@ fn default_max_freq_hz() -> f64 {
     10_000.0
 }
 fn default_reduction_hz() -> f64 {
-    40_000.0
+    50_000.0
 }
 
 impl Default for AnalysisSpec {

@@ -1,10 +1,11 @@
-//! Bounded nonlinear least squares (Levenberg-Marquardt) with parameter covariance.
+//! Bounded nonlinear least squares (projected Levenberg-Marquardt) with parameter covariance.
 //!
-//! Parameters live in boxes `[lo, hi]`; the solver works on unbounded internal variables
-//! `p = lo + (hi - lo) (1 + sin t) / 2`, or on `ln p` for boxes marked logarithmic (positive
-//! parameters spanning decades), so every trial point is feasible. Jacobians are central
-//! differences. The covariance of the parameters is `s^2 (J^T J)^-1` at the optimum, with `J`
-//! taken in the parameters themselves and `s^2` the residual variance.
+//! Parameters live in boxes `[lo, hi]`; a box marked logarithmic is searched in `ln p` (positive
+//! parameters spanning decades). Trial points are projected into the box, and a parameter that
+//! sits on a bound with the gradient pushing it outward is held there (an active set), so an
+//! optimum on a bound is reached cleanly. Jacobians are finite differences (central inside the
+//! box, one-sided at a bound). The covariance of the parameters is `s^2 (J^T J)^-1` at the
+//! optimum, with `J` taken in the parameters themselves and `s^2` the residual variance.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -15,6 +16,28 @@ pub struct Bound {
     pub hi: f64,
     /// Search in `ln p` (requires `lo > 0`).
     pub log: bool,
+}
+
+impl Bound {
+    fn internal(self) -> (f64, f64) {
+        if self.log {
+            (self.lo.ln(), self.hi.ln())
+        } else {
+            (self.lo, self.hi)
+        }
+    }
+    fn to_internal(self, p: f64) -> f64 {
+        let (lo, hi) = self.internal();
+        let x = if self.log {
+            p.max(f64::MIN_POSITIVE).ln()
+        } else {
+            p
+        };
+        x.clamp(lo, hi)
+    }
+    fn to_param(self, x: f64) -> f64 {
+        if self.log { x.exp() } else { x }
+    }
 }
 
 /// Result of a fit.
@@ -28,128 +51,140 @@ pub struct Fit {
     pub iterations: usize,
 }
 
-fn to_internal(p: f64, b: Bound) -> f64 {
-    let (lo, hi, x) = if b.log {
-        (b.lo.ln(), b.hi.ln(), p.ln())
-    } else {
-        (b.lo, b.hi, p)
-    };
-    let s = (2.0 * (x - lo) / (hi - lo) - 1.0).clamp(-1.0, 1.0);
-    s.asin()
-}
+type Residuals<'a> = dyn FnMut(&[f64]) -> Option<DVector<f64>> + 'a;
 
-fn to_param(t: f64, b: Bound) -> f64 {
-    let (lo, hi) = if b.log {
-        (b.lo.ln(), b.hi.ln())
-    } else {
-        (b.lo, b.hi)
-    };
-    let x = lo + (hi - lo) * (1.0 + t.sin()) / 2.0;
-    if b.log { x.exp() } else { x }
-}
-
+/// Finite-difference Jacobian of `f` at internal point `x` (parameters `map(x)`), staying in
+/// the internal box `limits`.
 fn jacobian(
-    f: &mut dyn FnMut(&[f64]) -> Option<DVector<f64>>,
+    f: &mut Residuals<'_>,
     x: &[f64],
     r0: &DVector<f64>,
+    limits: &[(f64, f64)],
     map: &dyn Fn(&[f64]) -> Vec<f64>,
 ) -> Option<DMatrix<f64>> {
     let mut j = DMatrix::zeros(r0.len(), x.len());
     for k in 0..x.len() {
-        let h = 1e-6 * x[k].abs().max(1e-3);
+        let (lo, hi) = limits[k];
+        let h = 1e-6 * x[k].abs().max(1e-3).min((hi - lo).max(f64::MIN_POSITIVE));
+        let (up, down) = (x[k] + h <= hi, x[k] - h >= lo);
         let mut xp = x.to_vec();
         let mut xm = x.to_vec();
-        xp[k] += h;
-        xm[k] -= h;
-        let (rp, rm) = (f(&map(&xp))?, f(&map(&xm))?);
-        j.set_column(k, &((rp - rm) / (2.0 * h)));
+        let col = match (up, down) {
+            (true, true) => {
+                xp[k] += h;
+                xm[k] -= h;
+                (f(&map(&xp))? - f(&map(&xm))?) / (2.0 * h)
+            }
+            (true, false) => {
+                xp[k] += h;
+                (f(&map(&xp))? - r0) / h
+            }
+            (false, true) => {
+                xm[k] -= h;
+                (r0 - f(&map(&xm))?) / h
+            }
+            (false, false) => DVector::zeros(r0.len()),
+        };
+        j.set_column(k, &col);
     }
     Some(j)
 }
 
 /// Minimises `|r(p)|^2` from `start` within `bounds`. `residuals` returns `None` where the model
-/// cannot be evaluated; such steps are rejected.
+/// cannot be evaluated; such steps are rejected (and a start that cannot be evaluated gives
+/// `None`).
 pub fn least_squares(
-    residuals: &mut dyn FnMut(&[f64]) -> Option<DVector<f64>>,
+    residuals: &mut Residuals<'_>,
     start: &[f64],
     bounds: &[Bound],
     max_iterations: usize,
 ) -> Option<Fit> {
-    let map = |t: &[f64]| -> Vec<f64> {
-        t.iter()
-            .zip(bounds)
-            .map(|(&t, &b)| to_param(t, b))
-            .collect()
-    };
-    let mut t: Vec<f64> = start
+    let map =
+        |x: &[f64]| -> Vec<f64> { x.iter().zip(bounds).map(|(&x, b)| b.to_param(x)).collect() };
+    let limits: Vec<(f64, f64)> = bounds.iter().map(|b| b.internal()).collect();
+    let mut x: Vec<f64> = start
         .iter()
         .zip(bounds)
-        .map(|(&p, &b)| to_internal(p, b))
+        .map(|(&p, b)| b.to_internal(p))
         .collect();
-    let mut r = residuals(&map(&t))?;
+    let mut r = residuals(&map(&x))?;
     let mut cost = r.norm_squared();
     let mut lambda = 1e-3;
     let mut iterations = 0;
     for it in 0..max_iterations {
         iterations = it + 1;
-        let j = jacobian(residuals, &t, &r, &map)?;
-        let jtj = j.transpose() * &j;
+        let j = jacobian(residuals, &x, &r, &limits, &map)?;
         let g = j.transpose() * &r;
-        // Marquardt scaling, floored so that a direction the residuals barely see (a parameter
-        // at its bound) is still damped
+        // active set: on a bound with the descent direction (-g) pointing outside
+        let free: Vec<usize> = (0..x.len())
+            .filter(|&k| {
+                let (lo, hi) = limits[k];
+                !((x[k] <= lo && g[k] > 0.0) || (x[k] >= hi && g[k] < 0.0))
+            })
+            .collect();
+        if free.is_empty() {
+            break;
+        }
+        let jf = j.select_columns(&free);
+        let gf = DVector::from_iterator(free.len(), free.iter().map(|&k| g[k]));
+        let jtj = jf.transpose() * &jf;
+        // Marquardt scaling, floored so that a direction the residuals barely see is damped
         let floor = 1e-9 * jtj.diagonal().max().max(f64::MIN_POSITIVE);
         let mut improved = false;
+        let mut converged = false;
         for _ in 0..40 {
             let mut a = jtj.clone();
             for d in 0..a.nrows() {
                 a[(d, d)] += lambda * jtj[(d, d)].max(floor);
             }
-            let Some(step) = a.lu().solve(&(-&g)) else {
+            let Some(step) = a.lu().solve(&(-&gf)) else {
                 lambda *= 10.0;
                 continue;
             };
-            let trial: Vec<f64> = t.iter().zip(step.iter()).map(|(a, b)| a + b).collect();
+            let mut trial = x.clone();
+            for (i, &k) in free.iter().enumerate() {
+                trial[k] = (x[k] + step[i]).clamp(limits[k].0, limits[k].1);
+            }
             if let Some(rt) = residuals(&map(&trial)) {
                 let ct = rt.norm_squared();
                 if ct < cost {
-                    let rel = (cost - ct) / cost.max(f64::MIN_POSITIVE);
-                    t = trial;
+                    let decrease = (cost - ct) / cost.max(f64::MIN_POSITIVE);
+                    let moved = trial
+                        .iter()
+                        .zip(&x)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                    x = trial;
                     r = rt;
                     cost = ct;
                     lambda = (lambda / 3.0).max(1e-12);
                     improved = true;
-                    if rel < 1e-12 {
-                        return Some(finish(residuals, &t, r, cost, bounds, iterations));
-                    }
+                    converged = decrease < 1e-12 || moved < 1e-12;
                     break;
                 }
             }
             lambda *= 4.0;
         }
-        if !improved {
+        if !improved || converged {
             break;
         }
     }
-    Some(finish(residuals, &t, r, cost, bounds, iterations))
+    Some(finish(residuals, &map(&x), r, cost, bounds, iterations))
 }
 
 fn finish(
-    residuals: &mut dyn FnMut(&[f64]) -> Option<DVector<f64>>,
-    t: &[f64],
+    residuals: &mut Residuals<'_>,
+    params: &[f64],
     r: DVector<f64>,
     cost: f64,
     bounds: &[Bound],
     iterations: usize,
 ) -> Fit {
-    let params: Vec<f64> = t
-        .iter()
-        .zip(bounds)
-        .map(|(&t, &b)| to_param(t, b))
-        .collect();
-    let identity = |p: &[f64]| p.to_vec();
     let n = params.len();
+    let limits: Vec<(f64, f64)> = bounds.iter().map(|b| (b.lo, b.hi)).collect();
+    let identity = |p: &[f64]| p.to_vec();
     let dof = r.len().saturating_sub(n).max(1) as f64;
-    let std_dev = jacobian(residuals, &params, &r, &identity)
+    let std_dev = jacobian(residuals, params, &r, &limits, &identity)
         .and_then(|j| (j.transpose() * &j).try_inverse())
         .map(|cov| {
             (0..n)
@@ -158,7 +193,7 @@ fn finish(
         })
         .unwrap_or_else(|| vec![f64::NAN; n]);
     Fit {
-        params,
+        params: params.to_vec(),
         cost,
         std_dev,
         iterations,
@@ -213,24 +248,29 @@ mod tests {
     }
 
     #[test]
-    fn stays_inside_its_box() {
-        // unconstrained optimum at p = -3, box [0, 1]: the fit ends on the bound
-        let mut res = |p: &[f64]| Some(DVector::from_element(1, p[0] + 3.0));
-        let fit = least_squares(
-            &mut res,
-            &[0.5],
-            &[Bound {
+    fn an_optimum_on_a_bound_is_reached_and_the_rest_still_converge() {
+        // p0 wants -3 (box [0, 1]), p1 wants 2: p0 ends on its bound, p1 at 2
+        let mut res = |p: &[f64]| {
+            Some(DVector::from_vec(vec![
+                p[0] + 3.0,
+                10.0 * (p[1] - 2.0),
+                p[0] * (p[1] - 2.0),
+            ]))
+        };
+        let bounds = [
+            Bound {
                 lo: 0.0,
                 hi: 1.0,
                 log: false,
-            }],
-            100,
-        )
-        .unwrap();
-        assert!(
-            fit.params[0] >= 0.0 && fit.params[0] < 1e-3,
-            "{:?}",
-            fit.params
-        );
+            },
+            Bound {
+                lo: 0.5,
+                hi: 9.0,
+                log: true,
+            },
+        ];
+        let fit = least_squares(&mut res, &[0.5, 5.0], &bounds, 100).unwrap();
+        assert_eq!(fit.params[0], 0.0, "{:?}", fit.params);
+        assert!((fit.params[1] - 2.0).abs() < 1e-9, "{:?}", fit.params);
     }
 }

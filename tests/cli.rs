@@ -7,16 +7,20 @@ fn spinrig() -> Command {
     Command::new(env!("CARGO_BIN_EXE_spinrig"))
 }
 
-#[test]
-fn predict_json_on_the_embedded_default_is_one_document() {
-    let out = spinrig().args(["predict", "--json"]).output().unwrap();
+/// Runs `spinrig ARGS`, which must succeed, and parses its stdout as one JSON document.
+fn json_of(args: &[&std::ffi::OsStr]) -> serde_json::Value {
+    let out = spinrig().args(args).output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let v: serde_json::Value =
-        serde_json::from_slice(&out.stdout).expect("stdout is one JSON document");
+    serde_json::from_slice(&out.stdout).expect("stdout is one JSON document")
+}
+
+#[test]
+fn predict_json_on_the_embedded_default_is_one_document() {
+    let v = json_of(&["predict".as_ref(), "--json".as_ref()]);
     for key in [
         "free_free_hz",
         "critical_speeds",
@@ -46,17 +50,12 @@ fn predict_json_on_the_embedded_default_is_one_document() {
 #[test]
 fn predict_on_a_free_free_config_gives_the_free_free_part() {
     let cfg = Path::new(env!("CARGO_MANIFEST_DIR")).join("rig-configs/free-free.toml");
-    let out = spinrig()
-        .args(["predict", "--json", "--config"])
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json_of(&[
+        "predict".as_ref(),
+        "--json".as_ref(),
+        "--config".as_ref(),
+        cfg.as_os_str(),
+    ]);
     assert!(v["free_free_hz"].as_array().is_some_and(|a| a.len() >= 2));
     assert!(v.get("critical_speeds").is_none());
 }
@@ -96,4 +95,27 @@ fn usage_errors_exit_2() {
     assert_eq!(out.status.code(), Some(2));
     let out = spinrig().arg("no-such-command").output().unwrap();
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn fit_supports_reports_the_identification_beside_the_configured_element() {
+    let v = json_of(&[
+        "predict".as_ref(),
+        "--json".as_ref(),
+        "--fit-supports".as_ref(),
+    ]);
+    let fits = v["support_fit"].as_array().expect("support_fit");
+    assert_eq!(fits.len(), 2);
+    for f in fits {
+        let (c, x) = (&f["configured_error"], &f["fitted_error"]);
+        // the fit is at least as good as Table 4.5 on the thesis' own objective
+        assert!(x["weighted_mse"].as_f64().unwrap() <= c["weighted_mse"].as_f64().unwrap());
+        assert!(f["fitted"]["k1_n_m"].as_f64().unwrap() > 0.0);
+    }
+    // and the predictions use the fitted element
+    assert!(
+        v["critical_speeds"]
+            .as_array()
+            .is_some_and(|c| !c.is_empty())
+    );
 }

@@ -8,7 +8,7 @@ use spinrig::fem::element::{Annulus, Material};
 use spinrig::fem::modes::FreeFreeModes;
 use spinrig::fem::response::receptance;
 use spinrig::fem::rotor::{Layer, PointMass, Rotor, RotorGeometry};
-use spinrig::fem::support::{MaxwellBranch, MaxwellWiechert, Support};
+use spinrig::fem::support::{MaxwellWiechert, Support};
 use spinrig::fem::supported::{Fidelity, ReductionOptions, SupportedRotor};
 use std::f64::consts::PI;
 
@@ -334,20 +334,12 @@ fn disk_rotor_forward_backward_split_is_gyroscopic() {
     assert!((bc.speed_rad_s / expected - 1.0).abs() < 1e-3);
 }
 
+/// The seed's per-O-ring element (Table 4.5), as the prototype config holds it.
 fn table_4_5() -> MaxwellWiechert {
-    MaxwellWiechert {
-        k0_n_m: 2.25e5,
-        branches: vec![
-            MaxwellBranch {
-                stiffness_n_m: 1.42e6,
-                damping_ns_m: 86.47,
-            },
-            MaxwellBranch {
-                stiffness_n_m: 7.88e5,
-                damping_ns_m: 3.03e3,
-            },
-        ],
-    }
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rig-configs/etc-prototype.toml");
+    let cfg = spinrig::config::RigConfig::load(&path).unwrap();
+    spinrig::rig::configured_oring_element(&cfg, 0)
 }
 
 #[test]

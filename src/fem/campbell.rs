@@ -172,8 +172,20 @@ impl Campbell {
             let modes = sys.eigenmodes(speed)?;
             let vectors: Vec<DVector<C64>> =
                 modes.iter().map(SystemMode::tracking_vector).collect();
+            // tracking vectors are unit vectors: their MAC matrix is |P^H V|^2
+            let previous: Vec<DVector<C64>> = branches
+                .iter()
+                .map(|b| {
+                    b.tracking
+                        .last()
+                        .cloned()
+                        .unwrap_or_else(|| vectors[0].clone())
+                })
+                .collect();
+            let overlap =
+                DMatrix::from_columns(&previous).adjoint() * DMatrix::from_columns(&vectors);
             let cost = DMatrix::from_fn(branches.len(), modes.len(), |b, k| {
-                pairing_cost(&branches[b], &modes[k], &vectors[k])
+                pairing_cost(&branches[b], &modes[k], overlap[(b, k)].norm_sqr())
             });
             let assignment = min_cost_assignment(&cost);
             for (b, &k) in assignment.iter().enumerate() {
@@ -317,15 +329,15 @@ fn regula_falsi(
     Ok((x, pole))
 }
 
-fn pairing_cost(branch: &Branch, mode: &SystemMode, vector: &DVector<C64>) -> f64 {
-    let last = branch.tracking.last().map_or(0.0, |t| mac(t, vector));
+/// Cost of continuing `branch` with `mode`, whose MAC with the branch's last shape is `mac`.
+fn pairing_cost(branch: &Branch, mode: &SystemMode, mac: f64) -> f64 {
     let prev = branch
         .eigenvalues
         .last()
         .copied()
         .unwrap_or(mode.eigenvalue);
     let scale = prev.norm().max(mode.eigenvalue.norm()).max(1.0);
-    (1.0 - last) + 0.05 * ((prev - mode.eigenvalue).norm() / scale).min(1.0)
+    (1.0 - mac) + 0.05 * ((prev - mode.eigenvalue).norm() / scale).min(1.0)
 }
 
 /// Kind of a mode from its standstill shape.

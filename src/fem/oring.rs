@@ -211,19 +211,7 @@ mod tests {
         let o = prototype_oring();
         let f = band_freqs_hz(100);
         let fitted = identify(&o, 2.25e5, &f).unwrap();
-        let table = MaxwellWiechert {
-            k0_n_m: 2.25e5,
-            branches: vec![
-                MaxwellBranch {
-                    stiffness_n_m: 1.42e6,
-                    damping_ns_m: 86.47,
-                },
-                MaxwellBranch {
-                    stiffness_n_m: 7.88e5,
-                    damping_ns_m: 3.03e3,
-                },
-            ],
-        };
+        let table = crate::fem::support::tests::table_4_5();
         let (ef, et) = (fit_error(&o, &fitted, &f), fit_error(&o, &table, &f));
         assert!(
             ef.weighted_mse <= et.weighted_mse * 1.0001,
@@ -231,6 +219,23 @@ mod tests {
         );
         // and it is a good fit in absolute terms
         assert!(ef.storage_rms_pct < 5.0 && ef.loss_rms_pct < 5.0, "{ef:?}");
+        // converged, not merely stopped: a rounding-level change of the geometry gives the
+        // same optimum
+        let nudged = ORing {
+            inner_diameter_m: 19.0 * 1e-3 * (1.0 + 1e-13),
+            ..o
+        };
+        let again = identify(&nudged, 2.25e5, &f).unwrap();
+        for (a, b) in fitted.branches.iter().zip(&again.branches) {
+            assert!(
+                (a.stiffness_n_m / b.stiffness_n_m - 1.0).abs() < 1e-6,
+                "{fitted:?} vs {again:?}"
+            );
+            assert!(
+                (a.damping_ns_m / b.damping_ns_m - 1.0).abs() < 1e-6,
+                "{fitted:?} vs {again:?}"
+            );
+        }
         for (b, (lo, hi)) in fitted
             .branches
             .iter()

@@ -86,7 +86,8 @@ impl UnbalanceResponse {
 }
 
 /// Receptance (m/N) at the translation of `response_node` for a force at `excitation_node`,
-/// at spin speed `speed_rad_s`, for each frequency (negative frequencies: backward whirl).
+/// at spin speed `speed_rad_s`, for each frequency (negative frequencies: backward whirl). On the
+/// reduced model the residual flexibility of the cut-off modes is added.
 pub fn receptance(
     model: &SupportedRotor,
     fidelity: Fidelity,
@@ -99,6 +100,10 @@ pub fn receptance(
     let mut f = DVector::<C64>::zeros(model.full.dof_count());
     f[2 * excitation_node] = C64::new(1.0, 0.0);
     let load = model.load(fidelity, &f);
+    let residual = match fidelity {
+        Fidelity::Reduced => model.residual_flexibility(2 * excitation_node)?[2 * response_node],
+        Fidelity::Full => 0.0,
+    };
     freqs_hz
         .iter()
         .map(|&hz| {
@@ -110,7 +115,7 @@ pub fn receptance(
                 .ok_or_else(|| {
                     FemError::Numerical(format!("dynamic stiffness singular at {hz} Hz"))
                 })?;
-            Ok(model.to_physical(fidelity, &x)[2 * response_node])
+            Ok(model.to_physical(fidelity, &x)[2 * response_node] + residual)
         })
         .collect()
 }

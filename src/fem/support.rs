@@ -89,10 +89,11 @@ impl Support {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn table_4_5() -> MaxwellWiechert {
+    /// The seed's per-O-ring element (Table 4.5).
+    pub(crate) fn table_4_5() -> MaxwellWiechert {
         MaxwellWiechert {
             k0_n_m: 2.25e5,
             branches: vec![

@@ -53,6 +53,8 @@ pub struct SupportedRotor {
     pub basis: DMatrix<f64>,
     /// Standstill modes kept in the basis (the rest are attachment vectors).
     pub kept_modes: usize,
+    /// LU factors of the full stiffness (mounts at their instantaneous stiffness).
+    stiffness_lu: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
 }
 
 impl SupportedRotor {
@@ -74,7 +76,14 @@ impl SupportedRotor {
         }
         let rotor_matrices = rotor.matrices();
         let full = LinearSystem::new(assemble(&rotor, &rotor_matrices, &supports))?;
-        let (basis, kept_modes) = ritz_basis(&full, &supports, rotor.dof_count(), options)?;
+        let stiffness_lu = full.matrices.stiffness.clone().lu();
+        let (basis, kept_modes) = ritz_basis(
+            &full,
+            &stiffness_lu,
+            supports.len(),
+            rotor.dof_count(),
+            options,
+        )?;
         let reduced = full.project(&basis)?;
         Ok(Self {
             rotor,
@@ -84,6 +93,7 @@ impl SupportedRotor {
             reduced,
             basis,
             kept_modes,
+            stiffness_lu,
         })
     }
 
@@ -108,6 +118,30 @@ impl SupportedRotor {
             Fidelity::Full => f.clone(),
             Fidelity::Reduced => real_tr_mul(&self.basis, f),
         }
+    }
+
+    /// Static deflection under a unit force at `dof` that the reduced basis cannot represent:
+    /// `K^-1 e - V (V^T K V)^-1 V^T e`. Added to a reduced response to a force at `dof`, it
+    /// restores the static flexibility of the modes cut off by the reduction (exact at zero
+    /// frequency, accurate well below the cut-off).
+    pub fn residual_flexibility(&self, dof: usize) -> Result<DVector<f64>, FemError> {
+        let n = self.full.dof_count();
+        let mut e = DVector::zeros(n);
+        e[dof] = 1.0;
+        let full = self
+            .stiffness_lu
+            .solve(&e)
+            .ok_or_else(|| FemError::Numerical("supported stiffness matrix is singular".into()))?;
+        let projected = self.basis.tr_mul(&e);
+        let reduced = self
+            .reduced
+            .matrices
+            .stiffness
+            .clone()
+            .lu()
+            .solve(&projected)
+            .ok_or_else(|| FemError::Numerical("reduced stiffness matrix is singular".into()))?;
+        Ok(full - &self.basis * reduced)
     }
 
     /// Index of the translation DOF of support `i`'s bearing mass.
@@ -208,7 +242,8 @@ fn assemble(rotor: &Rotor, rm: &RotorMatrices, supports: &[Support]) -> SystemMa
 
 fn ritz_basis(
     full: &LinearSystem,
-    supports: &[Support],
+    stiffness_lu: &nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    supports: usize,
     shaft_dofs: usize,
     options: ReductionOptions,
 ) -> Result<(DMatrix<f64>, usize), FemError> {
@@ -227,11 +262,10 @@ fn ritz_basis(
         .map(|j| modes.vectors.column(j).into_owned())
         .collect();
     // attachment vectors: static deflection under a unit force at each bearing mass
-    let lu = k.clone().lu();
-    for i in 0..supports.len() {
+    for i in 0..supports {
         let mut f = DVector::zeros(n);
         f[shaft_dofs + i] = 1.0;
-        let mut x = lu
+        let mut x = stiffness_lu
             .solve(&f)
             .ok_or_else(|| FemError::Numerical("supported stiffness matrix is singular".into()))?;
         // M-orthogonalise against what is kept; drop it if nothing new is left

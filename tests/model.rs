@@ -1,0 +1,222 @@
+//! Model features beyond the closed-form cases: layered sections, the three active-part
+//! models, mounts with any number of branches, free-free accelerance, supported receptance.
+
+use nalgebra::{DMatrix, DVector};
+use spinrig::config::{ActivePartModel, RigConfig};
+use spinrig::fem::eigen::C64;
+use spinrig::fem::element::{Annulus, Material};
+use spinrig::fem::modes::FreeFreeModes;
+use spinrig::fem::response::receptance;
+use spinrig::fem::rotor::{Layer, RotorGeometry};
+use spinrig::fem::support::{MaxwellBranch, MaxwellWiechert};
+use spinrig::fem::supported::Fidelity;
+use spinrig::rig::{RPM, RigModel};
+use std::f64::consts::PI;
+use std::path::Path;
+
+fn load(name: &str) -> RigConfig {
+    RigConfig::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("rig-configs")
+            .join(name),
+    )
+    .unwrap()
+}
+
+fn steel() -> Material {
+    Material {
+        youngs_modulus_pa: 200e9,
+        density_kg_m3: 7900.0,
+        poisson_ratio: 0.28,
+        loss_factor: 1e-3,
+    }
+}
+
+#[test]
+fn a_core_and_a_tube_of_one_material_make_a_solid_shaft() {
+    let layer = |inner: f64, outer: f64| Layer {
+        start_m: 0.0,
+        end_m: 0.1,
+        annulus: Annulus::from_diameters(inner, outer),
+        material: steel(),
+        structural: true,
+    };
+    let mesh = |layers| {
+        RotorGeometry {
+            layers,
+            max_element_length_m: 0.002,
+            ..Default::default()
+        }
+        .mesh()
+        .unwrap()
+    };
+    let solid = FreeFreeModes::of(&mesh(vec![layer(0.0, 0.02)])).unwrap();
+    let layered = FreeFreeModes::of(&mesh(vec![layer(0.0, 0.008), layer(0.008, 0.02)])).unwrap();
+    for (a, b) in solid
+        .elastic_freqs_hz()
+        .iter()
+        .zip(layered.elastic_freqs_hz())
+        .take(4)
+    {
+        assert!((a / b - 1.0).abs() < 1e-10, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn the_three_active_part_models_order_as_the_seed_found() {
+    // non-structural (mass only) < semi-structural (shaft at 350 GPa) < structural (the full
+    // stiffness of the laminate): the seed's 3.3 picks the middle one
+    let mut freqs = Vec::new();
+    for model in [
+        ActivePartModel::NonStructural,
+        ActivePartModel::SemiStructural,
+        ActivePartModel::Structural,
+    ] {
+        let mut cfg = load("free-free.toml");
+        if let Some(a) = cfg.active_part.as_mut() {
+            a.model = model;
+        }
+        let m = RigModel::build(&cfg).unwrap();
+        let f = FreeFreeModes::of(&m.free_rotor()).unwrap();
+        println!(
+            "{model:?}: {:.0} Hz, {:.0} Hz, mass {:.1} g",
+            f.elastic_freqs_hz()[0],
+            f.elastic_freqs_hz()[1],
+            m.rotor_mass_kg() * 1e3
+        );
+        freqs.push((
+            f.elastic_freqs_hz()[0],
+            f.elastic_freqs_hz()[1],
+            m.rotor_mass_kg(),
+        ));
+    }
+    assert!(freqs[0].0 < freqs[1].0 && freqs[1].0 < freqs[2].0);
+    assert!(freqs[0].1 < freqs[1].1 && freqs[1].1 < freqs[2].1);
+    // the modelling choice moves stiffness, never mass
+    assert!((freqs[0].2 - freqs[2].2).abs() < 1e-12 && (freqs[1].2 - freqs[2].2).abs() < 1e-12);
+}
+
+#[test]
+fn mounts_with_three_branches_reproduce_their_complex_stiffness() {
+    // the prototype on three-branch mounts: the condensed dynamic stiffness at the bearing
+    // equals eq 4.12 with three branches
+    let cfg = load("etc-prototype.toml");
+    let mw = MaxwellWiechert {
+        k0_n_m: 2.0e5,
+        branches: vec![
+            MaxwellBranch {
+                stiffness_n_m: 1.0e6,
+                damping_ns_m: 60.0,
+            },
+            MaxwellBranch {
+                stiffness_n_m: 5.0e5,
+                damping_ns_m: 400.0,
+            },
+            MaxwellBranch {
+                stiffness_n_m: 7.0e5,
+                damping_ns_m: 3.0e3,
+            },
+        ],
+    };
+    let model = RigModel::build_with_orings(&cfg, &[mw.clone(), mw.clone()]).unwrap();
+    let sr = model.supported.as_ref().unwrap();
+    assert_eq!(sr.full.internal_state_count(), 6);
+    for f in [100.0, 1000.0, 5000.0] {
+        let w = 2.0 * PI * f;
+        let d = sr.full.dynamic_stiffness(w, 0.0);
+        let b = sr.bearing_dof(0);
+        // the bearing row: mass, ball spring and the mount; the mount part is what is left
+        // after removing -w^2 m_b and the ball stiffness
+        let s = &sr.supports[0];
+        let mount = d[(b, b)] + w * w * s.bearing_mass_kg - s.ball_stiffness_n_m;
+        let exact = mw.in_parallel(2.0).complex_stiffness_at_hz(f);
+        assert!(
+            (mount / exact - 1.0).norm() < 1e-9,
+            "{f} Hz: {mount} vs {exact}"
+        );
+    }
+    // and every pole is stable
+    assert!(
+        sr.reduced
+            .eigenmodes(100e3 * RPM)
+            .unwrap()
+            .iter()
+            .all(|m| m.eigenvalue.re < 0.0)
+    );
+}
+
+#[test]
+fn free_free_accelerance_is_the_direct_solution_and_has_the_mass_line() {
+    let m = RigModel::build(&load("free-free.toml")).unwrap();
+    let rotor = m.free_rotor();
+    let modes = FreeFreeModes::of(&rotor).unwrap();
+    let mats = rotor.matrices();
+    let (i, j) = (
+        2 * rotor.node_at(0.0).unwrap(),
+        2 * rotor.node_at(0.093).unwrap(),
+    );
+    // direct: A = -w^2 e_i^T (K + j K'' - w^2 M)^-1 e_j, solved on the full matrices
+    let freqs = [700.0, 2500.0, 2967.0, 4000.0, 8000.0];
+    let modal = modes.accelerance(i, j, &freqs);
+    for (f, a) in freqs.iter().zip(&modal) {
+        let w2 = (2.0 * PI * f).powi(2);
+        let n = rotor.dof_count();
+        let d = DMatrix::from_fn(n, n, |r, c| {
+            C64::new(
+                mats.stiffness[(r, c)] - w2 * mats.mass[(r, c)],
+                mats.hysteretic[(r, c)],
+            )
+        });
+        let mut e = DVector::zeros(n);
+        e[j] = C64::new(1.0, 0.0);
+        let x = d.lu().solve(&e).unwrap();
+        let direct = x[i] * (-w2);
+        assert!(
+            (a / direct - 1.0).norm() < 1e-6,
+            "{f} Hz: modal {a} vs direct {direct}"
+        );
+    }
+    // far below the first mode the rotor is rigid: A = 1/m + (z_i - z_g)(z_j - z_g) / J_g
+    let (mass, zg, jg) = {
+        let n = rotor.dof_count();
+        let t = DVector::from_fn(n, |k, _| if k % 2 == 0 { 1.0 } else { 0.0 });
+        let r = DVector::from_fn(n, |k, _| {
+            if k % 2 == 0 {
+                rotor.node_z_m[k / 2]
+            } else {
+                1.0
+            }
+        });
+        let mt = (t.transpose() * &mats.mass * &t)[(0, 0)];
+        let mtr = (t.transpose() * &mats.mass * &r)[(0, 0)];
+        let mr = (r.transpose() * &mats.mass * &r)[(0, 0)];
+        let zg = mtr / mt;
+        (mt, zg, mr - mt * zg * zg)
+    };
+    let (zi, zj) = (0.0, 0.093);
+    let rigid = 1.0 / mass + (zi - zg) * (zj - zg) / jg;
+    let a = modes.accelerance(i, j, &[20.0])[0];
+    println!(
+        "mass line at 20 Hz: {a:.5} vs rigid body {rigid:.5} (m {:.1} g)",
+        mass * 1e3
+    );
+    assert!((a.re / rigid - 1.0).abs() < 1e-3 && a.im.abs() < 1e-3 * rigid.abs());
+}
+
+#[test]
+fn supported_receptance_of_the_reduced_model_matches_the_full_one_at_speed() {
+    let m = RigModel::build(&load("etc-prototype.toml")).unwrap();
+    let sr = m.supported.as_ref().unwrap();
+    let (a, b) = (
+        m.rotor.node_at(0.0).unwrap(),
+        m.rotor.node_at(0.058).unwrap(),
+    );
+    let freqs = [-3000.0, -800.0, 300.0, 620.0, 2200.0, 5000.0, 9000.0];
+    for rpm in [0.0, 100e3] {
+        let red = receptance(sr, Fidelity::Reduced, rpm * RPM, a, b, &freqs).unwrap();
+        let full = receptance(sr, Fidelity::Full, rpm * RPM, a, b, &freqs).unwrap();
+        for ((f, r), x) in freqs.iter().zip(&red).zip(&full) {
+            assert!((r / x - 1.0).norm() < 1e-3, "{rpm} rpm, {f} Hz: {r} vs {x}");
+        }
+    }
+}
