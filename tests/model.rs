@@ -220,3 +220,51 @@ fn supported_receptance_of_the_reduced_model_matches_the_full_one_at_speed() {
         }
     }
 }
+
+#[test]
+fn mounts_transmit_the_unbalance_force_less_the_rotor_inertia() {
+    // momentum balance of everything that moves: the forces the mounts take from the case
+    // balance the unbalance forces and the inertia of every mass,
+    // sum F_mount = Omega^2 sum U e^{j alpha} + Omega^2 t^T M q   (t: unit translation)
+    use spinrig::fem::response::UnbalanceResponse;
+    use spinrig::rig::Arrangement;
+    let m = RigModel::build(&load("etc-prototype.toml")).unwrap();
+    let sr = m.supported.as_ref().unwrap();
+    let (_, loads) = m.unbalance(Arrangement::Couple).unwrap();
+    let speeds: Vec<f64> = [20e3, 37e3, 90e3, 133e3, 150e3]
+        .iter()
+        .map(|r| r * RPM)
+        .collect();
+    let mass = &sr.full.matrices.mass;
+    let n = mass.nrows();
+    let t = DVector::from_fn(n, |k, _| {
+        if k >= sr.rotor.dof_count() || k % 2 == 0 {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let tm = t.transpose() * mass;
+    for fidelity in [Fidelity::Full, Fidelity::Reduced] {
+        let r = UnbalanceResponse::compute(sr, fidelity, &loads, &speeds).unwrap();
+        for (k, &w) in speeds.iter().enumerate() {
+            // rebuild the full displacement vector: shaft translations from the response, the
+            // rest from a full solve (rotations and bearing masses are not in the report)
+            let mut f = DVector::<C64>::zeros(n);
+            for u in &loads {
+                f[2 * u.node] += C64::from_polar(w * w * u.amount_kg_m, u.phase_rad);
+            }
+            let q = sr.full.dynamic_stiffness(w, w).lu().solve(&f).unwrap();
+            let inertia: C64 = (0..n).map(|i| q[i] * tm[(0, i)]).sum::<C64>() * (w * w);
+            let unbalance: C64 = f.iter().sum();
+            let mounts: C64 = r.transmitted_force_n[k].iter().sum();
+            let expected = unbalance + inertia;
+            let err = (mounts - expected).norm() / expected.norm();
+            assert!(
+                err < 1e-3,
+                "{fidelity:?} at {:.0} rpm: mounts {mounts} vs {expected} ({err:.1e})",
+                w / RPM
+            );
+        }
+    }
+}

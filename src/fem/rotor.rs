@@ -206,19 +206,6 @@ impl Rotor {
             .position(|z| (z - z_m).abs() < 1e3 * NODE_TOLERANCE_M)
     }
 
-    /// The node nearest to axial position `z_m`.
-    pub fn nearest_node(&self, z_m: f64) -> usize {
-        self.node_z_m
-            .iter()
-            .enumerate()
-            .min_by(|a, b| (a.1 - z_m).abs().total_cmp(&(b.1 - z_m).abs()))
-            .map_or(0, |(i, _)| i)
-    }
-
-    pub fn length_m(&self) -> f64 {
-        self.node_z_m.last().copied().unwrap_or(0.0) - self.node_z_m.first().copied().unwrap_or(0.0)
-    }
-
     /// Total mass of elements and point masses.
     pub fn mass_kg(&self) -> f64 {
         self.elements

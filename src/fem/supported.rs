@@ -149,11 +149,6 @@ impl SupportedRotor {
         self.rotor.dof_count() + support
     }
 
-    /// Mass of everything that moves: rotor plus bearing masses.
-    pub fn mass_kg(&self) -> f64 {
-        self.rotor.mass_kg() + self.supports.iter().map(|s| s.bearing_mass_kg).sum::<f64>()
-    }
-
     /// The rotor as hung free for a hammer test: bearing masses fixed to the shaft.
     pub fn free_rotor(&self) -> Rotor {
         self.rotor.with_point_masses(self.supports.iter().map(|s| {
