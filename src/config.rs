@@ -13,6 +13,11 @@ use std::path::{Path, PathBuf};
 
 /// Positions and diameters closer than this (mm) are taken as equal.
 const TOLERANCE_MM: f64 = 1e-6;
+/// The model is dense: more elements than this would take minutes and gigabytes.
+const MAX_ELEMENTS: f64 = 600.0;
+/// Speed sweeps longer than this are refused (each Campbell speed is an eigen-solve).
+const MAX_CAMPBELL_SPEEDS: usize = 2000;
+const MAX_UNBALANCE_SPEEDS: usize = 100_000;
 
 /// A problem with one field of a config.
 #[derive(Clone, Debug, PartialEq)]
@@ -398,6 +403,16 @@ impl RigConfig {
             v.material(&format!("{f}.material"), &s.material, &self.materials);
         }
         let length = self.shaft_length_mm();
+        let elements = length / self.mesh.max_element_length_mm;
+        if elements > MAX_ELEMENTS {
+            v.add(
+                "mesh.max_element_length_mm",
+                format!(
+                    "{} mm would mesh the {length} mm shaft into about {elements:.0} elements; at most {MAX_ELEMENTS} are allowed",
+                    self.mesh.max_element_length_mm
+                ),
+            );
+        }
         if let Some(a) = &self.active_part {
             v.positive("active_part.length_mm", a.length_mm);
             v.annulus("active_part", a.inner_diameter_mm, a.outer_diameter_mm);
@@ -528,11 +543,23 @@ impl RigConfig {
         if let Some(s) = a.campbell_max_speed_rpm {
             v.positive("analysis.campbell_max_speed_rpm", s);
         }
-        if a.campbell_speeds < 2 {
-            v.add("analysis.campbell_speeds", "needs at least 2 speeds");
+        if !(2..=MAX_CAMPBELL_SPEEDS).contains(&a.campbell_speeds) {
+            v.add(
+                "analysis.campbell_speeds",
+                format!(
+                    "must be 2 to {MAX_CAMPBELL_SPEEDS}, got {}",
+                    a.campbell_speeds
+                ),
+            );
         }
-        if a.unbalance_speeds < 2 {
-            v.add("analysis.unbalance_speeds", "needs at least 2 speeds");
+        if !(2..=MAX_UNBALANCE_SPEEDS).contains(&a.unbalance_speeds) {
+            v.add(
+                "analysis.unbalance_speeds",
+                format!(
+                    "must be 2 to {MAX_UNBALANCE_SPEEDS}, got {}",
+                    a.unbalance_speeds
+                ),
+            );
         }
         v.positive("analysis.campbell_max_freq_hz", a.campbell_max_freq_hz);
         v.positive("analysis.free_free_max_freq_hz", a.free_free_max_freq_hz);

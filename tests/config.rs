@@ -152,3 +152,24 @@ fn a_missing_file_is_named() {
         .to_string();
     assert!(e.starts_with("/nonexistent/rig.toml: cannot read"), "{e}");
 }
+
+#[test]
+fn a_mesh_or_sweep_too_fine_to_compute_is_refused() {
+    let text = prototype_text().replacen(
+        "max_element_length_mm = 1.0",
+        "max_element_length_mm = 1e-6",
+        1,
+    );
+    let e = error_of(&text);
+    assert!(
+        e.contains("mesh.max_element_length_mm") && e.contains("elements"),
+        "{e}"
+    );
+    let text =
+        prototype_text().replacen("campbell_speeds = 121", "campbell_speeds = 1000000000", 1);
+    let e = error_of(&text);
+    assert!(
+        e.contains("analysis.campbell_speeds: must be 2 to 2000"),
+        "{e}"
+    );
+}
