@@ -116,9 +116,9 @@ fn supported_prototype() {
     let u = r.unbalance.as_ref().unwrap();
     // G 9 at 150 krpm: e = G / Omega_max
     check(
-        "eccentricity for G 9 (um)",
-        u.eccentricity_um,
-        9e-3 / (150e3 * RPM) * 1e6,
+        "eccentricity for G 9 (nm)",
+        u.eccentricity_um * 1e3,
+        9e-3 / (150e3 * RPM) * 1e9,
         1e-9,
     );
     println!(
