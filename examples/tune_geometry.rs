@@ -228,6 +228,7 @@ pub fn config_meshed(p: &[f64], kind: Kind, element_mm: f64) -> RigConfig {
             name: "tune".into(),
             description: String::new(),
             max_speed_rpm: Some(150_000.0),
+            case_mass_kg: None,
         },
         mesh: MeshSection {
             max_element_length_mm: element_mm,
@@ -253,6 +254,12 @@ pub fn config_meshed(p: &[f64], kind: Kind, element_mm: f64) -> RigConfig {
             campbell_speeds: 41,
             ..Default::default()
         },
+        radial_springs: vec![],
+        daq: Default::default(),
+        channels: vec![],
+        can: None,
+        test: None,
+        simulator: None,
     }
 }
 

@@ -4,11 +4,22 @@
 //! `config` reads and validates rig configs, `rig` turns one into the embedded model, `fem` is
 //! that model (pure numerics), `optim` the least-squares fitter it and later diagnoses use,
 //! `predict` gathers the model's predictions for `spinrig predict`, `report` renders them for
-//! people.
+//! people. `signal` holds sample blocks and gap accounting, `source` the simulator, MCAP replay
+//! and CAN, `record` the MCAP recorder, `recover` the repair of recordings whose writer died,
+//! `proto` the recording schema, `rng` the simulator's deterministic random numbers.
 
 pub mod config;
+pub mod effects;
 pub mod fem;
 pub mod optim;
 pub mod predict;
+pub mod proto;
+pub mod record;
+pub mod recover;
+pub mod replay;
 pub mod report;
 pub mod rig;
+pub mod rng;
+pub mod signal;
+pub mod simulate;
+pub mod source;

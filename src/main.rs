@@ -5,7 +5,11 @@
 
 use clap::{Args, Parser, Subcommand};
 use spinrig::config::{ConfigError, RigConfig};
+use spinrig::effects::Effect;
 use spinrig::predict::{PredictOptions, predict};
+use spinrig::replay::{ReplayOptions, ReplayReport};
+use spinrig::simulate::{Output, simulate};
+use spinrig::source::sim::SimOptions;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -25,6 +29,87 @@ enum Command {
     /// Predictions of the embedded rotordynamic model: free-free modes, Campbell diagram,
     /// critical speeds, unbalance response, burst speed.
     Predict(PredictArgs),
+    /// Simulate a hammer test or a spin-up (the config's [test]) into a recording.
+    Simulate(SimulateArgs),
+    /// Replay a recording (.mcap) or a candump -l log (.log) and report what it holds.
+    Replay(ReplayArgs),
+    /// Rewrite a recording whose writer died into a valid, indexed file.
+    Recover(RecoverArgs),
+}
+
+#[derive(Args)]
+struct ConfigArgs {
+    /// Rig config (TOML); default: the embedded etc-prototype rig.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override a config value, e.g. `--set daq.sample_rate_hz=25600` (TOML syntax; repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+#[derive(Args)]
+struct SimulateArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Output file: an MCAP recording, or a candump -l log if it ends in `.log`.
+    #[arg(long, short, value_name = "FILE")]
+    out: PathBuf,
+    /// Random seed (default: simulator.seed of the config).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Inject an unmodelled effect, `NAME:param=value,...` (repeatable).
+    #[arg(long = "effect", value_name = "NAME:PARAMS")]
+    effects: Vec<String>,
+    /// Write the simulator's truth to this JSON file (never into the recording).
+    #[arg(long, value_name = "FILE")]
+    truth: Option<PathBuf>,
+    /// Measurement point that is hit (hammer tests).
+    #[arg(long, value_name = "POINT")]
+    excitation: Option<String>,
+    /// Measurement point of the accelerometer (hammer tests).
+    #[arg(long, value_name = "POINT")]
+    response: Option<String>,
+    /// Number of hits (hammer tests).
+    #[arg(long)]
+    hits: Option<usize>,
+    /// Share of hits that bounce into a double hit, 0-1.
+    #[arg(long)]
+    double_hit_rate: Option<f64>,
+    /// Share of hits that overload the force channel, 0-1.
+    #[arg(long)]
+    overload_rate: Option<f64>,
+    /// Pace at real time and time-stamp with the wall clock (as a live source).
+    #[arg(long)]
+    realtime: bool,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct ReplayArgs {
+    /// The recording (.mcap) or candump log (.log).
+    file: PathBuf,
+    /// Rig config for the CAN frame layouts of a candump log; default: the embedded rig.
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Pace at the recording's clock instead of as fast as possible.
+    #[arg(long)]
+    realtime: bool,
+    /// Record what is replayed into this MCAP file (a candump log becomes a recording).
+    #[arg(long, value_name = "FILE")]
+    record: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct RecoverArgs {
+    /// The damaged recording.
+    input: PathBuf,
+    /// Where to write the repaired one.
+    output: PathBuf,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -46,13 +131,235 @@ enum Failure {
 }
 
 fn load_config(path: Option<&PathBuf>) -> Result<RigConfig, ConfigError> {
-    match path {
-        Some(p) => RigConfig::load(p),
-        None => RigConfig::parse(
-            spinrig::config::DEFAULT_CONFIG,
-            std::path::Path::new(spinrig::config::DEFAULT_CONFIG_NAME),
+    load_config_with(path, &[]).map(|(c, _)| c)
+}
+
+/// The config and the text it was parsed from (what a recording attaches).
+fn load_config_with(
+    path: Option<&PathBuf>,
+    overrides: &[String],
+) -> Result<(RigConfig, String), ConfigError> {
+    let (text, origin) = match path {
+        Some(p) => (
+            std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
+                file: p.clone(),
+                source,
+            })?,
+            p.clone(),
         ),
+        None => (
+            spinrig::config::DEFAULT_CONFIG.to_string(),
+            PathBuf::from(spinrig::config::DEFAULT_CONFIG_NAME),
+        ),
+    };
+    let text = spinrig::config::apply_overrides(&text, &origin, overrides)?;
+    let config = RigConfig::parse(&text, &origin)?;
+    Ok((config, text))
+}
+
+fn print_json<T: serde::Serialize>(value: &T) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| Failure::BadInput(e.to_string()))?;
+    println!("{text}");
+    Ok(())
+}
+
+fn run_simulate(args: &SimulateArgs) -> Result<(), Failure> {
+    let (config, text) = load_config_with(args.config.config.as_ref(), &args.config.set)
+        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let effects = args
+        .effects
+        .iter()
+        .map(|e| Effect::parse(e))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Failure::BadInput(format!("--effect: {e}")))?;
+    let options = SimOptions {
+        seed: args.seed,
+        start_ns: None,
+        effects,
+        excitation_point: args.excitation.clone(),
+        response_point: args.response.clone(),
+        hits: args.hits,
+        double_hit_rate: args.double_hit_rate,
+        overload_rate: args.overload_rate,
+    };
+    for (name, rate) in [
+        ("--double-hit-rate", args.double_hit_rate),
+        ("--overload-rate", args.overload_rate),
+    ] {
+        if let Some(r) = rate
+            && !(0.0..=1.0).contains(&r)
+        {
+            return Err(Failure::BadInput(format!("{name}: {r} is outside 0 to 1")));
+        }
     }
+    let output = if args.out.extension().is_some_and(|e| e == "log") {
+        Output::Candump(args.out.clone())
+    } else {
+        Output::Mcap(args.out.clone())
+    };
+    let report = simulate(
+        &config,
+        &text,
+        &options,
+        &output,
+        args.truth.as_deref(),
+        args.realtime,
+    )
+    .map_err(|e| Failure::BadInput(e.to_string()))?;
+    if args.json {
+        return print_json(&report);
+    }
+    println!(
+        "{}: {} test of rig '{}', seed {}, {:.2} s at {} Hz: {} blocks, {} samples{}, {:.2} MB, in {:.2} s",
+        report.output,
+        report.test,
+        report.rig,
+        report.seed,
+        report.duration_s,
+        report.sample_rate_hz,
+        report.blocks,
+        report.samples,
+        if report.can_frames > 0 {
+            format!(", {} CAN frames", report.can_frames)
+        } else {
+            String::new()
+        },
+        report.bytes as f64 / 1e6,
+        report.wall_time_s
+    );
+    if let Some(t) = &report.truth {
+        println!("truth: {t}");
+    }
+    Ok(())
+}
+
+fn run_replay(args: &ReplayArgs) -> Result<(), Failure> {
+    let options = ReplayOptions {
+        realtime: args.realtime,
+        record: args.record.clone(),
+    };
+    let is_log = args.file.extension().is_some_and(|e| e == "log");
+    let report = if is_log {
+        let (config, text) = load_config_with(args.config.config.as_ref(), &args.config.set)
+            .map_err(|e| Failure::BadInput(e.to_string()))?;
+        spinrig::replay::replay_candump(&args.file, &config, &text, &options, |_| {})
+    } else {
+        spinrig::replay::replay_mcap(&args.file, &options, |_| {})
+    }
+    .map_err(|e| Failure::BadInput(e.to_string()))?;
+    if args.json {
+        print_json(&report)?;
+    } else {
+        print!("{}", replay_table(&report));
+    }
+    if let Some(d) = &report.damage {
+        return Err(Failure::BadInput(format!(
+            "{}\n  {}",
+            d.error, d.explanation
+        )));
+    }
+    Ok(())
+}
+
+fn replay_table(r: &ReplayReport) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} ({}){}",
+        r.file,
+        r.format,
+        if r.complete { "" } else { ", INCOMPLETE" }
+    );
+    if !r.session.is_empty() {
+        let get = |k: &str| r.session.get(k).map_or("-", String::as_str);
+        let _ = writeln!(
+            s,
+            "session: test {}, rig {}, source {}",
+            get("test"),
+            get("rig"),
+            get("source")
+        );
+        if let (Some(e), Some(p)) = (
+            r.session.get("excitation_point_mm"),
+            r.session.get("response_point_mm"),
+        ) {
+            let _ = writeln!(s, "         excitation at {e} mm, response at {p} mm");
+        }
+    }
+    let _ = writeln!(
+        s,
+        "config attached: {}",
+        if r.config_attached { "yes" } else { "no" }
+    );
+    let _ = writeln!(
+        s,
+        "{:<12} {:>8} {:>11} {:>10} {:>9} {:>6} {:>9}  {:>12} {:>12}",
+        "channel", "unit", "rate Hz", "samples", "seconds", "gaps", "missing", "min", "max"
+    );
+    for (name, t) in &r.channels {
+        let _ = writeln!(
+            s,
+            "{name:<12} {:>8} {:>11} {:>10} {:>9.3} {:>6} {:>9}  {:>12.4} {:>12.4}",
+            t.unit,
+            t.sample_rate_hz,
+            t.samples,
+            t.duration_s(),
+            t.gaps.len(),
+            t.missing_samples(),
+            t.min,
+            t.max
+        );
+    }
+    for (topic, n) in &r.results {
+        let _ = writeln!(s, "results: {topic}: {n} messages");
+    }
+    for (kind, n) in &r.ingest_events {
+        let _ = writeln!(s, "ingest: {kind}: {n}");
+    }
+    for (topic, n) in &r.skipped_topics {
+        let _ = writeln!(s, "skipped unknown topic {topic}: {n} messages");
+    }
+    if let Some(d) = &r.decode {
+        let _ = writeln!(
+            s,
+            "CAN: {} frames, {} decoded, {} lost ({} samples), {} out of order, {} unknown ID, {} wrong length",
+            d.frames,
+            d.decoded_frames,
+            d.lost_frames,
+            d.lost_samples,
+            d.out_of_order,
+            d.unknown_id,
+            d.wrong_length
+        );
+    }
+    let _ = writeln!(s, "read in {:.3} s", r.wall_time_s);
+    s
+}
+
+fn run_recover(args: &RecoverArgs) -> Result<(), Failure> {
+    let report = spinrig::recover::recover(&args.input, &args.output)
+        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    if args.json {
+        return print_json(&report);
+    }
+    let span = match (report.first_log_time_ns, report.last_log_time_ns) {
+        (Some(a), Some(b)) => format!(", {:.3} s of data", (b - a) as f64 * 1e-9),
+        _ => String::new(),
+    };
+    println!(
+        "{}: {} messages, {} metadata records, {} attachments kept{span}",
+        args.output.display(),
+        report.messages,
+        report.metadata,
+        report.attachments
+    );
+    match &report.damage {
+        Some(d) => println!("input damage: {d}\neverything after it is lost"),
+        None if report.input_complete => println!("the input was already complete"),
+        None => {}
+    }
+    Ok(())
 }
 
 fn run_predict(args: &PredictArgs) -> Result<(), Failure> {
@@ -86,6 +393,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Predict(args) => run_predict(args),
+        Command::Simulate(args) => run_simulate(args),
+        Command::Replay(args) => run_replay(args),
+        Command::Recover(args) => run_recover(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

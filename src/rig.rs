@@ -139,6 +139,7 @@ pub fn geometry(config: &RigConfig) -> Result<RotorGeometry, FemError> {
         .iter()
         .map(|s| s.position_mm)
         .chain(config.measurement_points.iter().map(|p| p.position_mm))
+        .chain(config.radial_springs.iter().map(|p| p.position_mm))
         .chain(
             config
                 .unbalance
@@ -178,7 +179,13 @@ impl RigModel {
         config: &RigConfig,
         oring_elements: &[MaxwellWiechert],
     ) -> Result<Self, FemError> {
-        let rotor = geometry(config)?.mesh()?;
+        let mut rotor = geometry(config)?.mesh()?;
+        for s in &config.radial_springs {
+            let node = rotor.node_at(s.position_mm * MM).ok_or_else(|| {
+                FemError::Geometry(format!("no node at radial spring '{}'", s.name))
+            })?;
+            rotor.ground_springs.push((node, s.stiffness_n_m));
+        }
         let supported = if config.is_supported() {
             let supports = config
                 .supports

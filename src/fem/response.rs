@@ -119,3 +119,36 @@ pub fn receptance(
         })
         .collect()
 }
+
+/// Total force that the mounts pass to the case (N, complex amplitude) for forces `loads`
+/// (node, complex amplitude in N on its translation) whirling at `freq_rad_s` (negative:
+/// backward) while the shaft spins at `speed_rad_s`.
+pub fn transmitted_force(
+    model: &SupportedRotor,
+    fidelity: Fidelity,
+    loads: &[(usize, C64)],
+    freq_rad_s: f64,
+    speed_rad_s: f64,
+) -> Result<C64, FemError> {
+    let mut f = DVector::<C64>::zeros(model.full.dof_count());
+    for &(node, amplitude) in loads {
+        f[2 * node] += amplitude;
+    }
+    let x = model
+        .system(fidelity)
+        .dynamic_stiffness(freq_rad_s, speed_rad_s)
+        .lu()
+        .solve(&model.load(fidelity, &f))
+        .ok_or_else(|| {
+            FemError::Numerical(format!(
+                "dynamic stiffness singular at {freq_rad_s} rad/s, speed {speed_rad_s} rad/s"
+            ))
+        })?;
+    let q = model.to_physical(fidelity, &x);
+    Ok(model
+        .supports
+        .iter()
+        .enumerate()
+        .map(|(i, s)| s.mount_stiffness(C64::new(0.0, freq_rad_s)) * q[model.bearing_dof(i)])
+        .sum())
+}

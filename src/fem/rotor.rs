@@ -53,6 +53,8 @@ pub struct Rotor {
     pub elements: Vec<BeamElement>,
     /// Point masses with the node they sit on.
     pub point_masses: Vec<(usize, PointMass)>,
+    /// Radial springs from a node's translation to ground (N/m; negative for a magnetic pull).
+    pub ground_springs: Vec<(usize, f64)>,
 }
 
 /// Real symmetric matrices of the free rotor, DOF `2 i` = translation and `2 i + 1` = rotation
@@ -110,6 +112,7 @@ impl RotorGeometry {
             node_z_m,
             elements,
             point_masses: Vec::new(),
+            ground_springs: Vec::new(),
         };
         let point_masses = self
             .point_masses
@@ -245,6 +248,9 @@ impl Rotor {
                     hysteretic[(gi, gj)] += eta * ke[i][j];
                 }
             }
+        }
+        for &(node, k) in &self.ground_springs {
+            stiffness[(2 * node, 2 * node)] += k;
         }
         for (node, p) in &self.point_masses {
             mass[(2 * node, 2 * node)] += p.mass_kg;

@@ -149,9 +149,12 @@ impl SupportedRotor {
         self.rotor.dof_count() + support
     }
 
-    /// The rotor as hung free for a hammer test: bearing masses fixed to the shaft.
+    /// The rotor as hung free for a hammer test: bearing masses fixed to the shaft, nothing to
+    /// ground (the machine is not energised).
     pub fn free_rotor(&self) -> Rotor {
-        self.rotor.with_point_masses(self.supports.iter().map(|s| {
+        let mut rotor = self.rotor.clone();
+        rotor.ground_springs.clear();
+        rotor.with_point_masses(self.supports.iter().map(|s| {
             (
                 s.node,
                 PointMass {

@@ -6,6 +6,12 @@
 //! so a misspelt key is reported rather than silently ignored. Positions are measured along the
 //! shaft from the start of its first segment.
 
+mod acquisition;
+
+pub use acquisition::{
+    CanLayout, CanSection, ChannelSpec, DaqSection, ProfileStep, SampleFormat, SimHammer, SimRunup,
+    SimulatorSection, TestSpec,
+};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -65,6 +71,8 @@ pub struct RigSection {
     pub description: String,
     /// Maximum operating speed; required for a supported rotor.
     pub max_speed_rpm: Option<f64>,
+    /// Mass of the machine case that carries the case accelerometer (run-ups).
+    pub case_mass_kg: Option<f64>,
 }
 
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -213,6 +221,16 @@ pub struct SupportSpec {
     pub oring: Option<ORingSpec>,
 }
 
+/// A radial spring from the shaft to ground, e.g. the unbalanced magnetic pull of the
+/// energised machine (negative stiffness).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RadialSpringSpec {
+    pub name: String,
+    pub position_mm: f64,
+    pub stiffness_n_m: f64,
+}
+
 /// Residual unbalance for the unbalance response (ISO 21940-11: `e = G / Omega_max`).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -291,11 +309,20 @@ pub struct RigConfig {
     pub sleeves: Vec<SleeveSpec>,
     #[serde(default)]
     pub supports: Vec<SupportSpec>,
+    #[serde(default)]
+    pub radial_springs: Vec<RadialSpringSpec>,
     pub unbalance: Option<UnbalanceSpec>,
     #[serde(default)]
     pub measurement_points: Vec<MeasurementPointSpec>,
     #[serde(default)]
     pub analysis: AnalysisSpec,
+    #[serde(default)]
+    pub daq: DaqSection,
+    #[serde(default)]
+    pub channels: Vec<ChannelSpec>,
+    pub can: Option<CanSection>,
+    pub test: Option<TestSpec>,
+    pub simulator: Option<SimulatorSection>,
 }
 
 impl RigConfig {
@@ -359,6 +386,7 @@ impl RigConfig {
     pub fn problems(&self) -> Vec<Problem> {
         let mut v = Validator::default();
         self.check(&mut v);
+        acquisition::check(self, &mut v);
         v.problems
     }
 
@@ -470,6 +498,20 @@ impl RigConfig {
             );
         }
         v.unique("supports", self.supports.iter().map(|p| p.name.as_str()));
+        v.unique(
+            "radial_springs",
+            self.radial_springs.iter().map(|p| p.name.as_str()),
+        );
+        for (i, s) in self.radial_springs.iter().enumerate() {
+            let f = format!("radial_springs[{i}]");
+            v.position(&format!("{f}.position_mm"), s.position_mm, length);
+            if !s.stiffness_n_m.is_finite() {
+                v.add(&format!("{f}.stiffness_n_m"), "must be finite");
+            }
+            if !self.is_supported() {
+                v.add(&f, "radial springs need a supported rotor");
+            }
+        }
         for (i, s) in self.supports.iter().enumerate() {
             let f = format!("supports[{i}]");
             v.position(&format!("{f}.position_mm"), s.position_mm, length);
@@ -599,23 +641,23 @@ impl RigConfig {
 }
 
 #[derive(Default)]
-struct Validator {
+pub(crate) struct Validator {
     problems: Vec<Problem>,
 }
 
 impl Validator {
-    fn add(&mut self, field: &str, message: impl Into<String>) {
+    pub(crate) fn add(&mut self, field: &str, message: impl Into<String>) {
         self.problems.push(Problem {
             field: field.to_string(),
             message: message.into(),
         });
     }
-    fn positive(&mut self, field: &str, x: f64) {
+    pub(crate) fn positive(&mut self, field: &str, x: f64) {
         if !(x.is_finite() && x > 0.0) {
             self.add(field, format!("must be positive, got {x}"));
         }
     }
-    fn non_negative(&mut self, field: &str, x: f64) {
+    pub(crate) fn non_negative(&mut self, field: &str, x: f64) {
         if !(x.is_finite() && x >= 0.0) {
             self.add(field, format!("must not be negative, got {x}"));
         }
@@ -659,7 +701,7 @@ impl Validator {
             );
         }
     }
-    fn unique<'a>(&mut self, field: &str, names: impl Iterator<Item = &'a str>) {
+    pub(crate) fn unique<'a>(&mut self, field: &str, names: impl Iterator<Item = &'a str>) {
         let mut seen = std::collections::BTreeSet::new();
         for (i, n) in names.enumerate() {
             if n.trim().is_empty() {
@@ -675,6 +717,60 @@ impl Validator {
 }
 
 /// The embedded default rig config: the supported etc-prototype machine.
-pub const DEFAULT_CONFIG: &str = include_str!("../rig-configs/etc-prototype.toml");
+pub const DEFAULT_CONFIG: &str = include_str!("../../rig-configs/etc-prototype.toml");
 /// How the embedded default is named in messages.
 pub const DEFAULT_CONFIG_NAME: &str = "rig-configs/etc-prototype.toml (embedded default)";
+
+impl RigConfig {
+    /// Position (mm) of a named measurement point.
+    pub fn point_mm(&self, name: &str) -> Option<f64> {
+        self.measurement_points
+            .iter()
+            .find(|p| p.name == name)
+            .map(|p| p.position_mm)
+    }
+
+    /// The first channel with `role`.
+    pub fn channel(&self, role: crate::signal::ChannelRole) -> Option<&ChannelSpec> {
+        self.channels.iter().find(|c| c.role == role)
+    }
+}
+
+/// Applies `key.path=value` overrides to config text (value in TOML syntax; a bare word is
+/// taken as a string) and returns the new text, which is what a recording then attaches.
+pub fn apply_overrides(
+    text: &str,
+    origin: &Path,
+    overrides: &[String],
+) -> Result<String, ConfigError> {
+    if overrides.is_empty() {
+        return Ok(text.to_string());
+    }
+    let perr = |message: String| ConfigError::Parse {
+        file: origin.to_path_buf(),
+        message,
+    };
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| perr(e.to_string()))?;
+    for o in overrides {
+        let (path, value) = o
+            .split_once('=')
+            .ok_or_else(|| perr(format!("--set '{o}': expected key.path=value")))?;
+        let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+            Ok(mut t) => t
+                .remove("v")
+                .unwrap_or(toml::Value::String(value.to_string())),
+            Err(_) => toml::Value::String(value.to_string()),
+        };
+        let keys: Vec<&str> = path.trim().split('.').collect();
+        let mut at = &mut table;
+        for k in &keys[..keys.len() - 1] {
+            at = at
+                .entry(k.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                .as_table_mut()
+                .ok_or_else(|| perr(format!("--set '{o}': '{k}' is not a table")))?;
+        }
+        at.insert(keys[keys.len() - 1].to_string(), value);
+    }
+    toml::to_string(&table).map_err(|e| perr(e.to_string()))
+}

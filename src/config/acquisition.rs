@@ -1,0 +1,413 @@
+//! The acquisition part of a rig config: sample rate and block size, the channels with their
+//! ranges and CAN frame layouts, the CAN interface, the test the rig runs, and the simulator's
+//! settings; with their validation.
+//!
+//! CAN frame layout (one CAN ID per channel, classic CAN or CAN FD): byte 0 is a sequence
+//! counter that increases by one per frame of that ID and wraps at 256; then
+//! `samples_per_frame` samples in `format` (`i16`, `i24` or `f32`, little endian). A sample's
+//! engineering value is `raw * scale + offset`. Frames of a channel carry consecutive samples,
+//! so a jump of the counter means samples were lost.
+
+use super::Validator;
+use crate::signal::ChannelRole;
+use serde::Deserialize;
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DaqSection {
+    /// Sample rate of every channel.
+    pub sample_rate_hz: f64,
+    /// Samples per recorded block.
+    #[serde(default = "default_block_size")]
+    pub block_size: usize,
+}
+
+fn default_block_size() -> usize {
+    1024
+}
+
+impl Default for DaqSection {
+    fn default() -> Self {
+        Self {
+            sample_rate_hz: 51_200.0,
+            block_size: default_block_size(),
+        }
+    }
+}
+
+/// Sample format of a CAN payload.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SampleFormat {
+    I16,
+    I24,
+    F32,
+}
+
+impl SampleFormat {
+    pub fn bytes(self) -> usize {
+        match self {
+            SampleFormat::I16 => 2,
+            SampleFormat::I24 => 3,
+            SampleFormat::F32 => 4,
+        }
+    }
+}
+
+/// Where a channel's samples sit in CAN frames.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CanLayout {
+    /// CAN identifier (11-bit up to 0x7FF, 29-bit above).
+    pub id: u32,
+    pub format: SampleFormat,
+    pub samples_per_frame: usize,
+    /// Engineering units per raw count.
+    pub scale: f64,
+    #[serde(default)]
+    pub offset: f64,
+}
+
+impl CanLayout {
+    /// Payload bytes of one frame: the sequence counter and the samples.
+    pub fn payload_len(&self) -> usize {
+        1 + self.samples_per_frame * self.format.bytes()
+    }
+}
+
+/// One acquired channel.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelSpec {
+    /// Topic name: `/daq/<name>`.
+    pub name: String,
+    pub role: ChannelRole,
+    /// Engineering unit written into every block (`N`, `m/s^2`, `V`).
+    pub unit: String,
+    /// Full scale of the channel, +/- in engineering units: the ADC clips beyond it.
+    pub range: f64,
+    /// Sensor noise, RMS in engineering units (the simulator adds it).
+    #[serde(default)]
+    pub noise_rms: f64,
+    pub can: Option<CanLayout>,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CanSection {
+    /// Interface name, e.g. `can0`.
+    pub interface: String,
+    /// CAN FD (64-byte payloads) rather than classic CAN (8 bytes).
+    #[serde(default)]
+    pub fd: bool,
+}
+
+/// The test the rig runs.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TestSpec {
+    pub kind: crate::record::TestKind,
+    /// Measurement point (by name) that is hit, for hammer tests.
+    pub excitation_point: Option<String>,
+    /// Measurement point (by name) of the accelerometer, for hammer tests.
+    pub response_point: Option<String>,
+}
+
+/// Impact hammer of the simulated hammer test.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimHammer {
+    /// Contact duration of the tip (half-sine pulse), 0.1-0.5 ms for metal to rubber tips.
+    pub pulse_ms: f64,
+    pub hits: usize,
+    /// Time between hits is drawn uniformly from this range.
+    pub spacing_s: [f64; 2],
+    /// Peak force is drawn uniformly from this range.
+    pub peak_force_n: [f64; 2],
+    /// Share of hits that bounce back for a second, smaller hit.
+    #[serde(default)]
+    pub double_hit_rate: f64,
+    /// Share of hits struck too hard for the force channel's range.
+    #[serde(default)]
+    pub overload_rate: f64,
+}
+
+/// One step of a speed profile: ramp to a speed at an acceleration, or hold.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, untagged)]
+pub enum ProfileStep {
+    Ramp {
+        ramp_to_rpm: f64,
+        /// Magnitude of the angular acceleration (up or down).
+        rate_rad_s2: f64,
+    },
+    Hold {
+        hold_s: f64,
+    },
+}
+
+/// Spin-up settings of the simulator.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimRunup {
+    pub profile: Vec<ProfileStep>,
+    /// Speed at the start, before the first step.
+    #[serde(default)]
+    pub start_rpm: f64,
+    /// 10-90 % rise time of the tacho edges.
+    #[serde(default = "default_rise_us")]
+    pub tacho_rise_time_us: f64,
+    /// Share of a revolution the tacho is high.
+    #[serde(default = "default_duty")]
+    pub tacho_duty: f64,
+    /// Tacho dropouts (the signal stays low for `tacho_dropout_s`), per second.
+    #[serde(default)]
+    pub tacho_dropouts_per_s: f64,
+    #[serde(default = "default_dropout_s")]
+    pub tacho_dropout_s: f64,
+    /// Single-sample glitches on the tacho, per second.
+    #[serde(default)]
+    pub tacho_glitches_per_s: f64,
+    /// 2X forcing as a rotating load `two_x_unbalance_ratio * U * (2 Omega)^2`, relative to the
+    /// residual unbalance U: a stand-in for misalignment and the drive's 2X.
+    #[serde(default = "default_two_x")]
+    pub two_x_unbalance_ratio: f64,
+    /// RMS of the broadband force on the active part (air, drive ripple) that makes the
+    /// natural frequencies visible in a waterfall.
+    #[serde(default = "default_broadband")]
+    pub broadband_force_n: f64,
+}
+
+fn default_rise_us() -> f64 {
+    2.0
+}
+fn default_duty() -> f64 {
+    0.5
+}
+fn default_dropout_s() -> f64 {
+    0.05
+}
+fn default_two_x() -> f64 {
+    0.05
+}
+fn default_broadband() -> f64 {
+    0.05
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimulatorSection {
+    #[serde(default)]
+    pub seed: u64,
+    pub hammer: Option<SimHammer>,
+    pub runup: Option<SimRunup>,
+}
+
+/// Validation of the acquisition sections, called from `RigConfig::check`.
+pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
+    let daq = &config.daq;
+    v.positive("daq.sample_rate_hz", daq.sample_rate_hz);
+    if !(16..=1 << 20).contains(&daq.block_size) {
+        v.add(
+            "daq.block_size",
+            format!("{} is outside 16 to 1048576 samples", daq.block_size),
+        );
+    }
+    v.unique("channels", config.channels.iter().map(|c| c.name.as_str()));
+    let fd = config.can.as_ref().is_some_and(|c| c.fd);
+    let max_payload = if fd { 64 } else { 8 };
+    let mut ids = std::collections::BTreeMap::new();
+    for (i, c) in config.channels.iter().enumerate() {
+        let f = format!("channels[{i}]");
+        if !c
+            .name
+            .chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-')
+        {
+            v.add(
+                &format!("{f}.name"),
+                format!("'{}' may hold only letters, digits, '_' and '-'", c.name),
+            );
+        }
+        v.positive(&format!("{f}.range"), c.range);
+        v.non_negative(&format!("{f}.noise_rms"), c.noise_rms);
+        if let Some(can) = &c.can {
+            if can.id > 0x1FFF_FFFF {
+                v.add(
+                    &format!("{f}.can.id"),
+                    format!("{:#x} is above the 29-bit maximum", can.id),
+                );
+            }
+            if let Some(other) = ids.insert(can.id, i) {
+                v.add(
+                    &format!("{f}.can.id"),
+                    format!("{:#x} is also used by channels[{other}]", can.id),
+                );
+            }
+            if can.samples_per_frame == 0 {
+                v.add(&format!("{f}.can.samples_per_frame"), "must be at least 1");
+            } else if can.payload_len() > max_payload {
+                v.add(
+                    &format!("{f}.can.samples_per_frame"),
+                    format!(
+                        "{} {:?} samples and the counter byte need {} bytes; a {} frame holds {max_payload}",
+                        can.samples_per_frame,
+                        can.format,
+                        can.payload_len(),
+                        if fd { "CAN FD" } else { "classic CAN" }
+                    ),
+                );
+            }
+            if !(can.scale.is_finite() && can.scale != 0.0) {
+                v.add(
+                    &format!("{f}.can.scale"),
+                    format!("must be finite and non-zero, got {}", can.scale),
+                );
+            }
+            if !can.offset.is_finite() {
+                v.add(&format!("{f}.can.offset"), "must be finite");
+            }
+        }
+    }
+    if let Some(can) = &config.can
+        && can.interface.trim().is_empty()
+    {
+        v.add("can.interface", "must not be empty");
+    }
+    let has_role = |r: ChannelRole| config.channels.iter().any(|c| c.role == r);
+    if let Some(t) = &config.test {
+        let point = |v: &mut Validator, field: &str, name: &Option<String>| match name {
+            None => v.add(field, "required for a hammer test"),
+            Some(n) if !config.measurement_points.iter().any(|p| &p.name == n) => {
+                let known: Vec<&str> = config
+                    .measurement_points
+                    .iter()
+                    .map(|p| p.name.as_str())
+                    .collect();
+                v.add(
+                    field,
+                    format!(
+                        "unknown measurement point '{n}' (defined: {})",
+                        known.join(", ")
+                    ),
+                );
+            }
+            Some(_) => {}
+        };
+        match t.kind {
+            crate::record::TestKind::Hammer => {
+                point(v, "test.excitation_point", &t.excitation_point);
+                point(v, "test.response_point", &t.response_point);
+                for (role, what) in [
+                    (ChannelRole::Force, "force"),
+                    (ChannelRole::Response, "response"),
+                ] {
+                    if !has_role(role) {
+                        v.add(
+                            "channels",
+                            format!("a hammer test needs a channel with role = \"{what}\""),
+                        );
+                    }
+                }
+            }
+            crate::record::TestKind::Runup => {
+                if !config.is_supported() {
+                    v.add("test.kind", "a run-up needs a supported rotor (supports)");
+                }
+                if !has_role(ChannelRole::Tacho) && !has_role(ChannelRole::Response) {
+                    v.add("channels", "a run-up needs a tacho or a response channel");
+                }
+                if !config.rig.case_mass_kg.is_some_and(|m| m > 0.0) {
+                    v.add(
+                        "rig.case_mass_kg",
+                        "required (positive) for a run-up: the case accelerometer sits on it",
+                    );
+                }
+            }
+        }
+    }
+    if let Some(sim) = &config.simulator {
+        if let Some(h) = &sim.hammer {
+            let f = "simulator.hammer";
+            if !(0.05..=5.0).contains(&h.pulse_ms) {
+                v.add(
+                    &format!("{f}.pulse_ms"),
+                    format!("{} ms is outside 0.05 to 5 ms", h.pulse_ms),
+                );
+            }
+            if h.hits == 0 || h.hits > 10_000 {
+                v.add(
+                    &format!("{f}.hits"),
+                    format!("{} is outside 1 to 10000", h.hits),
+                );
+            }
+            range(v, &format!("{f}.spacing_s"), h.spacing_s);
+            range(v, &format!("{f}.peak_force_n"), h.peak_force_n);
+            if h.spacing_s[0] * 1e3 < 4.0 * h.pulse_ms {
+                v.add(
+                    &format!("{f}.spacing_s"),
+                    "hits must be further apart than the pulse",
+                );
+            }
+            share(v, &format!("{f}.double_hit_rate"), h.double_hit_rate);
+            share(v, &format!("{f}.overload_rate"), h.overload_rate);
+        }
+        if let Some(r) = &sim.runup {
+            let f = "simulator.runup";
+            if r.profile.is_empty() {
+                v.add(&format!("{f}.profile"), "needs at least one step");
+            }
+            let max_rpm = config.rig.max_speed_rpm.unwrap_or(f64::INFINITY);
+            v.non_negative(&format!("{f}.start_rpm"), r.start_rpm);
+            for (i, s) in r.profile.iter().enumerate() {
+                let g = format!("{f}.profile[{i}]");
+                match s {
+                    ProfileStep::Ramp {
+                        ramp_to_rpm,
+                        rate_rad_s2,
+                    } => {
+                        v.non_negative(&format!("{g}.ramp_to_rpm"), *ramp_to_rpm);
+                        if *ramp_to_rpm > max_rpm {
+                            v.add(
+                                &format!("{g}.ramp_to_rpm"),
+                                format!("{ramp_to_rpm} rpm is above rig.max_speed_rpm ({max_rpm})"),
+                            );
+                        }
+                        v.positive(&format!("{g}.rate_rad_s2"), *rate_rad_s2);
+                    }
+                    ProfileStep::Hold { hold_s } => v.non_negative(&format!("{g}.hold_s"), *hold_s),
+                }
+            }
+            v.positive(&format!("{f}.tacho_rise_time_us"), r.tacho_rise_time_us);
+            if !(r.tacho_duty > 0.0 && r.tacho_duty < 1.0) {
+                v.add(
+                    &format!("{f}.tacho_duty"),
+                    format!("{} is outside (0, 1)", r.tacho_duty),
+                );
+            }
+            v.non_negative(&format!("{f}.tacho_dropouts_per_s"), r.tacho_dropouts_per_s);
+            v.positive(&format!("{f}.tacho_dropout_s"), r.tacho_dropout_s);
+            v.non_negative(&format!("{f}.tacho_glitches_per_s"), r.tacho_glitches_per_s);
+            v.non_negative(
+                &format!("{f}.two_x_unbalance_ratio"),
+                r.two_x_unbalance_ratio,
+            );
+            v.non_negative(&format!("{f}.broadband_force_n"), r.broadband_force_n);
+        }
+    }
+}
+
+fn range(v: &mut Validator, field: &str, r: [f64; 2]) {
+    if !(r[0].is_finite() && r[1].is_finite() && r[0] > 0.0 && r[0] <= r[1]) {
+        v.add(
+            field,
+            format!("[{}, {}] must be positive and ascending", r[0], r[1]),
+        );
+    }
+}
+
+fn share(v: &mut Validator, field: &str, x: f64) {
+    if !(0.0..=1.0).contains(&x) {
+        v.add(field, format!("{x} is outside 0 to 1"));
+    }
+}

@@ -1,0 +1,293 @@
+//! The MCAP recorder: raw sample blocks on `/daq/<channel>`, results on `/spinrig/...`, the
+//! `spinrig.session` metadata record and the rig config as an attachment, in zstd chunks that
+//! are closed at least once a second so that a killed process loses at most the last second.
+//!
+//! Memory is bounded by one open chunk (a second of data, or `MAX_CHUNK_BYTES`).
+
+use crate::proto::{FILE_DESCRIPTOR_SET, SampleBlock, SchemaName};
+use mcap::records::MessageHeader;
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Longest time data may wait in an open chunk, by the wall clock or by the data's own clock.
+pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
+/// An open chunk is closed once it holds this much uncompressed data.
+pub const MAX_CHUNK_BYTES: u64 = 8 << 20;
+/// Name of the session metadata record.
+pub const SESSION_METADATA: &str = "spinrig.session";
+/// Name of the rig config attachment.
+pub const CONFIG_ATTACHMENT: &str = "rig-config.toml";
+/// Topic prefix of raw channels.
+pub const DAQ_PREFIX: &str = "/daq/";
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{file}: cannot create the recording: {source}")]
+    Create {
+        file: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{file}: writing the recording failed: {source}")]
+    Write {
+        file: PathBuf,
+        source: mcap::McapError,
+    },
+    #[error("{file}: block of channel '{channel}' is empty or has no sample rate")]
+    BadBlock { file: PathBuf, channel: String },
+}
+
+/// The kind of test a session records.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TestKind {
+    Hammer,
+    Runup,
+}
+
+impl TestKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TestKind::Hammer => "hammer",
+            TestKind::Runup => "runup",
+        }
+    }
+}
+
+/// What the `spinrig.session` metadata record says, and the config attached to it.
+#[derive(Clone, Debug)]
+pub struct Session {
+    pub test: TestKind,
+    /// Rig config name (`[rig] name`).
+    pub rig: String,
+    pub excitation_point_mm: Option<f64>,
+    pub response_point_mm: Option<f64>,
+    /// Where the samples came from: `sim`, `can`, `candump`, `mcap`.
+    pub source: String,
+    /// Acquisition start, ns since the Unix epoch.
+    pub start_ns: u64,
+    /// The rig config as TOML text, attached to the recording.
+    pub config_toml: String,
+    /// Further keys for the metadata record.
+    pub extra: BTreeMap<String, String>,
+}
+
+impl Session {
+    pub fn metadata(&self) -> BTreeMap<String, String> {
+        let mut m = self.extra.clone();
+        m.insert("test".into(), self.test.as_str().into());
+        m.insert("rig".into(), self.rig.clone());
+        m.insert("source".into(), self.source.clone());
+        m.insert("start_ns".into(), self.start_ns.to_string());
+        m.insert(
+            "writer".into(),
+            format!("spinrig {}", env!("CARGO_PKG_VERSION")),
+        );
+        m.insert("config_attachment".into(), CONFIG_ATTACHMENT.into());
+        if let Some(x) = self.excitation_point_mm {
+            m.insert("excitation_point_mm".into(), x.to_string());
+        }
+        if let Some(x) = self.response_point_mm {
+            m.insert("response_point_mm".into(), x.to_string());
+        }
+        m
+    }
+}
+
+/// Counts of what a recorder wrote.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct RecordStats {
+    pub messages: u64,
+    pub blocks: u64,
+    pub samples: u64,
+    pub chunks_closed: u64,
+}
+
+/// Streams a session into an MCAP file.
+pub struct Recorder<W: Write + Seek> {
+    file: PathBuf,
+    writer: mcap::Writer<W>,
+    schemas: HashMap<&'static str, u16>,
+    channels: HashMap<String, u16>,
+    sequence: u32,
+    last_flush_wall: Instant,
+    last_flush_data_ns: Option<u64>,
+    open_chunk: bool,
+    stats: RecordStats,
+}
+
+impl Recorder<BufWriter<File>> {
+    /// Creates `path` and writes the header, the session metadata and the config attachment.
+    pub fn create(path: &Path, session: &Session) -> Result<Self, RecordError> {
+        let file = File::create(path).map_err(|source| RecordError::Create {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        Self::new(BufWriter::with_capacity(1 << 20, file), path, session)
+    }
+}
+
+impl<W: Write + Seek> Recorder<W> {
+    /// Starts a recording on `w`; `name` names it in errors.
+    pub fn new(w: W, name: &Path, session: &Session) -> Result<Self, RecordError> {
+        let file = name.to_path_buf();
+        let err = |source| RecordError::Write {
+            file: file.clone(),
+            source,
+        };
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(3)
+            .chunk_size(Some(MAX_CHUNK_BYTES))
+            .profile("spinrig")
+            .library(format!("spinrig {}", env!("CARGO_PKG_VERSION")))
+            .create(w)
+            .map_err(err)?;
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: SESSION_METADATA.into(),
+                metadata: session.metadata(),
+            })
+            .map_err(err)?;
+        writer
+            .attach(&mcap::Attachment {
+                log_time: session.start_ns,
+                create_time: session.start_ns,
+                name: CONFIG_ATTACHMENT.into(),
+                media_type: "application/toml".into(),
+                data: std::borrow::Cow::Borrowed(session.config_toml.as_bytes()),
+            })
+            .map_err(err)?;
+        writer.flush().map_err(err)?;
+        Ok(Self {
+            file,
+            writer,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            sequence: 0,
+            last_flush_wall: Instant::now(),
+            last_flush_data_ns: None,
+            open_chunk: false,
+            stats: RecordStats::default(),
+        })
+    }
+
+    fn err(&self, source: mcap::McapError) -> RecordError {
+        RecordError::Write {
+            file: self.file.clone(),
+            source,
+        }
+    }
+
+    fn channel_id(&mut self, topic: &str, schema: &'static str) -> Result<u16, RecordError> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let schema_id = match self.schemas.get(schema) {
+            Some(&id) => id,
+            None => {
+                let id = self
+                    .writer
+                    .add_schema(schema, "protobuf", FILE_DESCRIPTOR_SET)
+                    .map_err(|e| self.err(e))?;
+                self.schemas.insert(schema, id);
+                id
+            }
+        };
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, "protobuf", &BTreeMap::new())
+            .map_err(|e| self.err(e))?;
+        self.channels.insert(topic.to_string(), id);
+        Ok(id)
+    }
+
+    /// Records a raw block on `/daq/<channel>`, logged at its `t0_ns`.
+    pub fn write_block(&mut self, block: &SampleBlock) -> Result<(), RecordError> {
+        if block.samples.is_empty() || block.sample_rate_hz.is_nan() || block.sample_rate_hz <= 0.0
+        {
+            return Err(RecordError::BadBlock {
+                file: self.file.clone(),
+                channel: block.channel.clone(),
+            });
+        }
+        let topic = format!("{DAQ_PREFIX}{}", block.channel);
+        self.write(&topic, block, block.t0_ns)?;
+        self.stats.blocks += 1;
+        self.stats.samples += block.samples.len() as u64;
+        Ok(())
+    }
+
+    /// Records any spinrig message on `topic` at `log_time_ns`.
+    pub fn write<M: prost::Message + SchemaName>(
+        &mut self,
+        topic: &str,
+        message: &M,
+        log_time_ns: u64,
+    ) -> Result<(), RecordError> {
+        let channel_id = self.channel_id(topic, M::SCHEMA)?;
+        let data = message.encode_to_vec();
+        let header = MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(&header, &data)
+            .map_err(|e| self.err(e))?;
+        self.stats.messages += 1;
+        self.open_chunk = true;
+        let data_start = *self.last_flush_data_ns.get_or_insert(log_time_ns);
+        let data_age = Duration::from_nanos(log_time_ns.saturating_sub(data_start));
+        if data_age >= FLUSH_INTERVAL || self.last_flush_wall.elapsed() >= FLUSH_INTERVAL {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Closes the open chunk and pushes it to the file.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        if self.open_chunk {
+            self.writer.flush().map_err(|e| self.err(e))?;
+            self.stats.chunks_closed += 1;
+            self.open_chunk = false;
+        }
+        self.last_flush_wall = Instant::now();
+        self.last_flush_data_ns = None;
+        Ok(())
+    }
+
+    /// Writes a metadata record (e.g. ingest counts at the end of a session).
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), RecordError> {
+        self.writer
+            .write_metadata(&mcap::records::Metadata {
+                name: name.into(),
+                metadata,
+            })
+            .map_err(|e| self.err(e))
+    }
+
+    pub fn stats(&self) -> &RecordStats {
+        &self.stats
+    }
+
+    /// Writes the summary and index and closes the file.
+    pub fn finish(mut self) -> Result<RecordStats, RecordError> {
+        self.flush()?;
+        self.writer.finish().map_err(|e| self.err(e))?;
+        let mut inner = self.writer.into_inner();
+        inner.flush().map_err(|e| RecordError::Write {
+            file: self.file.clone(),
+            source: e.into(),
+        })?;
+        Ok(self.stats)
+    }
+}

@@ -1,0 +1,128 @@
+//! `spinrig recover`: rewrites a recording whose writer died (no summary, a torn last chunk)
+//! into a valid indexed MCAP file with every complete chunk, reading and writing as a stream.
+
+use crate::source::mcap::{McapReadError, McapReader};
+use mcap::records::Record;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecoverError {
+    #[error(transparent)]
+    Read(#[from] McapReadError),
+    #[error("{file}: cannot write the recovered recording: {message}")]
+    Write { file: PathBuf, message: String },
+    #[error("{file}: refusing to overwrite the input")]
+    SameFile { file: PathBuf },
+}
+
+/// What a recovery kept and what it found.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RecoverReport {
+    pub messages: u64,
+    pub metadata: u64,
+    pub attachments: u64,
+    pub first_log_time_ns: Option<u64>,
+    pub last_log_time_ns: Option<u64>,
+    /// The input already ended with its summary (nothing was lost).
+    pub input_complete: bool,
+    /// Where the input's damage starts, when it had some.
+    pub damage: Option<String>,
+}
+
+pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverError> {
+    if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize())
+        && a == b
+    {
+        return Err(RecoverError::SameFile {
+            file: output.to_path_buf(),
+        });
+    }
+    let mut reader = McapReader::open(input)?;
+    let werr = |message: String| RecoverError::Write {
+        file: output.to_path_buf(),
+        message,
+    };
+    let file = File::create(output).map_err(|e| werr(e.to_string()))?;
+    let mut writer = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("spinrig")
+        .library(format!("spinrig {} (recover)", env!("CARGO_PKG_VERSION")))
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .map_err(|e| werr(e.to_string()))?;
+    let mut report = RecoverReport {
+        messages: 0,
+        metadata: 0,
+        attachments: 0,
+        first_log_time_ns: None,
+        last_log_time_ns: None,
+        input_complete: false,
+        damage: None,
+    };
+    let mut schemas_in_output = std::collections::HashSet::new();
+    while let Some(record) = reader.next_record() {
+        let record = match record {
+            Ok(r) => r,
+            Err(e) => {
+                report.damage = Some(e.to_string());
+                break;
+            }
+        };
+        let w = |e: mcap::McapError| werr(e.to_string());
+        match record {
+            Record::Schema { header, data } => {
+                writer
+                    .add_schema_with_id(header.id, &header.name, &header.encoding, &data)
+                    .map_err(w)?;
+                schemas_in_output.insert(header.id);
+            }
+            Record::Channel(c) => {
+                let schema_id = if c.schema_id == 0 || schemas_in_output.contains(&c.schema_id) {
+                    c.schema_id
+                } else {
+                    0
+                };
+                writer
+                    .add_channel_with_id(
+                        c.id,
+                        schema_id,
+                        &c.topic,
+                        &c.message_encoding,
+                        &c.metadata,
+                    )
+                    .map_err(w)?;
+            }
+            Record::Message { header, data } => {
+                writer.write_to_known_channel(&header, &data).map_err(w)?;
+                report.messages += 1;
+                report.first_log_time_ns.get_or_insert(header.log_time);
+                report.last_log_time_ns = Some(header.log_time);
+            }
+            Record::Metadata(m) => {
+                writer.write_metadata(&m).map_err(w)?;
+                report.metadata += 1;
+            }
+            Record::Attachment { header, data, .. } => {
+                writer
+                    .attach(&mcap::Attachment {
+                        log_time: header.log_time,
+                        create_time: header.create_time,
+                        name: header.name,
+                        media_type: header.media_type,
+                        data,
+                    })
+                    .map_err(w)?;
+                report.attachments += 1;
+            }
+            _ => {}
+        }
+    }
+    report.input_complete = reader.stats().complete && report.damage.is_none();
+    writer.finish().map_err(|e| werr(e.to_string()))?;
+    writer
+        .into_inner()
+        .flush()
+        .map_err(|e| werr(e.to_string()))?;
+    Ok(report)
+}

@@ -1,0 +1,342 @@
+//! Replaying sessions: an MCAP recording or a candump log streamed in file order, as fast as
+//! possible or paced at real time, tallied per channel, and optionally re-recorded. What a
+//! damaged file still held is read; what was lost is reported.
+
+use crate::config::RigConfig;
+use crate::proto::{IngestEvent, SampleBlock};
+use crate::record::{Recorder, Session};
+use crate::signal::Tallies;
+use crate::source::can::{CandumpError, CandumpReader, DecodeStats, Decoded, FrameDecoder};
+use crate::source::mcap::{Item, McapReadError, McapReader, SummaryStats, summary_stats};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error(transparent)]
+    Mcap(#[from] McapReadError),
+    #[error(transparent)]
+    Candump(#[from] CandumpError),
+    #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
+    #[error("{file}: {message}")]
+    Input { file: PathBuf, message: String },
+}
+
+/// What a replay read, and what it could not.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct ReplayReport {
+    pub file: String,
+    pub format: String,
+    /// The `spinrig.session` metadata record.
+    pub session: BTreeMap<String, String>,
+    pub config_attached: bool,
+    pub channels: Tallies,
+    /// Messages per `/spinrig/...` topic.
+    pub results: BTreeMap<String, u64>,
+    /// Ingest events (lost frames and the like) per kind, from the recording or the decoder.
+    pub ingest_events: BTreeMap<String, u64>,
+    pub skipped_topics: BTreeMap<String, u64>,
+    /// Decoder counts, for candump logs.
+    pub decode: Option<DecodeStats>,
+    /// The file ended properly (MCAP summary and footer; candump: every line parsed).
+    pub complete: bool,
+    pub damage: Option<Damage>,
+    pub wall_time_s: f64,
+}
+
+/// Where a file was damaged and what is known to be lost.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Damage {
+    pub error: String,
+    pub messages_read: u64,
+    pub last_log_time_ns: Option<u64>,
+    /// From the file's own summary, when it still has one.
+    pub summary: Option<SummaryStats>,
+    pub messages_lost: Option<u64>,
+    pub explanation: String,
+}
+
+/// How to replay.
+#[derive(Clone, Debug, Default)]
+pub struct ReplayOptions {
+    /// Pace at the recording's own clock instead of as fast as possible.
+    pub realtime: bool,
+    /// Re-record what is replayed (a candump log becomes an MCAP recording).
+    pub record: Option<PathBuf>,
+}
+
+/// Sleeps so that data time `t_ns` is not delivered before its wall-clock moment.
+pub struct Pacer {
+    start_wall: Instant,
+    start_data_ns: Option<u64>,
+}
+
+impl Default for Pacer {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Pacer {
+    pub fn new() -> Self {
+        Self {
+            start_wall: Instant::now(),
+            start_data_ns: None,
+        }
+    }
+    pub fn wait_until(&mut self, t_ns: u64) {
+        let start = *self.start_data_ns.get_or_insert(t_ns);
+        let due = Duration::from_nanos(t_ns.saturating_sub(start));
+        let now = self.start_wall.elapsed();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+    }
+}
+
+/// Replays an MCAP recording; `on_item` sees every item in file order.
+pub fn replay_mcap(
+    path: &Path,
+    options: &ReplayOptions,
+    mut on_item: impl FnMut(&Item),
+) -> Result<ReplayReport, ReplayError> {
+    let started = Instant::now();
+    let mut reader = McapReader::open(path)?;
+    let mut report = ReplayReport {
+        file: path.display().to_string(),
+        format: "mcap".into(),
+        ..Default::default()
+    };
+    let mut pacer = Pacer::new();
+    let mut recorder: Option<Recorder<BufWriter<File>>> = None;
+    let mut pending_session: Option<Session> = None;
+    let mut error = None;
+    for item in reader.by_ref() {
+        let item = match item {
+            Ok(i) => i,
+            Err(e) => {
+                error = Some(e);
+                break;
+            }
+        };
+        match &item {
+            Item::Block(b) => {
+                if options.realtime {
+                    pacer.wait_until(b.t0_ns);
+                }
+                report.channels.entry(b.channel.clone()).or_default().add(b);
+            }
+            Item::Message { topic, data, .. } => {
+                *report.results.entry(topic.clone()).or_insert(0) += 1;
+                if topic == "/spinrig/ingest"
+                    && let Ok(e) = <IngestEvent as prost::Message>::decode(data.as_slice())
+                {
+                    *report.ingest_events.entry(e.kind).or_insert(0) += e.count;
+                }
+            }
+            Item::Metadata { name, metadata } if name == crate::record::SESSION_METADATA => {
+                report.session = metadata.clone();
+            }
+            Item::Attachment { name, data, .. } if name == crate::record::CONFIG_ATTACHMENT => {
+                report.config_attached = true;
+                if options.record.is_some() {
+                    pending_session = Some(session_from(&report.session, data, "mcap"));
+                }
+            }
+            _ => {}
+        }
+        if recorder.is_none() && pending_session.is_none() && matches!(item, Item::Block(_)) {
+            // a recording without a config attachment (an external writer) is still recorded
+            pending_session = options
+                .record
+                .as_ref()
+                .map(|_| session_from(&report.session, b"", "mcap"));
+        }
+        if let (Some(out), Some(session)) = (&options.record, pending_session.take()) {
+            recorder = Some(Recorder::create(out, &session)?);
+        }
+        if let (Some(rec), Item::Block(b)) = (recorder.as_mut(), &item) {
+            rec.write_block(b)?;
+        }
+        on_item(&item);
+    }
+    if let Some(rec) = recorder {
+        rec.finish()?;
+    }
+    let stats = reader.stats().clone();
+    report.skipped_topics = stats.skipped_topics.clone();
+    report.complete = stats.complete && error.is_none();
+    if let Some(e) = error {
+        let summary = summary_stats(path);
+        let lost = summary
+            .as_ref()
+            .map(|s| s.message_count.saturating_sub(stats.messages));
+        let explanation = match (&summary, lost) {
+            (Some(_), Some(n)) => format!(
+                "the file's summary lists {} messages; {n} of them could not be read",
+                stats.messages + n
+            ),
+            _ => "the file has no summary (its writer did not finish): everything after the \
+                  last complete chunk is lost; `spinrig recover` rewrites what is left into a \
+                  valid file"
+                .into(),
+        };
+        report.damage = Some(Damage {
+            error: e.to_string(),
+            messages_read: stats.messages,
+            last_log_time_ns: stats.last_log_time_ns,
+            summary,
+            messages_lost: lost,
+            explanation,
+        });
+    }
+    report.wall_time_s = started.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+fn session_from(meta: &BTreeMap<String, String>, config: &[u8], source: &str) -> Session {
+    let test = match meta.get("test").map(String::as_str) {
+        Some("runup") => crate::record::TestKind::Runup,
+        _ => crate::record::TestKind::Hammer,
+    };
+    let known = [
+        "test",
+        "rig",
+        "excitation_point_mm",
+        "response_point_mm",
+        "source",
+        "start_ns",
+    ];
+    Session {
+        test,
+        rig: meta.get("rig").cloned().unwrap_or_default(),
+        excitation_point_mm: meta.get("excitation_point_mm").and_then(|v| v.parse().ok()),
+        response_point_mm: meta.get("response_point_mm").and_then(|v| v.parse().ok()),
+        source: source.into(),
+        start_ns: meta
+            .get("start_ns")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0),
+        config_toml: String::from_utf8_lossy(config).into_owned(),
+        extra: meta
+            .iter()
+            .filter(|(k, _)| !known.contains(&k.as_str()))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect(),
+    }
+}
+
+/// Replays a candump `-l` log through the config's frame layouts; `on_block` sees every
+/// decoded block.
+pub fn replay_candump(
+    path: &Path,
+    config: &RigConfig,
+    config_toml: &str,
+    options: &ReplayOptions,
+    mut on_block: impl FnMut(&SampleBlock),
+) -> Result<ReplayReport, ReplayError> {
+    let started = Instant::now();
+    let mut decoder = FrameDecoder::new(config);
+    if !decoder.has_channels() {
+        return Err(ReplayError::Input {
+            file: path.to_path_buf(),
+            message: format!(
+                "rig '{}' defines no CAN layout for any channel (channels[].can): a candump log cannot be decoded",
+                config.rig.name
+            ),
+        });
+    }
+    let mut report = ReplayReport {
+        file: path.display().to_string(),
+        format: "candump".into(),
+        config_attached: true,
+        ..Default::default()
+    };
+    let mut recorder: Option<Recorder<BufWriter<File>>> = None;
+    let mut pacer = Pacer::new();
+    let mut out = Vec::new();
+    let mut error = None;
+    let reader = CandumpReader::open(path)?;
+    let mut handle = |out: &mut Vec<Decoded>,
+                      report: &mut ReplayReport,
+                      recorder: &mut Option<Recorder<BufWriter<File>>>|
+     -> Result<(), ReplayError> {
+        for d in out.drain(..) {
+            match d {
+                Decoded::Block(b) => {
+                    report
+                        .channels
+                        .entry(b.channel.clone())
+                        .or_default()
+                        .add(&b);
+                    if let Some(r) = recorder.as_mut() {
+                        r.write_block(&b)?;
+                    }
+                    on_block(&b);
+                }
+                Decoded::Event(e) => {
+                    *report.ingest_events.entry(e.kind.clone()).or_insert(0) += e.count;
+                    if let Some(r) = recorder.as_mut() {
+                        r.write("/spinrig/ingest", &e, e.t_ns)?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    };
+    for frame in reader {
+        let frame = match frame {
+            Ok(f) => f,
+            Err(e) => {
+                error = Some(e);
+                break;
+            }
+        };
+        if options.realtime {
+            pacer.wait_until(frame.t_ns);
+        }
+        if recorder.is_none()
+            && let Some(p) = &options.record
+        {
+            let session = Session {
+                test: config
+                    .test
+                    .as_ref()
+                    .map_or(crate::record::TestKind::Runup, |t| t.kind),
+                rig: config.rig.name.clone(),
+                excitation_point_mm: None,
+                response_point_mm: None,
+                source: "candump".into(),
+                start_ns: frame.t_ns,
+                config_toml: config_toml.to_string(),
+                extra: [("candump_file".to_string(), path.display().to_string())].into(),
+            };
+            recorder = Some(Recorder::create(p, &session)?);
+        }
+        decoder.push(&frame, &mut out);
+        handle(&mut out, &mut report, &mut recorder)?;
+    }
+    decoder.finish(&mut out);
+    handle(&mut out, &mut report, &mut recorder)?;
+    if let Some(r) = recorder {
+        r.finish()?;
+    }
+    report.decode = Some(decoder.stats().clone());
+    report.complete = error.is_none();
+    if let Some(e) = error {
+        report.damage = Some(Damage {
+            error: e.to_string(),
+            messages_read: decoder.stats().frames,
+            last_log_time_ns: None,
+            summary: None,
+            messages_lost: None,
+            explanation: "the log was read up to the bad line; the rest of it was not read".into(),
+        });
+    }
+    report.wall_time_s = started.elapsed().as_secs_f64();
+    Ok(report)
+}

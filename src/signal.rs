@@ -1,0 +1,95 @@
+//! Sample blocks and their bookkeeping: channel roles, the time base of a block, and the gap
+//! accounting that makes lost samples visible (a block's `first_sample` jumps; nothing is ever
+//! filled in).
+
+pub use crate::proto::SampleBlock;
+use std::collections::BTreeMap;
+
+/// What a channel measures, which decides how it is processed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChannelRole {
+    /// Impact hammer force (N).
+    Force,
+    /// Accelerometer (m/s^2): on the rotor in hammer tests, on the case in spin-ups.
+    Response,
+    /// Optical tachometer (V), one pulse a revolution.
+    Tacho,
+}
+
+/// Time of sample `index` of a channel that started at `start_ns`, ns since the Unix epoch.
+pub fn sample_time_ns(start_ns: u64, index: u64, sample_rate_hz: f64) -> u64 {
+    start_ns + (index as f64 * 1e9 / sample_rate_hz).round() as u64
+}
+
+/// A run of samples that never arrived.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Gap {
+    pub first_missing_sample: u64,
+    pub missing_samples: u64,
+}
+
+/// Running account of one channel's blocks.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ChannelTally {
+    pub unit: String,
+    pub sample_rate_hz: f64,
+    pub blocks: u64,
+    pub samples: u64,
+    pub first_sample: Option<u64>,
+    /// One past the last sample index seen.
+    pub end_sample: u64,
+    pub first_t0_ns: Option<u64>,
+    pub last_t0_ns: u64,
+    pub gaps: Vec<Gap>,
+    /// Blocks that started before the end of the previous one (overlap or reordering).
+    pub overlaps: u64,
+    pub min: f32,
+    pub max: f32,
+}
+
+impl ChannelTally {
+    pub fn add(&mut self, block: &SampleBlock) {
+        let n = block.samples.len() as u64;
+        if self.first_sample.is_none() {
+            self.first_sample = Some(block.first_sample);
+            self.first_t0_ns = Some(block.t0_ns);
+            self.unit = block.unit.clone();
+            self.sample_rate_hz = block.sample_rate_hz;
+            self.min = f32::INFINITY;
+            self.max = f32::NEG_INFINITY;
+        } else if block.first_sample > self.end_sample {
+            self.gaps.push(Gap {
+                first_missing_sample: self.end_sample,
+                missing_samples: block.first_sample - self.end_sample,
+            });
+        } else if block.first_sample < self.end_sample {
+            self.overlaps += 1;
+        }
+        for &x in &block.samples {
+            self.min = self.min.min(x);
+            self.max = self.max.max(x);
+        }
+        self.blocks += 1;
+        self.samples += n;
+        self.end_sample = self.end_sample.max(block.first_sample + n);
+        self.last_t0_ns = block.t0_ns;
+    }
+
+    pub fn missing_samples(&self) -> u64 {
+        self.gaps.iter().map(|g| g.missing_samples).sum()
+    }
+
+    /// Seconds covered from the first sample to the end of the last.
+    pub fn duration_s(&self) -> f64 {
+        match self.first_sample {
+            Some(first) if self.sample_rate_hz > 0.0 => {
+                (self.end_sample - first) as f64 / self.sample_rate_hz
+            }
+            _ => 0.0,
+        }
+    }
+}
+
+/// Tallies of every channel, by name.
+pub type Tallies = BTreeMap<String, ChannelTally>;

@@ -1,0 +1,339 @@
+//! Streaming reader of spinrig recordings (MCAP): sample blocks, other messages, metadata and
+//! attachments in file order, with memory bounded by the largest chunk. On a damaged file it
+//! yields every complete chunk, then says where the damage is and, when the file still has its
+//! summary, how much was lost.
+
+use crate::proto::{SampleBlock, SchemaName};
+use crate::record::DAQ_PREFIX;
+use mcap::records::Record;
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum McapReadError {
+    #[error("{file}: cannot open the recording: {source}")]
+    Open {
+        file: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{file}: damaged at or after byte {offset}: {message}")]
+    Damaged {
+        file: PathBuf,
+        offset: u64,
+        message: String,
+    },
+    #[error(
+        "{file}: message {sequence} on '{topic}' (log time {log_time_ns} ns) is not a valid \
+         {schema}: {message}"
+    )]
+    Decode {
+        file: PathBuf,
+        topic: String,
+        sequence: u32,
+        log_time_ns: u64,
+        schema: String,
+        message: String,
+    },
+    #[error("{file}: topic '{topic}' must carry protobuf {expected}, it carries {found}")]
+    WrongSchema {
+        file: PathBuf,
+        topic: String,
+        expected: &'static str,
+        found: String,
+    },
+}
+
+/// One record of a recording, owned.
+#[derive(Clone, Debug)]
+pub enum Item {
+    /// A raw block from a `/daq/<channel>` topic.
+    Block(SampleBlock),
+    /// Any other message on a spinrig topic (`/spinrig/...`), still encoded.
+    Message {
+        topic: String,
+        schema: String,
+        log_time_ns: u64,
+        data: Vec<u8>,
+    },
+    Metadata {
+        name: String,
+        metadata: BTreeMap<String, String>,
+    },
+    Attachment {
+        name: String,
+        media_type: String,
+        data: Vec<u8>,
+    },
+}
+
+/// What a reader has seen so far.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct ReadStats {
+    pub messages: u64,
+    pub bytes_read: u64,
+    /// Messages on topics that are neither `/daq/...` nor `/spinrig/...`, skipped, per topic.
+    pub skipped_topics: BTreeMap<String, u64>,
+    pub first_log_time_ns: Option<u64>,
+    pub last_log_time_ns: Option<u64>,
+    /// The file ended with its summary and footer.
+    pub complete: bool,
+}
+
+#[derive(Clone, Debug)]
+struct ChannelInfo {
+    topic: String,
+    schema: String,
+    encoding: String,
+}
+
+/// Streams a recording.
+pub struct McapReader<R> {
+    file: PathBuf,
+    source: R,
+    reader: LinearReader,
+    schemas: HashMap<u16, (String, String)>,
+    channels: HashMap<u16, ChannelInfo>,
+    stats: ReadStats,
+    done: bool,
+}
+
+impl McapReader<BufReader<File>> {
+    pub fn open(path: &Path) -> Result<Self, McapReadError> {
+        let f = File::open(path).map_err(|source| McapReadError::Open {
+            file: path.to_path_buf(),
+            source,
+        })?;
+        Ok(Self::new(BufReader::with_capacity(1 << 20, f), path))
+    }
+}
+
+impl<R: Read> McapReader<R> {
+    /// Reads a recording from `source`; `name` names it in errors.
+    pub fn new(source: R, name: &Path) -> Self {
+        let options = LinearReaderOptions::default()
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(1 << 30);
+        Self {
+            file: name.to_path_buf(),
+            source,
+            reader: LinearReader::new_with_options(options),
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            stats: ReadStats::default(),
+            done: false,
+        }
+    }
+
+    pub fn stats(&self) -> &ReadStats {
+        &self.stats
+    }
+
+    fn damaged(&mut self, message: String) -> McapReadError {
+        self.done = true;
+        McapReadError::Damaged {
+            file: self.file.clone(),
+            offset: self.stats.bytes_read,
+            message,
+        }
+    }
+
+    /// The next raw record, owned; `None` at the end of the file.
+    pub fn next_record(&mut self) -> Option<Result<Record<'static>, McapReadError>> {
+        if self.done {
+            return None;
+        }
+        loop {
+            let event = match self.reader.next_event() {
+                None => {
+                    self.done = true;
+                    return None;
+                }
+                Some(Err(e)) => {
+                    let message = match &e {
+                        mcap::McapError::UnexpectedEof => {
+                            "the file ends inside a record (the writer did not finish)".to_string()
+                        }
+                        other => other.to_string(),
+                    };
+                    return Some(Err(self.damaged(message)));
+                }
+                Some(Ok(event)) => event,
+            };
+            match event {
+                LinearReadEvent::ReadRequest(need) => {
+                    let buf = self.reader.insert(need);
+                    let n = loop {
+                        match self.source.read(buf) {
+                            Ok(n) => break n,
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                            Err(e) => {
+                                return Some(Err(self.damaged(format!("read failed: {e}"))));
+                            }
+                        }
+                    };
+                    self.reader.notify_read(n);
+                    self.stats.bytes_read += n as u64;
+                }
+                LinearReadEvent::Record { opcode, data } => {
+                    let record = match mcap::parse_record(opcode, data) {
+                        Ok(r) => r.into_owned(),
+                        Err(e) => {
+                            return Some(Err(self.damaged(format!("bad record: {e}"))));
+                        }
+                    };
+                    if matches!(record, Record::Footer(_)) {
+                        self.stats.complete = true;
+                    }
+                    return Some(Ok(record));
+                }
+            }
+        }
+    }
+
+    fn item(&mut self, record: Record<'static>) -> Option<Result<Item, McapReadError>> {
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas
+                    .insert(header.id, (header.name, header.encoding));
+                None
+            }
+            Record::Channel(c) => {
+                let (schema, _) = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                self.channels.insert(
+                    c.id,
+                    ChannelInfo {
+                        topic: c.topic,
+                        schema,
+                        encoding: c.message_encoding,
+                    },
+                );
+                None
+            }
+            Record::Message { header, data } => {
+                let Some(channel) = self.channels.get(&header.channel_id).cloned() else {
+                    return Some(Err(self.damaged(format!(
+                        "message {} refers to channel {} that was never defined",
+                        header.sequence, header.channel_id
+                    ))));
+                };
+                self.stats.messages += 1;
+                self.stats.first_log_time_ns.get_or_insert(header.log_time);
+                self.stats.last_log_time_ns = Some(header.log_time);
+                if channel.topic.starts_with(DAQ_PREFIX) {
+                    if channel.schema != SampleBlock::SCHEMA || channel.encoding != "protobuf" {
+                        self.done = true;
+                        return Some(Err(McapReadError::WrongSchema {
+                            file: self.file.clone(),
+                            topic: channel.topic,
+                            expected: SampleBlock::SCHEMA,
+                            found: format!("{} ({})", channel.schema, channel.encoding),
+                        }));
+                    }
+                    match <SampleBlock as prost::Message>::decode(data.as_ref()) {
+                        Ok(block) => Some(Ok(Item::Block(block))),
+                        Err(e) => {
+                            self.done = true;
+                            Some(Err(McapReadError::Decode {
+                                file: self.file.clone(),
+                                topic: channel.topic,
+                                sequence: header.sequence,
+                                log_time_ns: header.log_time,
+                                schema: channel.schema,
+                                message: e.to_string(),
+                            }))
+                        }
+                    }
+                } else if channel.topic.starts_with("/spinrig/") {
+                    Some(Ok(Item::Message {
+                        topic: channel.topic,
+                        schema: channel.schema,
+                        log_time_ns: header.log_time,
+                        data: data.into_owned(),
+                    }))
+                } else {
+                    *self.stats.skipped_topics.entry(channel.topic).or_insert(0) += 1;
+                    None
+                }
+            }
+            Record::Metadata(m) => Some(Ok(Item::Metadata {
+                name: m.name,
+                metadata: m.metadata,
+            })),
+            Record::Attachment { header, data, .. } => Some(Ok(Item::Attachment {
+                name: header.name,
+                media_type: header.media_type,
+                data: data.into_owned(),
+            })),
+            _ => None,
+        }
+    }
+}
+
+impl<R: Read> Iterator for McapReader<R> {
+    type Item = Result<Item, McapReadError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            match self.next_record()? {
+                Err(e) => return Some(Err(e)),
+                Ok(record) => {
+                    if let Some(item) = self.item(record) {
+                        return Some(item);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Message count and time range from a recording's summary, read from its end (bounded
+/// memory); `None` when the file has no valid footer or statistics.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SummaryStats {
+    pub message_count: u64,
+    pub message_start_time_ns: u64,
+    pub message_end_time_ns: u64,
+}
+
+pub fn summary_stats(path: &Path) -> Option<SummaryStats> {
+    const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+    const FOOTER_LEN: u64 = 1 + 8 + 8 + 8 + 4;
+    let mut f = File::open(path).ok()?;
+    let len = f.metadata().ok()?.len();
+    let tail = FOOTER_LEN + MAGIC.len() as u64;
+    if len < tail + MAGIC.len() as u64 {
+        return None;
+    }
+    f.seek(SeekFrom::Start(len - tail)).ok()?;
+    let mut buf = vec![0u8; tail as usize];
+    f.read_exact(&mut buf).ok()?;
+    if &buf[FOOTER_LEN as usize..] != MAGIC || buf[0] != 0x02 {
+        return None;
+    }
+    let summary_start = u64::from_le_bytes(buf[9..17].try_into().ok()?);
+    let footer_at = len - tail;
+    if summary_start == 0 || summary_start >= footer_at || footer_at - summary_start > 64 << 20 {
+        return None;
+    }
+    f.seek(SeekFrom::Start(summary_start)).ok()?;
+    let mut summary = vec![0u8; (footer_at - summary_start) as usize];
+    f.read_exact(&mut summary).ok()?;
+    let mut at = 0usize;
+    while at + 9 <= summary.len() {
+        let op = summary[at];
+        let n = u64::from_le_bytes(summary[at + 1..at + 9].try_into().ok()?) as usize;
+        let body = summary.get(at + 9..at + 9 + n)?;
+        if let Ok(Record::Statistics(s)) = mcap::parse_record(op, body) {
+            return Some(SummaryStats {
+                message_count: s.message_count,
+                message_start_time_ns: s.message_start_time,
+                message_end_time_ns: s.message_end_time,
+            });
+        }
+        at += 9 + n;
+    }
+    None
+}
