@@ -304,9 +304,9 @@ fn replay_table(r: &ReplayReport) -> String {
             t.unit,
             t.sample_rate_hz,
             t.samples,
-            t.duration_s(),
+            t.duration_s,
             t.gaps.len(),
-            t.missing_samples(),
+            t.missing_samples,
             t.min,
             t.max
         );

@@ -46,6 +46,10 @@ pub struct ChannelTally {
     pub overlaps: u64,
     pub min: f32,
     pub max: f32,
+    /// Seconds from the first sample to the end of the last.
+    pub duration_s: f64,
+    /// Samples that never arrived (sum over `gaps`).
+    pub missing_samples: u64,
 }
 
 impl ChannelTally {
@@ -74,19 +78,11 @@ impl ChannelTally {
         self.samples += n;
         self.end_sample = self.end_sample.max(block.first_sample + n);
         self.last_t0_ns = block.t0_ns;
-    }
-
-    pub fn missing_samples(&self) -> u64 {
-        self.gaps.iter().map(|g| g.missing_samples).sum()
-    }
-
-    /// Seconds covered from the first sample to the end of the last.
-    pub fn duration_s(&self) -> f64 {
-        match self.first_sample {
-            Some(first) if self.sample_rate_hz > 0.0 => {
-                (self.end_sample - first) as f64 / self.sample_rate_hz
-            }
-            _ => 0.0,
+        self.missing_samples = self.gaps.iter().map(|g| g.missing_samples).sum();
+        if let Some(first) = self.first_sample
+            && self.sample_rate_hz > 0.0
+        {
+            self.duration_s = (self.end_sample - first) as f64 / self.sample_rate_hz;
         }
     }
 }

@@ -506,7 +506,7 @@ pub mod socket {
     #[derive(Debug, thiserror::Error)]
     pub enum SocketError {
         #[error(
-            "CAN interface '{interface}': this kernel has no SocketCAN support ({source}); replay a candump log instead"
+            "CAN interface '{interface}': not available here, no SocketCAN support or no such interface ({source}); replay a candump log instead"
         )]
         NoCan {
             interface: String,
