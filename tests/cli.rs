@@ -119,3 +119,36 @@ fn fit_supports_reports_the_identification_beside_the_configured_element() {
             .is_some_and(|c| !c.is_empty())
     );
 }
+
+#[test]
+fn simulate_refuses_a_bad_effect_and_a_bad_override_with_exit_2() {
+    let dir = std::env::temp_dir().join(format!("spinrig-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out_file = dir.join("x.mcap");
+    for (args, want) in [
+        (
+            vec!["--effect", "support_stiffness:scale=9"],
+            "scale = 9 is outside",
+        ),
+        (vec!["--effect", "warp:x=1"], "effect 'warp': unknown"),
+        (
+            vec!["--set", "daq.sample_rate_hz=-5"],
+            "daq.sample_rate_hz: must be positive",
+        ),
+        (vec!["--set", "nonsense"], "expected key.path=value"),
+        (vec!["--hits", "3"], "--hits applies to hammer tests"),
+    ] {
+        let out = spinrig()
+            .arg("simulate")
+            .args(&args)
+            .arg("-o")
+            .arg(&out_file)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(out.stdout.is_empty());
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -173,3 +173,78 @@ fn a_mesh_or_sweep_too_fine_to_compute_is_refused() {
         "{e}"
     );
 }
+
+fn free_free_text() -> String {
+    std::fs::read_to_string(committed("free-free.toml")).unwrap()
+}
+
+#[test]
+fn a_can_layout_that_does_not_fit_its_frame_is_named() {
+    let text = free_free_text().replacen("samples_per_frame = 21", "samples_per_frame = 22", 1);
+    let e = error_of(&text);
+    assert!(
+        e.contains("channels[0].can.samples_per_frame")
+            && e.contains("22 i24 samples and the counter byte need 67 bytes"),
+        "{e}"
+    );
+    let classic = free_free_text().replacen("fd = true", "fd = false", 1);
+    let e = error_of(&classic);
+    assert!(e.contains("a classic CAN frame holds 8"), "{e}");
+}
+
+#[test]
+fn acquisition_mistakes_are_named() {
+    let cases = [
+        (
+            "id = 0x102",
+            "id = 0x101",
+            "channels[1].can.id: 0x101 is also used by channels[0]",
+        ),
+        (
+            "role = \"force\"",
+            "role = \"torque\"",
+            "unknown variant `torque`",
+        ),
+        (
+            "response_point = \"accelerometer\"",
+            "response_point = \"nose\"",
+            "test.response_point: unknown measurement point 'nose'",
+        ),
+        (
+            "sample_rate_hz = 51200.0",
+            "sample_rate_hz = 0.0",
+            "daq.sample_rate_hz: must be positive",
+        ),
+        (
+            "pulse_ms = 0.2",
+            "pulse_ms = 20.0",
+            "simulator.hammer.pulse_ms",
+        ),
+        (
+            "spacing_s = [0.4, 0.6]",
+            "spacing_s = [0.6, 0.4]",
+            "simulator.hammer.spacing_s",
+        ),
+        (
+            "double_hit_rate = 0.0",
+            "double_hit_rate = 1.5",
+            "simulator.hammer.double_hit_rate",
+        ),
+        ("scale = 6.0e-3", "scale = 0.0", "channels[1].can.scale"),
+    ];
+    for (from, to, want) in cases {
+        let text = free_free_text().replacen(from, to, 1);
+        assert_ne!(text, free_free_text(), "{from} not found");
+        let e = error_of(&text);
+        assert!(e.contains(want), "{to}: {e}");
+    }
+    let text = prototype_text().replacen("ramp_to_rpm = 60000.0", "ramp_to_rpm = 160000.0", 1);
+    let e = error_of(&text);
+    assert!(
+        e.contains("simulator.runup.profile[0].ramp_to_rpm: 160000 rpm is above rig.max_speed_rpm"),
+        "{e}"
+    );
+    let text = prototype_text().replacen("case_mass_kg = 2.0\n", "", 1);
+    let e = error_of(&text);
+    assert!(e.contains("rig.case_mass_kg"), "{e}");
+}

@@ -32,6 +32,22 @@ fn blocks_of(path: &Path) -> Vec<SampleBlock> {
         .collect()
 }
 
+/// `spinrig replay --json FILE`, which must succeed: its report.
+fn replay_ok(path: &Path) -> serde_json::Value {
+    let out = spinrig()
+        .args(["replay", "--json"])
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 fn record(sim: &mut Simulation, path: &Path) {
     let mut rec = Recorder::create(path, &sim.session()).unwrap();
     for b in sim.by_ref() {
@@ -203,17 +219,7 @@ fn a_recording_written_with_plain_mcap_and_prost_replays() {
         .flat_map(|b| b.samples.iter().copied())
         .collect();
     assert_eq!(all, (0..1000).map(|i| i as f32).collect::<Vec<_>>());
-    let out = spinrig()
-        .args(["replay", "--json"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = replay_ok(&path);
     assert_eq!(v["channels"]["accel"]["samples"], 1000);
     assert_eq!(v["channels"]["accel"]["gaps"].as_array().unwrap().len(), 0);
     // the camera topic is not ours: skipped and reported, not an error
@@ -361,17 +367,7 @@ fn sigkill_loses_at_most_the_last_second_and_recover_reads_whole() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let out = spinrig()
-        .args(["replay", "--json"])
-        .arg(&fixed)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = replay_ok(&fixed);
     assert_eq!(v["complete"], true);
     assert_eq!(v["config_attached"], true);
     assert_eq!(v["session"]["test"], "hammer");
@@ -381,4 +377,36 @@ fn sigkill_loses_at_most_the_last_second_and_recover_reads_whole() {
     let lost_s = elapsed_s - kept_s;
     println!("killed after {elapsed_s:.3} s; {kept_s:.3} s recovered; at most {lost_s:.3} s lost");
     assert!(lost_s <= 1.25, "lost up to {lost_s:.3} s");
+}
+
+#[test]
+fn the_committed_recordings_replay_whole_and_gapless() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("recordings");
+    let mut total = 0u64;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        total += std::fs::metadata(&path).unwrap().len();
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+        if ext != "mcap" && ext != "log" {
+            continue;
+        }
+        let v = replay_ok(&path);
+        assert_eq!(v["complete"], true, "{}", path.display());
+        let channels = v["channels"].as_object().unwrap();
+        assert_eq!(channels.len(), 2, "{}", path.display());
+        for (name, t) in channels {
+            assert!(t["samples"].as_u64().unwrap() > 10_000, "{name}");
+            assert_eq!(
+                t["gaps"].as_array().unwrap().len(),
+                0,
+                "{}: {name}",
+                path.display()
+            );
+        }
+        if ext == "mcap" {
+            assert_eq!(v["config_attached"], true);
+            assert!(["hammer", "runup"].contains(&v["session"]["test"].as_str().unwrap()));
+        }
+    }
+    assert!(total < 10_000_000, "recordings/ holds {total} bytes");
 }

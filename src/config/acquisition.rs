@@ -250,9 +250,9 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
                 v.add(
                     &format!("{f}.can.samples_per_frame"),
                     format!(
-                        "{} {:?} samples and the counter byte need {} bytes; a {} frame holds {max_payload}",
+                        "{} {} samples and the counter byte need {} bytes; a {} frame holds {max_payload}",
                         can.samples_per_frame,
-                        can.format,
+                        format!("{:?}", can.format).to_lowercase(),
                         can.payload_len(),
                         if fd { "CAN FD" } else { "classic CAN" }
                     ),

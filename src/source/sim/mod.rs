@@ -70,6 +70,24 @@ impl Simulation {
                 message: "the config has no [test] section: say kind = \"hammer\" or \"runup\""
                     .into(),
             })?;
+        if kind == TestKind::Runup {
+            for (flag, set) in [
+                ("--hits", options.hits.is_some()),
+                ("--double-hit-rate", options.double_hit_rate.is_some()),
+                ("--overload-rate", options.overload_rate.is_some()),
+                ("--excitation", options.excitation_point.is_some()),
+                ("--response", options.response_point.is_some()),
+            ] {
+                if set {
+                    return Err(SimError::Setup {
+                        rig: config.rig.name.clone(),
+                        message: format!(
+                            "{flag} applies to hammer tests; this config runs a run-up"
+                        ),
+                    });
+                }
+            }
+        }
         let mut effective = config.clone();
         let mut applied = Vec::new();
         for e in &options.effects {
