@@ -763,14 +763,41 @@ pub fn apply_overrides(
         };
         let keys: Vec<&str> = path.trim().split('.').collect();
         let mut at = &mut table;
-        for k in &keys[..keys.len() - 1] {
-            at = at
-                .entry(k.to_string())
-                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+        for (depth, k) in keys.iter().enumerate() {
+            // `name[i]` picks the i-th table of an array of tables, e.g. `channels[1].range`
+            let (name, index) = match k.split_once('[') {
+                Some((n, rest)) => {
+                    let i = rest
+                        .strip_suffix(']')
+                        .and_then(|i| i.parse::<usize>().ok())
+                        .ok_or_else(|| perr(format!("--set '{o}': bad index in '{k}'")))?;
+                    (n, Some(i))
+                }
+                None => (*k, None),
+            };
+            let last = depth + 1 == keys.len();
+            if last && index.is_none() {
+                at.insert(name.to_string(), value.clone());
+                break;
+            }
+            let entry = at
+                .entry(name.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            let entry = match index {
+                None => entry,
+                Some(i) => entry
+                    .as_array_mut()
+                    .and_then(|a| a.get_mut(i))
+                    .ok_or_else(|| perr(format!("--set '{o}': '{name}' has no entry {i}")))?,
+            };
+            if last {
+                *entry = value.clone();
+                break;
+            }
+            at = entry
                 .as_table_mut()
                 .ok_or_else(|| perr(format!("--set '{o}': '{k}' is not a table")))?;
         }
-        at.insert(keys[keys.len() - 1].to_string(), value);
     }
     toml::to_string(&table).map_err(|e| perr(e.to_string()))
 }

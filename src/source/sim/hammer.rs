@@ -1,10 +1,12 @@
 //! Simulated hammer test of a free rotor: half-sine force pulses at the excitation point, the
 //! accelerometer's response from the model's free-free modes, noise, double hits and overloads.
 //!
-//! Each mode below 0.45 of the sample rate responds with its viscous equivalent of the modal
-//! loss factor (`zeta = eta / 2`, equal at resonance). The response to a half-sine pulse is
-//! evaluated in closed form, so the only error is the modal truncation: modes above 0.45 fs are
-//! left out, the rigid-body modes are kept (they give the accelerance's mass line).
+//! Each mode responds with its viscous equivalent of the modal loss factor (`zeta = eta / 2`,
+//! equal at resonance). The response to a half-sine pulse is evaluated in closed form at four
+//! times the sample rate, then both channels pass the same anti-aliasing filter (a 257-tap
+//! Blackman-windowed sinc at 0.45 fs, as a DAQ's filter does) and are decimated. Modes above
+//! 0.45 of the internal rate are left out; the rigid-body modes are kept (they give the
+//! accelerance's mass line).
 
 use super::{Common, SimError, SimOptions, clip};
 use crate::config::{ChannelSpec, RigConfig, SimHammer};
@@ -48,8 +50,21 @@ struct SimMode {
     state: C64,
 }
 
+/// Internal oversampling of the hammer simulation.
+const OVERSAMPLE: usize = 4;
+/// Anti-aliasing filter length at the internal rate (odd: a whole-sample delay of 32 outputs).
+const AA_TAPS: usize = 257;
+
 pub struct HammerSim {
     pub(super) common: Common,
+    /// Anti-aliasing filter at the internal rate.
+    fir: Vec<f64>,
+    /// The last `AA_TAPS` internal samples of force and acceleration (ring buffers).
+    hist_force: Vec<f64>,
+    hist_accel: Vec<f64>,
+    hist_pos: usize,
+    /// Index of the next internal sample to compute (starts before 0 by the filter delay).
+    next_internal: i64,
     channels: Vec<ChannelSpec>,
     force_range: f64,
     accel_range: f64,
@@ -143,12 +158,13 @@ impl HammerSim {
             source,
         })?;
         let fs = common.sample_rate_hz;
+        let fs_internal = fs * OVERSAMPLE as f64;
         let mut modes = Vec::new();
         let mut direct = 0.0;
         let mut truth_modes = Vec::new();
         for r in 0..ff.freqs_hz.len() {
             let f = ff.freqs_hz[r];
-            if f > 0.45 * fs {
+            if f > 0.45 * fs_internal {
                 continue;
             }
             let pp = ff.shapes[(resp_dof, r)] * ff.shapes[(exc_dof, r)];
@@ -160,12 +176,14 @@ impl HammerSim {
             let zeta = 0.5 * ff.modal_loss_factors[r];
             let wd = w * (1.0 - zeta * zeta).sqrt();
             let pole = C64::new(-zeta * w, wd);
-            truth_modes.push((f, zeta));
+            if f < 0.45 * fs {
+                truth_modes.push((f, zeta));
+            }
             modes.push(SimMode {
                 pole,
                 wd,
                 participation: pp,
-                step: (pole / fs).exp(),
+                step: (pole / fs_internal).exp(),
                 state: C64::new(0.0, 0.0),
             });
         }
@@ -206,7 +224,28 @@ impl HammerSim {
         }
         // the last response decays for at least one more spacing
         let end_s = t + hammer.spacing_s[0].max(0.5);
+        let half = (AA_TAPS / 2) as f64;
+        let cutoff = 0.45 / OVERSAMPLE as f64; // cycles per internal sample
+        let mut fir: Vec<f64> = (0..AA_TAPS)
+            .map(|k| {
+                let x = k as f64 - half;
+                let sinc = if x == 0.0 {
+                    2.0 * cutoff
+                } else {
+                    (2.0 * std::f64::consts::PI * cutoff * x).sin() / (std::f64::consts::PI * x)
+                };
+                let w = 2.0 * std::f64::consts::PI * k as f64 / (AA_TAPS - 1) as f64;
+                sinc * (0.42 - 0.5 * w.cos() + 0.08 * (2.0 * w).cos())
+            })
+            .collect();
+        let gain: f64 = fir.iter().sum();
+        fir.iter_mut().for_each(|h| *h /= gain);
         Ok(Self {
+            fir,
+            hist_force: vec![0.0; AA_TAPS],
+            hist_accel: vec![0.0; AA_TAPS],
+            hist_pos: 0,
+            next_internal: -((AA_TAPS / 2) as i64),
             channels: vec![force.clone(), accel.clone()],
             force_range: force.range,
             accel_range: accel.range,
@@ -284,36 +323,26 @@ impl HammerSim {
             return None;
         }
         let n = remaining.min(self.common.block_size as u64) as usize;
-        let fs = self.common.sample_rate_hz;
+        let fs_internal = self.common.sample_rate_hz * OVERSAMPLE as f64;
         let mut bufs = [Vec::with_capacity(n), Vec::with_capacity(n)];
         for k in 0..n {
-            let t = (self.common.produced + k as u64) as f64 / fs;
-            // retire pulses that ended before t into the modal states
-            while let Some(p) = self.pulses.get(self.next_pulse).copied() {
-                if t < p.start_s + p.duration_s {
-                    break;
-                }
-                let beta = std::f64::consts::PI / p.duration_s;
-                for m in &mut self.modes {
-                    m.state += (m.pole * (t - p.start_s)).exp()
-                        * integral(m.pole, beta, p.duration_s)
-                        * p.peak_n;
-                }
-                self.next_pulse += 1;
+            let out_index = (self.common.produced + k as u64) as i64;
+            // the filter is centred on the output sample: compute up to half its length ahead
+            let newest = OVERSAMPLE as i64 * out_index + (AA_TAPS / 2) as i64;
+            while self.next_internal <= newest {
+                let t = self.next_internal as f64 / fs_internal;
+                let (force, accel) = self.internal_sample(t);
+                self.hist_pos = (self.hist_pos + 1) % AA_TAPS;
+                self.hist_force[self.hist_pos] = force;
+                self.hist_accel[self.hist_pos] = accel;
+                self.next_internal += 1;
             }
-            let mut accel = 0.0;
-            let mut force = 0.0;
-            for p in self.pulses[self.next_pulse..].iter() {
-                if p.start_s > t {
-                    break;
-                }
-                force += self.pulse_terms(p, t, &mut accel);
+            let (mut force, mut accel) = (0.0, 0.0);
+            for (j, h) in self.fir.iter().enumerate() {
+                let at = (self.hist_pos + AA_TAPS - j) % AA_TAPS;
+                force += h * self.hist_force[at];
+                accel += h * self.hist_accel[at];
             }
-            for m in &mut self.modes {
-                accel += m.participation * (m.pole * m.pole * m.state).im / m.wd;
-                m.state *= m.step;
-            }
-            accel += self.direct * force;
             let f_meas = force + self.force_noise * self.rng.normal();
             let a_meas = accel + self.accel_noise * self.rng.normal();
             bufs[0].push(clip(f_meas, self.force_range));
@@ -322,6 +351,41 @@ impl HammerSim {
         let channels = self.channels.clone();
         self.common.push(&channels, &mut bufs);
         self.common.pop()
+    }
+}
+
+impl HammerSim {
+    /// True force and acceleration at internal time `t` (before 0: nothing yet).
+    fn internal_sample(&mut self, t: f64) -> (f64, f64) {
+        if t < 0.0 {
+            return (0.0, 0.0);
+        }
+        // retire pulses that ended before t into the modal states
+        while let Some(p) = self.pulses.get(self.next_pulse).copied() {
+            if t < p.start_s + p.duration_s {
+                break;
+            }
+            let beta = std::f64::consts::PI / p.duration_s;
+            for m in &mut self.modes {
+                m.state += (m.pole * (t - p.start_s)).exp()
+                    * integral(m.pole, beta, p.duration_s)
+                    * p.peak_n;
+            }
+            self.next_pulse += 1;
+        }
+        let mut accel = 0.0;
+        let mut force = 0.0;
+        for p in self.pulses[self.next_pulse..].iter() {
+            if p.start_s > t {
+                break;
+            }
+            force += self.pulse_terms(p, t, &mut accel);
+        }
+        for m in &mut self.modes {
+            accel += m.participation * (m.pole * m.pole * m.state).im / m.wd;
+            m.state *= m.step;
+        }
+        (force, accel + self.direct * force)
     }
 }
 
