@@ -9,6 +9,7 @@
 //! `proto` the recording schema, `rng` the simulator's deterministic random numbers.
 
 pub mod config;
+pub mod dsp;
 pub mod effects;
 pub mod fem;
 pub mod optim;

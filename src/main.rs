@@ -125,6 +125,21 @@ struct PredictArgs {
     json: bool,
 }
 
+/// Writes to stdout; a reader that went away (a closed pipe, `| head`) is not an error of ours.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
 /// Failure of a command, with its exit code.
 enum Failure {
     BadInput(String),
@@ -159,7 +174,7 @@ fn load_config_with(
 
 fn print_json<T: serde::Serialize>(value: &T) -> Result<(), Failure> {
     let text = serde_json::to_string_pretty(value).map_err(|e| Failure::BadInput(e.to_string()))?;
-    println!("{text}");
+    outln!("{text}");
     Ok(())
 }
 
@@ -209,7 +224,7 @@ fn run_simulate(args: &SimulateArgs) -> Result<(), Failure> {
     if args.json {
         return print_json(&report);
     }
-    println!(
+    outln!(
         "{}: {} test of rig '{}', seed {}, {:.2} s at {} Hz: {} blocks, {} samples{}, {:.2} MB, in {:.2} s",
         report.output,
         report.test,
@@ -228,7 +243,7 @@ fn run_simulate(args: &SimulateArgs) -> Result<(), Failure> {
         report.wall_time_s
     );
     if let Some(t) = &report.truth {
-        println!("truth: {t}");
+        outln!("truth: {t}");
     }
     Ok(())
 }
@@ -250,7 +265,7 @@ fn run_replay(args: &ReplayArgs) -> Result<(), Failure> {
     if args.json {
         print_json(&report)?;
     } else {
-        print!("{}", replay_table(&report));
+        out!("{}", replay_table(&report));
     }
     if let Some(d) = &report.damage {
         return Err(Failure::BadInput(format!(
@@ -347,7 +362,7 @@ fn run_recover(args: &RecoverArgs) -> Result<(), Failure> {
         (Some(a), Some(b)) => format!(", {:.3} s of data", (b - a) as f64 * 1e-9),
         _ => String::new(),
     };
-    println!(
+    outln!(
         "{}: {} messages, {} metadata records, {} attachments kept{span}",
         args.output.display(),
         report.messages,
@@ -355,8 +370,8 @@ fn run_recover(args: &RecoverArgs) -> Result<(), Failure> {
         report.attachments
     );
     match &report.damage {
-        Some(d) => println!("input damage: {d}\neverything after it is lost"),
-        None if report.input_complete => println!("the input was already complete"),
+        Some(d) => outln!("input damage: {d}\neverything after it is lost"),
+        None if report.input_complete => outln!("the input was already complete"),
         None => {}
     }
     Ok(())
@@ -375,9 +390,9 @@ fn run_predict(args: &PredictArgs) -> Result<(), Failure> {
     if args.json {
         let text =
             serde_json::to_string_pretty(&p).map_err(|e| Failure::BadInput(e.to_string()))?;
-        println!("{text}");
+        outln!("{text}");
     } else {
-        print!("{}", spinrig::report::predict_table(&p));
+        out!("{}", spinrig::report::predict_table(&p));
     }
     Ok(())
 }

@@ -1,0 +1,6 @@
+//! Signal processing, pure numerics (no I/O, no async): windows and cross-spectral FRF
+//! estimators today; impact-hit processing, modal fitting, tacho and orders to come.
+
+pub mod impact;
+pub mod spectral;
+pub mod window;
