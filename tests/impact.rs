@@ -17,13 +17,16 @@ fn settings() -> TriggerSettings {
     }
 }
 
+/// Force and response samples of one block index, as they arrive.
+type Pair = (Option<Vec<f32>>, Option<Vec<f32>>);
+
 /// Runs the trigger over a stream of blocks (both channels, paired by first sample).
 fn find_hits(
     blocks: impl Iterator<Item = spinrig::proto::SampleBlock>,
     fs: f64,
 ) -> Vec<spinrig::dsp::impact::HitRecord> {
     let mut trigger = HitTrigger::new(settings(), fs);
-    let mut pending: BTreeMap<u64, (Option<Vec<f32>>, Option<Vec<f32>>)> = BTreeMap::new();
+    let mut pending: BTreeMap<u64, Pair> = BTreeMap::new();
     let mut hits = Vec::new();
     for b in blocks {
         let e = pending.entry(b.first_sample).or_default();
