@@ -260,6 +260,7 @@ pub fn config_meshed(p: &[f64], kind: Kind, element_mm: f64) -> RigConfig {
         can: None,
         test: None,
         simulator: None,
+        processing: Default::default(),
     }
 }
 

@@ -8,6 +8,8 @@
 //! and CAN, `record` the MCAP recorder, `recover` the repair of recordings whose writer died,
 //! `proto` the recording schema, `rng` the simulator's deterministic random numbers.
 
+pub mod analysis;
+pub mod compare;
 pub mod config;
 pub mod dsp;
 pub mod effects;

@@ -252,6 +252,7 @@ fn run_replay(args: &ReplayArgs) -> Result<(), Failure> {
     let options = ReplayOptions {
         realtime: args.realtime,
         record: args.record.clone(),
+        analyse: true,
     };
     let is_log = args.file.extension().is_some_and(|e| e == "log");
     let report = if is_log {

@@ -46,6 +46,11 @@ pub struct ReplayReport {
     pub complete: bool,
     pub damage: Option<Damage>,
     pub wall_time_s: f64,
+    /// Hammer sessions: `hits`, `frf`, `modes`, `comparison`, `verdict`.
+    #[serde(flatten)]
+    pub hammer: Option<crate::analysis::HammerResults>,
+    /// Why the session could not be analysed, when it could not.
+    pub analysis_error: Option<String>,
 }
 
 /// Where a file was damaged and what is known to be lost.
@@ -67,6 +72,8 @@ pub struct ReplayOptions {
     pub realtime: bool,
     /// Re-record what is replayed (a candump log becomes an MCAP recording).
     pub record: Option<PathBuf>,
+    /// Process the session (hammer tests today) with the attached rig config.
+    pub analyse: bool,
 }
 
 /// Sleeps so that data time `t_ns` is not delivered before its wall-clock moment.
@@ -114,6 +121,9 @@ pub fn replay_mcap(
     let mut pacer = Pacer::new();
     let mut recorder: Option<Recorder<BufWriter<File>>> = None;
     let mut pending_session: Option<Session> = None;
+    let mut config_text: Option<String> = None;
+    let mut analysis: Option<crate::analysis::HammerAnalysis> = None;
+    let mut analysis_tried = false;
     let mut error = None;
     for item in reader.by_ref() {
         let item = match item {
@@ -129,6 +139,19 @@ pub fn replay_mcap(
                     pacer.wait_until(b.t0_ns);
                 }
                 report.channels.entry(b.channel.clone()).or_default().add(b);
+                if options.analyse && !analysis_tried {
+                    analysis_tried = true;
+                    match hammer_analysis(path, &report.session, config_text.as_deref()) {
+                        Ok(a) => analysis = a,
+                        Err(e) => {
+                            tracing::warn!(file = %path.display(), "not analysed: {e}");
+                            report.analysis_error = Some(e);
+                        }
+                    }
+                }
+                if let Some(a) = analysis.as_mut() {
+                    a.push(b);
+                }
             }
             Item::Message { topic, data, .. } => {
                 *report.results.entry(topic.clone()).or_insert(0) += 1;
@@ -143,6 +166,7 @@ pub fn replay_mcap(
             }
             Item::Attachment { name, data, .. } if name == crate::record::CONFIG_ATTACHMENT => {
                 report.config_attached = true;
+                config_text = Some(String::from_utf8_lossy(data).into_owned());
                 if options.record.is_some() {
                     pending_session = Some(session_from(&report.session, data, "mcap"));
                 }
@@ -167,6 +191,7 @@ pub fn replay_mcap(
     if let Some(rec) = recorder {
         rec.finish()?;
     }
+    report.hammer = analysis.map(|a| a.results());
     let stats = reader.stats().clone();
     report.skipped_topics = stats.skipped_topics.clone();
     report.complete = stats.complete && error.is_none();
@@ -196,6 +221,36 @@ pub fn replay_mcap(
     }
     report.wall_time_s = started.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// The hammer analysis a recording asks for: `None` for other tests.
+fn hammer_analysis(
+    path: &Path,
+    session: &BTreeMap<String, String>,
+    config_text: Option<&str>,
+) -> Result<Option<crate::analysis::HammerAnalysis>, String> {
+    if session.get("test").map(String::as_str) != Some("hammer") {
+        return Ok(None);
+    }
+    let text = config_text.ok_or("the recording has no rig config attached")?;
+    let origin = PathBuf::from(format!(
+        "{}:{}",
+        path.display(),
+        crate::record::CONFIG_ATTACHMENT
+    ));
+    let config = RigConfig::parse(text, &origin).map_err(|e| e.to_string())?;
+    let point = |key: &str| -> Result<f64, String> {
+        session
+            .get(key)
+            .and_then(|v| v.parse().ok())
+            .ok_or_else(|| format!("spinrig.session has no {key}"))
+    };
+    crate::analysis::HammerAnalysis::new(
+        &config,
+        point("excitation_point_mm")?,
+        point("response_point_mm")?,
+    )
+    .map(Some)
 }
 
 fn session_from(meta: &BTreeMap<String, String>, config: &[u8], source: &str) -> Session {

@@ -203,6 +203,87 @@ pub struct SimulatorSection {
     pub runup: Option<SimRunup>,
 }
 
+/// Processing of hammer tests (online and offline alike).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HammerProcessing {
+    /// Force that starts a record, N.
+    #[serde(default = "default_trigger_n")]
+    pub trigger_level_n: f64,
+    #[serde(default = "default_pretrigger")]
+    pub pretrigger_samples: usize,
+    #[serde(default = "default_record")]
+    pub record_samples: usize,
+    /// Force window: unity up to this long after the trigger, then a 0.2 ms cosine taper.
+    #[serde(default = "default_force_window_ms")]
+    pub force_window_ms: f64,
+    /// Time constant of the exponential window on both channels.
+    #[serde(default = "default_tau")]
+    pub exponential_tau_s: f64,
+    /// Band of the coherence rule, the modal fit and the comparison.
+    #[serde(default = "default_band")]
+    pub band_hz: [f64; 2],
+    #[serde(default = "default_min_coherence")]
+    pub min_coherence: f64,
+    /// Peak force accepted, N.
+    #[serde(default = "default_force_limits")]
+    pub force_limits_n: [f64; 2],
+    /// Largest natural-frequency error (eq 3.16) of a passing comparison, %.
+    #[serde(default = "default_tolerance")]
+    pub tolerance_pct: f64,
+}
+
+fn default_trigger_n() -> f64 {
+    2.0
+}
+fn default_pretrigger() -> usize {
+    128
+}
+fn default_record() -> usize {
+    8192
+}
+fn default_force_window_ms() -> f64 {
+    1.0
+}
+fn default_tau() -> f64 {
+    0.04
+}
+fn default_band() -> [f64; 2] {
+    [200.0, 6500.0]
+}
+fn default_min_coherence() -> f64 {
+    0.75
+}
+fn default_force_limits() -> [f64; 2] {
+    [2.0, 400.0]
+}
+fn default_tolerance() -> f64 {
+    3.0
+}
+
+impl Default for HammerProcessing {
+    fn default() -> Self {
+        Self {
+            trigger_level_n: default_trigger_n(),
+            pretrigger_samples: default_pretrigger(),
+            record_samples: default_record(),
+            force_window_ms: default_force_window_ms(),
+            exponential_tau_s: default_tau(),
+            band_hz: default_band(),
+            min_coherence: default_min_coherence(),
+            force_limits_n: default_force_limits(),
+            tolerance_pct: default_tolerance(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessingSection {
+    #[serde(default)]
+    pub hammer: HammerProcessing,
+}
+
 /// Validation of the acquisition sections, called from `RigConfig::check`.
 pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
     let daq = &config.daq;
@@ -326,6 +407,33 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
             }
         }
     }
+    let h = &config.processing.hammer;
+    let f = "processing.hammer";
+    v.positive(&format!("{f}.trigger_level_n"), h.trigger_level_n);
+    if !(64..=1 << 20).contains(&h.record_samples) {
+        v.add(
+            &format!("{f}.record_samples"),
+            format!("{} is outside 64 to 1048576", h.record_samples),
+        );
+    }
+    if h.pretrigger_samples >= h.record_samples / 2 {
+        v.add(
+            &format!("{f}.pretrigger_samples"),
+            "must be less than half the record",
+        );
+    }
+    v.positive(&format!("{f}.force_window_ms"), h.force_window_ms);
+    v.positive(&format!("{f}.exponential_tau_s"), h.exponential_tau_s);
+    range(v, &format!("{f}.band_hz"), h.band_hz);
+    if h.band_hz[1] >= 0.5 * daq.sample_rate_hz {
+        v.add(
+            &format!("{f}.band_hz"),
+            format!("{} Hz is above the Nyquist frequency", h.band_hz[1]),
+        );
+    }
+    share(v, &format!("{f}.min_coherence"), h.min_coherence);
+    range(v, &format!("{f}.force_limits_n"), h.force_limits_n);
+    v.positive(&format!("{f}.tolerance_pct"), h.tolerance_pct);
     if let Some(sim) = &config.simulator {
         if let Some(h) = &sim.hammer {
             let f = "simulator.hammer";

@@ -9,8 +9,8 @@
 mod acquisition;
 
 pub use acquisition::{
-    CanLayout, CanSection, ChannelSpec, DaqSection, ProfileStep, SampleFormat, SimHammer, SimRunup,
-    SimulatorSection, TestSpec,
+    CanLayout, CanSection, ChannelSpec, DaqSection, HammerProcessing, ProcessingSection,
+    ProfileStep, SampleFormat, SimHammer, SimRunup, SimulatorSection, TestSpec,
 };
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -323,6 +323,8 @@ pub struct RigConfig {
     pub can: Option<CanSection>,
     pub test: Option<TestSpec>,
     pub simulator: Option<SimulatorSection>,
+    #[serde(default)]
+    pub processing: ProcessingSection,
 }
 
 impl RigConfig {

@@ -80,6 +80,8 @@ pub struct HitRecord {
     pub peak_force_n: f64,
     /// Noise RMS of the force before the hit.
     pub force_noise_n: f64,
+    /// RMS of the response before the hit (sensor noise and what still rings).
+    pub response_noise: f64,
     /// The checks' verdict (coherence comes later).
     pub rejection: Option<Rejection>,
 }
@@ -151,7 +153,10 @@ impl HitTrigger {
                 let mut rx: Vec<f64> = Vec::with_capacity(s.record_samples);
                 rf.extend(self.pre_force.iter());
                 rx.extend(self.pre_response.iter());
-                let noise = (rf.iter().map(|v| v * v).sum::<f64>() / rf.len().max(1) as f64).sqrt();
+                let rms = |v: &[f64]| {
+                    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+                };
+                let (noise, response_noise) = (rms(&rf), rms(&rx));
                 rf.push(f);
                 rx.push(x);
                 self.recording = Some(HitRecord {
@@ -161,6 +166,7 @@ impl HitTrigger {
                     response: rx,
                     peak_force_n: 0.0,
                     force_noise_n: noise,
+                    response_noise,
                     rejection: None,
                 });
                 self.armed = false;

@@ -155,6 +155,13 @@ impl CrossSpectra {
             .collect())
     }
 
+    /// Response auto-power per bin, averaged over the records.
+    pub fn response_power(&self) -> Result<Vec<f64>, SpectralError> {
+        self.check()?;
+        let n = self.records.len() as f64;
+        Ok(self.g_xx.iter().map(|g| g / n).collect())
+    }
+
     /// Ordinary coherence per bin (1 by construction with one record).
     pub fn coherence(&self) -> Result<Vec<f64>, SpectralError> {
         self.check()?;

@@ -1,0 +1,173 @@
+//! A session's analysis, the same live and offline: for a hammer test, the processor set up
+//! from the rig config and the session's points, fed block by block, and its results held
+//! against the embedded model's prediction at the same excitation and response points (the
+//! accelerometer's mass is in the config's rotor).
+
+use crate::compare::{ModeComparison, Verdict, compare_modes, frac, verdict};
+use crate::config::RigConfig;
+use crate::dsp::hammer::{FRF_FORM, HammerProcessor, HitReport};
+use crate::dsp::modal::ModeEstimate;
+use crate::fem::modes::FreeFreeModes;
+use crate::proto::SampleBlock;
+use crate::rig::RigModel;
+use crate::signal::ChannelRole;
+
+/// The averaged FRF as the JSON report gives it: bins from 0 Hz to the top of the band.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct FrfReport {
+    pub form: &'static str,
+    pub hits_averaged: usize,
+    pub freq_hz: Vec<f64>,
+    pub h1_re: Vec<f64>,
+    pub h1_im: Vec<f64>,
+    pub h2_re: Vec<f64>,
+    pub h2_im: Vec<f64>,
+    pub hv_re: Vec<f64>,
+    pub hv_im: Vec<f64>,
+    pub coherence: Vec<f64>,
+    /// The model's accelerance at the same points and bins.
+    pub predicted_re: Vec<f64>,
+    pub predicted_im: Vec<f64>,
+}
+
+/// Everything a hammer session gives.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct HammerResults {
+    pub hits: Vec<HitReport>,
+    pub frf: Option<FrfReport>,
+    pub modes: Vec<ModeEstimate>,
+    pub comparison: Vec<ModeComparison>,
+    pub verdict: Option<Verdict>,
+}
+
+pub struct HammerAnalysis {
+    processor: HammerProcessor,
+    modes: FreeFreeModes,
+    exc_dof: usize,
+    resp_dof: usize,
+    band_hz: [f64; 2],
+    tolerance_pct: f64,
+    tau_s: f64,
+}
+
+impl HammerAnalysis {
+    /// Sets up from the rig config and the session's excitation and response points (mm).
+    pub fn new(config: &RigConfig, excitation_mm: f64, response_mm: f64) -> Result<Self, String> {
+        let force = config
+            .channel(ChannelRole::Force)
+            .ok_or("the rig config has no channel with role = \"force\"")?;
+        let response = config
+            .channel(ChannelRole::Response)
+            .ok_or("the rig config has no channel with role = \"response\"")?;
+        let model = RigModel::build(config).map_err(|e| e.to_string())?;
+        let rotor = model.free_rotor();
+        let node = |mm: f64| {
+            rotor
+                .node_at(mm * 1e-3)
+                .ok_or_else(|| format!("no model node at {mm} mm"))
+        };
+        let (exc_dof, resp_dof) = (2 * node(excitation_mm)?, 2 * node(response_mm)?);
+        let modes = FreeFreeModes::of(&rotor).map_err(|e| e.to_string())?;
+        let p = &config.processing.hammer;
+        Ok(Self {
+            processor: HammerProcessor::new(
+                p,
+                config.daq.sample_rate_hz,
+                &force.name,
+                force.range,
+                response.range,
+            ),
+            modes,
+            exc_dof,
+            resp_dof,
+            band_hz: p.band_hz,
+            tolerance_pct: p.tolerance_pct,
+            tau_s: p.exponential_tau_s,
+        })
+    }
+
+    /// Feeds a block; the verdicts on hits it finished.
+    pub fn push(&mut self, block: &SampleBlock) -> Vec<HitReport> {
+        let mut out = Vec::new();
+        self.processor.push(block, &mut out);
+        out
+    }
+
+    /// Predicted free-free natural frequencies in the band.
+    pub fn predicted_hz(&self) -> Vec<f64> {
+        self.modes
+            .elastic_freqs_hz()
+            .iter()
+            .copied()
+            .filter(|&f| f >= self.band_hz[0] && f <= self.band_hz[1])
+            .collect()
+    }
+
+    /// The model's accelerance as an exponentially windowed measurement sees it: every pole
+    /// moved left by `1/tau` (modes with viscous `zeta = eta/2`; rigid modes unchanged).
+    pub fn windowed_accelerance(&self, freqs_hz: &[f64]) -> Vec<crate::fem::eigen::C64> {
+        use crate::fem::eigen::C64;
+        let a = 1.0 / self.tau_s;
+        let m = &self.modes;
+        freqs_hz
+            .iter()
+            .map(|&f| {
+                let s = C64::new(a, 2.0 * std::f64::consts::PI * f);
+                (0..m.freqs_hz.len())
+                    .map(|r| {
+                        let pp = m.shapes[(self.resp_dof, r)] * m.shapes[(self.exc_dof, r)];
+                        if r < m.rigid_count {
+                            return C64::new(pp, 0.0);
+                        }
+                        let wr = 2.0 * std::f64::consts::PI * m.freqs_hz[r];
+                        let zeta = 0.5 * m.modal_loss_factors[r];
+                        C64::new(pp, 0.0)
+                            * (1.0 - wr * wr / (s * s + 2.0 * zeta * wr * s + wr * wr))
+                    })
+                    .sum()
+            })
+            .collect()
+    }
+
+    pub fn results(&self) -> HammerResults {
+        let modes = self.processor.modes();
+        let comparison = compare_modes(&modes, &self.predicted_hz());
+        let frf = self.processor.frf().map(|e| {
+            let top = e.freq_hz.partition_point(|&f| f <= self.band_hz[1]);
+            let predicted = self
+                .modes
+                .accelerance(self.resp_dof, self.exc_dof, &e.freq_hz[..top]);
+            let lo = e.freq_hz.partition_point(|&f| f < self.band_hz[0]);
+            // like with like: the prediction seen through the same exponential window
+            let seen = self.windowed_accelerance(&e.freq_hz[lo..top]);
+            let correlation = frac(&e.h1[lo..top], &seen);
+            (
+                FrfReport {
+                    form: FRF_FORM,
+                    hits_averaged: e.hits_averaged,
+                    freq_hz: e.freq_hz[..top].to_vec(),
+                    h1_re: e.h1[..top].iter().map(|v| v.re).collect(),
+                    h1_im: e.h1[..top].iter().map(|v| v.im).collect(),
+                    h2_re: e.h2[..top].iter().map(|v| v.re).collect(),
+                    h2_im: e.h2[..top].iter().map(|v| v.im).collect(),
+                    hv_re: e.hv[..top].iter().map(|v| v.re).collect(),
+                    hv_im: e.hv[..top].iter().map(|v| v.im).collect(),
+                    coherence: e.coherence[..top].to_vec(),
+                    predicted_re: predicted.iter().map(|v| v.re).collect(),
+                    predicted_im: predicted.iter().map(|v| v.im).collect(),
+                },
+                correlation,
+            )
+        });
+        let verdict = frf
+            .as_ref()
+            .map(|(_, c)| verdict(&comparison, *c, self.tolerance_pct));
+        HammerResults {
+            hits: self.processor.hits().to_vec(),
+            frf: frf.map(|(f, _)| f),
+            modes,
+            comparison,
+            verdict,
+        }
+    }
+}

@@ -1,0 +1,177 @@
+//! Modal parameters from an averaged accelerance FRF: peaks picked in the band, then each mode
+//! fitted by least squares to the complex FRF around it (a single-mode rational fraction with
+//! a complex residual for the other modes), with standard deviations from the fit.
+//!
+//! The fit is separable: for a trial pole the residue and the residual are linear and solved
+//! exactly, so the nonlinear search is over frequency and damping only. With an exponential
+//! window of time constant `tau` on both channels the measured pole is the true one moved left
+//! by `1/tau` (the window factors out of the convolution), so the true pole is recovered
+//! exactly: `sigma = sigma_measured - 1/tau`, `w_n = |pole|`, `zeta = sigma / w_n`.
+
+use crate::fem::eigen::C64;
+use crate::optim::{Bound, least_squares};
+use nalgebra::{DMatrix, DVector};
+use std::f64::consts::PI;
+
+/// One identified mode.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ModeEstimate {
+    pub freq_hz: f64,
+    pub damping_ratio: f64,
+    pub freq_std_hz: f64,
+    pub damping_ratio_std: f64,
+    /// Damping ratio as measured, before the window correction.
+    pub damping_ratio_windowed: f64,
+}
+
+/// Bins either side of a peak used in its fit.
+const HALF_WIDTH_BINS: usize = 12;
+
+/// Single-mode accelerance with a complex residual: `-w^2 A / (wr^2 - w^2 + 2 j z wr w) + R`.
+fn basis(w: f64, wr: f64, zeta: f64) -> C64 {
+    C64::new(-w * w, 0.0) / C64::new(wr * wr - w * w, 2.0 * zeta * wr * w)
+}
+
+/// Residuals of the separable fit at `(f_r, zeta)`: the linear part solved by least squares.
+fn residuals(freqs_hz: &[f64], h: &[C64], fr: f64, zeta: f64) -> Option<DVector<f64>> {
+    let wr = 2.0 * PI * fr;
+    let n = freqs_hz.len();
+    // real unknowns: Re A, Im A, Re R, Im R; rows: real and imaginary parts
+    let mut a = DMatrix::zeros(2 * n, 4);
+    let mut b = DVector::zeros(2 * n);
+    for (i, (&f, &hv)) in freqs_hz.iter().zip(h).enumerate() {
+        let g = basis(2.0 * PI * f, wr, zeta);
+        // (Ar + j Ai) g = (Ar g.re - Ai g.im) + j (Ar g.im + Ai g.re)
+        a[(2 * i, 0)] = g.re;
+        a[(2 * i, 1)] = -g.im;
+        a[(2 * i + 1, 0)] = g.im;
+        a[(2 * i + 1, 1)] = g.re;
+        a[(2 * i, 2)] = 1.0;
+        a[(2 * i + 1, 3)] = 1.0;
+        b[2 * i] = hv.re;
+        b[2 * i + 1] = hv.im;
+    }
+    let svd = a.clone().svd(true, true);
+    let x = svd.solve(&b, 1e-12).ok()?;
+    Some(a * x - b)
+}
+
+/// Indices of peaks of `|h|` inside `band_hz`: local maxima over +/- 4 bins standing at least
+/// 3 times above the lowest value within 10 % of their frequency on each side.
+pub fn pick_peaks(freqs_hz: &[f64], h: &[C64], band_hz: [f64; 2]) -> Vec<usize> {
+    let mag: Vec<f64> = h.iter().map(|v| v.norm()).collect();
+    let mut peaks = Vec::new();
+    for k in 4..mag.len().saturating_sub(4) {
+        let f = freqs_hz[k];
+        if f < band_hz[0] || f > band_hz[1] {
+            continue;
+        }
+        if (k - 4..=k + 4).any(|j| mag[j] > mag[k]) {
+            continue;
+        }
+        let side_min = |range: &mut dyn Iterator<Item = usize>| {
+            range.map(|j| mag[j]).fold(f64::INFINITY, f64::min)
+        };
+        let lo = freqs_hz.partition_point(|&x| x < 0.9 * f);
+        let hi = freqs_hz.partition_point(|&x| x <= 1.1 * f).min(mag.len());
+        let left = side_min(&mut (lo..k));
+        let right = side_min(&mut (k + 1..hi));
+        if mag[k] >= 3.0 * left && mag[k] >= 3.0 * right {
+            peaks.push(k);
+        }
+    }
+    peaks
+}
+
+/// Fits the mode at peak bin `k`; `tau_s` is the exponential window's time constant (`None`:
+/// no window).
+pub fn fit_mode(freqs_hz: &[f64], h: &[C64], k: usize, tau_s: Option<f64>) -> Option<ModeEstimate> {
+    let lo = k.saturating_sub(HALF_WIDTH_BINS).max(1);
+    let hi = (k + HALF_WIDTH_BINS + 1).min(h.len());
+    let (f, hh) = (&freqs_hz[lo..hi], &h[lo..hi]);
+    let df = freqs_hz.get(1).copied().unwrap_or(1.0);
+    // start: parabolic peak, damping from the half-power width (at least a bin)
+    let mag: Vec<f64> = h.iter().map(|v| v.norm()).collect();
+    let (a, b, c) = (mag[k - 1], mag[k], mag[k + 1]);
+    let d = 0.5 * (a - c) / (a - 2.0 * b + c);
+    let f0 = freqs_hz[k] + d.clamp(-0.5, 0.5) * df;
+    let half = b / std::f64::consts::SQRT_2;
+    let mut width = 0.0;
+    for dir in [-1i64, 1] {
+        let mut j = k as i64;
+        while j > 0 && (j as usize) < mag.len() - 1 && mag[j as usize] > half {
+            j += dir;
+        }
+        width += (j - k as i64).unsigned_abs() as f64 * df;
+    }
+    let zeta0 = (0.5 * width.max(df) / f0).clamp(1e-5, 0.3);
+    let mut r = |p: &[f64]| residuals(f, hh, p[0], p[1]);
+    let bounds = [
+        Bound {
+            lo: f0 - 3.0 * df,
+            hi: f0 + 3.0 * df,
+            log: false,
+        },
+        Bound {
+            lo: 1e-6,
+            hi: 0.5,
+            log: true,
+        },
+    ];
+    let fit = least_squares(&mut r, &[f0, zeta0], &bounds, 200)?;
+    let (fr, zm) = (fit.params[0], fit.params[1]);
+    let wr = 2.0 * PI * fr;
+    let (sigma_m, wd) = (zm * wr, wr * (1.0 - zm * zm).max(0.0).sqrt());
+    let sigma = sigma_m - tau_s.map_or(0.0, |t| 1.0 / t);
+    let wn = (wd * wd + sigma * sigma).sqrt();
+    Some(ModeEstimate {
+        freq_hz: wn / (2.0 * PI),
+        damping_ratio: sigma / wn,
+        freq_std_hz: fit.std_dev[0],
+        damping_ratio_std: fit.std_dev[1],
+        damping_ratio_windowed: zm,
+    })
+}
+
+/// Every mode in the band.
+pub fn identify(
+    freqs_hz: &[f64],
+    h: &[C64],
+    band_hz: [f64; 2],
+    tau_s: Option<f64>,
+) -> Vec<ModeEstimate> {
+    pick_peaks(freqs_hz, h, band_hz)
+        .into_iter()
+        .filter_map(|k| fit_mode(freqs_hz, h, k, tau_s))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A two-mode accelerance sampled on a coarse grid: both modes recovered to 1e-6.
+    #[test]
+    fn two_closed_form_modes_are_recovered() {
+        let modes = [(2968.0, 2e-3, 1.0), (5156.0, 1e-3, -0.6)];
+        let df = 6.25;
+        let freqs: Vec<f64> = (0..1600).map(|k| k as f64 * df).collect();
+        let h: Vec<C64> = freqs
+            .iter()
+            .map(|&f| {
+                let w = 2.0 * PI * f;
+                modes
+                    .iter()
+                    .map(|&(fr, z, a)| basis(w, 2.0 * PI * fr, z) * a)
+                    .sum::<C64>()
+                    + C64::new(0.3, 0.0)
+            })
+            .collect();
+        let found = identify(&freqs, &h, [200.0, 9000.0], None);
+        assert_eq!(found.len(), 2, "{found:?}");
+        for (m, &(fr, z, _)) in found.iter().zip(&modes) {
+            assert!((m.freq_hz / fr - 1.0).abs() < 1e-6, "{m:?}");
+            assert!((m.damping_ratio / z - 1.0).abs() < 1e-3, "{m:?}");
+        }
+    }
+}
