@@ -52,6 +52,9 @@ pub struct FrfEstimate {
     pub coherence: Vec<f64>,
 }
 
+/// Force and response samples of one block index, as they arrive.
+type Pair = (Option<Vec<f32>>, Option<Vec<f32>>);
+
 pub struct HammerProcessor {
     settings: HammerProcessing,
     sample_rate_hz: f64,
@@ -60,7 +63,7 @@ pub struct HammerProcessor {
     spectra: CrossSpectra,
     force_window: Vec<f64>,
     response_window: Vec<f64>,
-    pending: BTreeMap<u64, (Option<Vec<f32>>, Option<Vec<f32>>)>,
+    pending: BTreeMap<u64, Pair>,
     records: Vec<HitRecord>,
     hits: Vec<HitReport>,
     band: (usize, usize),
