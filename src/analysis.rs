@@ -171,3 +171,105 @@ impl HammerAnalysis {
         }
     }
 }
+
+impl HammerResults {
+    /// The results as the messages of the `/spinrig/...` topics, stamped `t_ns`: the verdicts
+    /// on `new_hits`, then, if any was accepted, the FRF, the modes and the comparison.
+    pub fn messages(
+        &self,
+        new_hits: &[HitReport],
+        t_ns: u64,
+    ) -> Vec<(&'static str, ResultMessage)> {
+        use crate::proto as pb;
+        let mut out: Vec<(&'static str, ResultMessage)> = new_hits
+            .iter()
+            .map(|h| {
+                (
+                    "/spinrig/hits",
+                    ResultMessage::Hit(pb::HitVerdict {
+                        t_ns,
+                        index: h.index as u32,
+                        time_s: h.time_s,
+                        peak_force_n: h.peak_force_n,
+                        accepted: h.accepted,
+                        reason: h.reason.clone().unwrap_or_default(),
+                        coherence_with: h.coherence_with.unwrap_or(0.0),
+                    }),
+                )
+            })
+            .collect();
+        if !new_hits.iter().any(|h| h.accepted) {
+            return out;
+        }
+        if let Some(f) = &self.frf {
+            let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+            out.push((
+                "/spinrig/frf",
+                ResultMessage::Frf(pb::Frf {
+                    t_ns,
+                    form: f.form.to_string(),
+                    hits_averaged: f.hits_averaged as u32,
+                    freq_hz: f.freq_hz.clone(),
+                    h1_re: f32s(&f.h1_re),
+                    h1_im: f32s(&f.h1_im),
+                    h2_re: f32s(&f.h2_re),
+                    h2_im: f32s(&f.h2_im),
+                    hv_re: f32s(&f.hv_re),
+                    hv_im: f32s(&f.hv_im),
+                    coherence: f32s(&f.coherence),
+                    predicted_re: f32s(&f.predicted_re),
+                    predicted_im: f32s(&f.predicted_im),
+                }),
+            ));
+        }
+        out.push((
+            "/spinrig/modes",
+            ResultMessage::Modes(pb::Modes {
+                t_ns,
+                modes: self
+                    .modes
+                    .iter()
+                    .map(|m| pb::Mode {
+                        freq_hz: m.freq_hz,
+                        damping_ratio: m.damping_ratio,
+                        freq_std_hz: m.freq_std_hz,
+                        damping_ratio_std: m.damping_ratio_std,
+                    })
+                    .collect(),
+            }),
+        ));
+        if let Some(v) = &self.verdict {
+            out.push((
+                "/spinrig/comparison",
+                ResultMessage::Comparison(pb::Comparison {
+                    t_ns,
+                    modes: self
+                        .comparison
+                        .iter()
+                        .map(|c| pb::ModeComparison {
+                            mode: c.mode as u32,
+                            found: c.measured_hz.is_some(),
+                            measured_hz: c.measured_hz.unwrap_or(0.0),
+                            predicted_hz: c.predicted_hz,
+                            error_pct: c.error_pct.unwrap_or(0.0),
+                        })
+                        .collect(),
+                    frac: v.frac,
+                    tolerance_pct: v.tolerance_pct,
+                    passed: v.passed,
+                    reason: v.reason.clone(),
+                }),
+            ));
+        }
+        out
+    }
+}
+
+/// One results message, ready to record.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ResultMessage {
+    Hit(crate::proto::HitVerdict),
+    Frf(crate::proto::Frf),
+    Modes(crate::proto::Modes),
+    Comparison(crate::proto::Comparison),
+}

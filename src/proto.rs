@@ -21,3 +21,19 @@ impl SchemaName for SampleBlock {
 impl SchemaName for IngestEvent {
     const SCHEMA: &'static str = "spinrig.v1.IngestEvent";
 }
+
+impl SchemaName for HitVerdict {
+    const SCHEMA: &'static str = "spinrig.v1.HitVerdict";
+}
+
+impl SchemaName for Frf {
+    const SCHEMA: &'static str = "spinrig.v1.Frf";
+}
+
+impl SchemaName for Modes {
+    const SCHEMA: &'static str = "spinrig.v1.Modes";
+}
+
+impl SchemaName for Comparison {
+    const SCHEMA: &'static str = "spinrig.v1.Comparison";
+}

@@ -249,6 +249,22 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(())
     }
 
+    /// Records a results message on its topic.
+    pub fn write_result(
+        &mut self,
+        topic: &str,
+        message: &crate::analysis::ResultMessage,
+        log_time_ns: u64,
+    ) -> Result<(), RecordError> {
+        use crate::analysis::ResultMessage as R;
+        match message {
+            R::Hit(m) => self.write(topic, m, log_time_ns),
+            R::Frf(m) => self.write(topic, m, log_time_ns),
+            R::Modes(m) => self.write(topic, m, log_time_ns),
+            R::Comparison(m) => self.write(topic, m, log_time_ns),
+        }
+    }
+
     /// Closes the open chunk and pushes it to the file.
     pub fn flush(&mut self) -> Result<(), RecordError> {
         if self.open_chunk {

@@ -150,7 +150,15 @@ pub fn replay_mcap(
                     }
                 }
                 if let Some(a) = analysis.as_mut() {
-                    a.push(b);
+                    let new_hits = a.push(b);
+                    if !new_hits.is_empty()
+                        && let Some(rec) = recorder.as_mut()
+                    {
+                        let t = b.t0_ns;
+                        for (topic, m) in a.results().messages(&new_hits, t) {
+                            rec.write_result(topic, &m, t)?;
+                        }
+                    }
                 }
             }
             Item::Message { topic, data, .. } => {

@@ -116,3 +116,26 @@ fn a_rotor_with_an_unmodelled_mass_fails_the_comparison() {
     let err = first["error_pct"].as_f64().unwrap();
     assert!(err < -3.0, "{first}");
 }
+
+#[test]
+fn replay_record_writes_the_results_topics() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("with-results.mcap");
+    let status = Command::new(env!("CARGO_BIN_EXE_spinrig"))
+        .arg("replay")
+        .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("recordings/hammer-collocated.mcap"))
+        .arg("--record")
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let v = replay(&out);
+    // 8 hits judged, 5 accepted: an FRF, modes and a comparison after each accepted one
+    assert_eq!(v["results"]["/spinrig/hits"], 8);
+    for topic in ["/spinrig/frf", "/spinrig/modes", "/spinrig/comparison"] {
+        assert_eq!(v["results"][topic], 5, "{topic}");
+    }
+    // and the re-recorded session analyses the same
+    assert_eq!(v["verdict"]["passed"], true);
+}
