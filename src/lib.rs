@@ -13,6 +13,7 @@ pub mod compare;
 pub mod config;
 pub mod dsp;
 pub mod effects;
+pub mod export;
 pub mod fem;
 pub mod optim;
 pub mod predict;

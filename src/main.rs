@@ -35,6 +35,22 @@ enum Command {
     Replay(ReplayArgs),
     /// Rewrite a recording whose writer died into a valid, indexed file.
     Recover(RecoverArgs),
+    /// Export a session's results: UFF 58 (FRF and coherence) and CSV tables.
+    Export(ExportArgs),
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    /// The recording (.mcap) of a hammer test.
+    file: PathBuf,
+    /// Write the averaged H1 and its coherence as UFF 58 (ASCII, double precision).
+    #[arg(long, value_name = "OUT")]
+    uff: Option<PathBuf>,
+    /// Write hits.csv, frf.csv, modes.csv and comparison.csv into this directory.
+    #[arg(long, value_name = "DIR")]
+    csv: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -353,6 +369,81 @@ fn replay_table(r: &ReplayReport) -> String {
     s
 }
 
+fn run_export(args: &ExportArgs) -> Result<(), Failure> {
+    if args.uff.is_none() && args.csv.is_none() {
+        return Err(Failure::BadInput(
+            "export: say what to write: --uff OUT and/or --csv DIR".into(),
+        ));
+    }
+    let options = ReplayOptions {
+        analyse: true,
+        ..Default::default()
+    };
+    let report = spinrig::replay::replay_mcap(&args.file, &options, |_| {})
+        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    if let Some(d) = &report.damage {
+        return Err(Failure::BadInput(format!(
+            "{}\n  {}",
+            d.error, d.explanation
+        )));
+    }
+    let file = args.file.display();
+    let results = match (&report.hammer, &report.analysis_error) {
+        (Some(r), _) => r,
+        (None, Some(e)) => {
+            return Err(Failure::BadInput(format!(
+                "{file}: cannot be analysed: {e}"
+            )));
+        }
+        (None, None) => {
+            return Err(Failure::BadInput(format!(
+                "{file}: a {} session; export covers hammer tests",
+                report.session.get("test").map_or("unknown", String::as_str)
+            )));
+        }
+    };
+    let mut written = Vec::new();
+    if let Some(out) = &args.uff {
+        let frf = results.frf.as_ref().ok_or_else(|| {
+            Failure::BadInput(format!("{file}: no accepted hit, so no FRF to export"))
+        })?;
+        let point = |k: &str| {
+            report
+                .session
+                .get(k)
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0.0)
+        };
+        let info = spinrig::export::UffInfo {
+            rig: report.session.get("rig").cloned().unwrap_or_default(),
+            excitation_point_mm: point("excitation_point_mm"),
+            response_point_mm: point("response_point_mm"),
+            date: report
+                .session
+                .get("start_ns")
+                .and_then(|v| v.parse().ok())
+                .map_or_else(String::new, spinrig::export::utc_date),
+        };
+        let io = |e: std::io::Error| Failure::BadInput(format!("{}: {e}", out.display()));
+        let mut w = std::io::BufWriter::new(std::fs::File::create(out).map_err(io)?);
+        spinrig::export::write_uff58(&mut w, frf, &info).map_err(io)?;
+        std::io::Write::flush(&mut w).map_err(io)?;
+        written.push(out.display().to_string());
+    }
+    if let Some(dir) = &args.csv {
+        let files = spinrig::export::write_csv(dir, results)
+            .map_err(|e| Failure::BadInput(format!("{}: {e}", dir.display())))?;
+        written.extend(files.iter().map(|p| p.display().to_string()));
+    }
+    if args.json {
+        return print_json(&serde_json::json!({ "written": written }));
+    }
+    for w in written {
+        outln!("wrote {w}");
+    }
+    Ok(())
+}
+
 fn run_recover(args: &RecoverArgs) -> Result<(), Failure> {
     let report = spinrig::recover::recover(&args.input, &args.output)
         .map_err(|e| Failure::BadInput(e.to_string()))?;
@@ -412,6 +503,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => run_simulate(args),
         Command::Replay(args) => run_replay(args),
         Command::Recover(args) => run_recover(args),
+        Command::Export(args) => run_export(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -139,3 +139,49 @@ fn replay_record_writes_the_results_topics() {
     // and the re-recorded session analyses the same
     assert_eq!(v["verdict"]["passed"], true);
 }
+
+#[test]
+fn export_writes_uff58_and_csv_and_refuses_a_runup() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("recordings");
+    let uff = dir.path().join("h.uff");
+    let out = Command::new(env!("CARGO_BIN_EXE_spinrig"))
+        .arg("export")
+        .arg(rec.join("hammer-spacer.mcap"))
+        .arg("--uff")
+        .arg(&uff)
+        .arg("--csv")
+        .arg(dir.path().join("csv"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&uff).unwrap();
+    // two data sets (H1 and coherence), each opened and closed by -1 lines
+    assert_eq!(text.lines().filter(|l| l.trim() == "58").count(), 2);
+    assert!(
+        text.lines()
+            .nth(2)
+            .unwrap()
+            .starts_with("H1 accelerance, 6 hits averaged")
+    );
+    let modes = std::fs::read_to_string(dir.path().join("csv/modes.csv")).unwrap();
+    assert_eq!(modes.lines().count(), 3, "{modes}");
+    assert!(modes.starts_with("freq_hz,damping_ratio"));
+    let out = Command::new(env!("CARGO_BIN_EXE_spinrig"))
+        .arg("export")
+        .arg(rec.join("runup-60krpm.mcap"))
+        .arg("--uff")
+        .arg(&uff)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("runup session") && err.contains("runup-60krpm.mcap"),
+        "{err}"
+    );
+}
