@@ -5,10 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn replay(path: &Path) -> serde_json::Value {
+/// Runs `spinrig ARGS`, which must succeed; its stdout.
+fn run_ok(args: &[&std::ffi::OsStr]) -> Vec<u8> {
     let out = Command::new(env!("CARGO_BIN_EXE_spinrig"))
-        .args(["replay", "--json"])
-        .arg(path)
+        .args(args)
         .output()
         .unwrap();
     assert!(
@@ -16,7 +16,16 @@ fn replay(path: &Path) -> serde_json::Value {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).unwrap()
+    out.stdout
+}
+
+fn replay(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&run_ok(&[
+        "replay".as_ref(),
+        "--json".as_ref(),
+        path.as_ref(),
+    ]))
+    .unwrap()
 }
 
 #[test]
@@ -145,20 +154,16 @@ fn export_writes_uff58_and_csv_and_refuses_a_runup() {
     let dir = tempfile::tempdir().unwrap();
     let rec = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("recordings");
     let uff = dir.path().join("h.uff");
-    let out = Command::new(env!("CARGO_BIN_EXE_spinrig"))
-        .arg("export")
-        .arg(rec.join("hammer-spacer.mcap"))
-        .arg("--uff")
-        .arg(&uff)
-        .arg("--csv")
-        .arg(dir.path().join("csv"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let csv = dir.path().join("csv");
+    let spacer = rec.join("hammer-spacer.mcap");
+    run_ok(&[
+        "export".as_ref(),
+        spacer.as_ref(),
+        "--uff".as_ref(),
+        uff.as_ref(),
+        "--csv".as_ref(),
+        csv.as_ref(),
+    ]);
     let text = std::fs::read_to_string(&uff).unwrap();
     // two data sets (H1 and coherence), each opened and closed by -1 lines
     assert_eq!(text.lines().filter(|l| l.trim() == "58").count(), 2);
