@@ -16,6 +16,7 @@ pub mod effects;
 pub mod export;
 pub mod fem;
 pub mod optim;
+pub mod plots;
 pub mod predict;
 pub mod proto;
 pub mod record;

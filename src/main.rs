@@ -49,6 +49,9 @@ struct ExportArgs {
     /// Write hits.csv, frf.csv, modes.csv and comparison.csv into this directory.
     #[arg(long, value_name = "DIR")]
     csv: Option<PathBuf>,
+    /// Write frf.svg and frf.png (FRF with the prediction, coherence, rejected hits) here.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
     #[arg(long)]
     json: bool,
 }
@@ -370,9 +373,9 @@ fn replay_table(r: &ReplayReport) -> String {
 }
 
 fn run_export(args: &ExportArgs) -> Result<(), Failure> {
-    if args.uff.is_none() && args.csv.is_none() {
+    if args.uff.is_none() && args.csv.is_none() && args.plots.is_none() {
         return Err(Failure::BadInput(
-            "export: say what to write: --uff OUT and/or --csv DIR".into(),
+            "export: say what to write: --uff OUT, --csv DIR and/or --plots DIR".into(),
         ));
     }
     let options = ReplayOptions {
@@ -433,6 +436,22 @@ fn run_export(args: &ExportArgs) -> Result<(), Failure> {
     if let Some(dir) = &args.csv {
         let files = spinrig::export::write_csv(dir, results)
             .map_err(|e| Failure::BadInput(format!("{}: {e}", dir.display())))?;
+        written.extend(files.iter().map(|p| p.display().to_string()));
+    }
+    if let Some(dir) = &args.plots {
+        let title = format!(
+            "{} ({}): {}",
+            report.session.get("rig").map_or("", String::as_str),
+            args.file
+                .file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+            results
+                .verdict
+                .as_ref()
+                .map_or("no verdict".to_string(), |v| v.reason.clone())
+        );
+        let files = spinrig::plots::hammer_plots(dir, results, &title)
+            .map_err(|e| Failure::BadInput(e.to_string()))?;
         written.extend(files.iter().map(|p| p.display().to_string()));
     }
     if args.json {

@@ -163,7 +163,18 @@ fn export_writes_uff58_and_csv_and_refuses_a_runup() {
         uff.as_ref(),
         "--csv".as_ref(),
         csv.as_ref(),
+        "--plots".as_ref(),
+        csv.as_ref(),
     ]);
+    for plot in ["frf.svg", "frf.png"] {
+        let bytes = std::fs::read(csv.join(plot)).unwrap();
+        assert!(bytes.len() > 10_000, "{plot}: {} bytes", bytes.len());
+    }
+    let svg = std::fs::read_to_string(csv.join("frf.svg")).unwrap();
+    assert!(
+        svg.contains("embedded model") && svg.contains("6 hits, 6 accepted"),
+        "labels in the SVG"
+    );
     let text = std::fs::read_to_string(&uff).unwrap();
     // two data sets (H1 and coherence), each opened and closed by -1 lines
     assert_eq!(text.lines().filter(|l| l.trim() == "58").count(), 2);
