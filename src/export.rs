@@ -176,8 +176,11 @@ pub fn write_csv(dir: &std::path::Path, r: &HammerResults) -> io::Result<Vec<std
     }
     file("hits.csv", s)?;
     if let Some(f) = &r.frf {
+        // accelerance, m/s^2 per N: the unit is in every column name
         let mut s = String::from(
-            "freq_hz,h1_re,h1_im,h2_re,h2_im,hv_re,hv_im,coherence,predicted_re,predicted_im\n",
+            "freq_hz,h1_re_m_s2_per_n,h1_im_m_s2_per_n,h2_re_m_s2_per_n,h2_im_m_s2_per_n,\
+             hv_re_m_s2_per_n,hv_im_m_s2_per_n,coherence,predicted_re_m_s2_per_n,\
+             predicted_im_m_s2_per_n\n",
         );
         for k in 0..f.freq_hz.len() {
             s += &format!(
