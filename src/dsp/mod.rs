@@ -5,4 +5,5 @@ pub mod hammer;
 pub mod impact;
 pub mod modal;
 pub mod spectral;
+pub mod tacho;
 pub mod window;

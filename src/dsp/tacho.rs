@@ -1,0 +1,222 @@
+//! Shaft speed from the optical tacho, block by block: edges found with two thresholds
+//! (hysteresis), timed to a fraction of a sample by interpolating the crossing of the middle
+//! level, glitches rejected, dropouts detected, and the speed taken from a least-squares fit of
+//! shaft phase over many edges (a quadratic in the edge count, so ramps are followed without
+//! lag). One edge of a pulse much sharper than the sample period keeps about half a sample of
+//! timing error however it is interpolated; the fit over `fit_edges` edges averages it out.
+
+use std::collections::VecDeque;
+
+/// How to read the tacho.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TachoSettings {
+    /// A rising edge is armed below `low_v` and fires above `high_v`.
+    pub low_v: f64,
+    pub high_v: f64,
+    pub pulses_per_rev: u32,
+    /// Edges in one phase fit (odd numbers centre the estimate on an edge).
+    pub fit_edges: usize,
+    /// An edge sooner than this share of the running period is a glitch.
+    pub min_period_share: f64,
+    /// No edge for this many running periods is a dropout.
+    pub dropout_periods: f64,
+    /// A pulse must stay high this many samples to count (a one-sample spike is a glitch).
+    pub min_high_samples: u32,
+}
+
+impl Default for TachoSettings {
+    fn default() -> Self {
+        Self {
+            low_v: 1.5,
+            high_v: 3.5,
+            pulses_per_rev: 1,
+            fit_edges: 33,
+            min_period_share: 0.5,
+            dropout_periods: 3.0,
+            min_high_samples: 3,
+        }
+    }
+}
+
+/// A speed estimate.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SpeedEstimate {
+    /// Time of the estimate from acquisition start, s (the centre of the fitted edges).
+    pub time_s: f64,
+    pub speed_rpm: f64,
+    /// Standard deviation of the estimate from the fit's residuals, rpm.
+    pub std_rpm: f64,
+}
+
+/// Something the tacho stream did that its user should know.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum TachoEvent {
+    Glitch { time_s: f64 },
+    Dropout { from_s: f64, to_s: f64 },
+}
+
+pub struct TachoProcessor {
+    settings: TachoSettings,
+    sample_rate_hz: f64,
+    armed: bool,
+    /// Sample index and value of the previous sample.
+    previous: Option<(u64, f64)>,
+    /// Times of the accepted rising edges in the current fit window, s, with their pulse count.
+    edges: VecDeque<(f64, f64)>,
+    pulse_count: f64,
+    last_edge_s: Option<f64>,
+    period_s: Option<f64>,
+    /// A rising edge waiting for its pulse to stay high: its time and the samples seen high.
+    pending: Option<(f64, u32)>,
+}
+
+impl TachoProcessor {
+    pub fn new(settings: TachoSettings, sample_rate_hz: f64) -> Self {
+        Self {
+            settings,
+            sample_rate_hz,
+            armed: false,
+            previous: None,
+            edges: VecDeque::new(),
+            pulse_count: 0.0,
+            last_edge_s: None,
+            period_s: None,
+            pending: None,
+        }
+    }
+
+    /// Feeds samples from index `first`; speed estimates and events go to the outputs.
+    pub fn push(
+        &mut self,
+        first: u64,
+        samples: &[f32],
+        speeds: &mut Vec<SpeedEstimate>,
+        events: &mut Vec<TachoEvent>,
+    ) {
+        let s = self.settings.clone();
+        let mid = 0.5 * (s.low_v + s.high_v);
+        let fs = self.sample_rate_hz;
+        if self.previous.is_some_and(|(i, _)| i + 1 != first) {
+            // a gap in the samples: the phase fit cannot span it
+            self.edges.clear();
+            self.previous = None;
+            self.armed = false;
+        }
+        for (k, &v) in samples.iter().enumerate() {
+            let v = f64::from(v);
+            let index = first + k as u64;
+            if let Some((t, high)) = self.pending {
+                if v < mid {
+                    // fell back at once: a spike, not a pulse
+                    self.pending = None;
+                    events.push(TachoEvent::Glitch { time_s: t });
+                } else if high + 1 >= s.min_high_samples {
+                    self.pending = None;
+                    self.edge(t, speeds, events);
+                } else {
+                    self.pending = Some((t, high + 1));
+                }
+            }
+            if v < s.low_v {
+                self.armed = true;
+            }
+            if self.armed && v > s.high_v {
+                self.armed = false;
+                if let Some((pi, pv)) = self.previous {
+                    // the crossing of the middle level, between the previous sample and this one
+                    let frac = if v > pv {
+                        ((mid - pv) / (v - pv)).clamp(0.0, 1.0)
+                    } else {
+                        1.0
+                    };
+                    self.pending = Some(((pi as f64 + frac) / fs, 1));
+                }
+            }
+            if let Some(period) = self.period_s
+                && let Some(last) = self.last_edge_s
+            {
+                let now = index as f64 / fs;
+                if now - last > s.dropout_periods * period && !self.edges.is_empty() {
+                    events.push(TachoEvent::Dropout {
+                        from_s: last,
+                        to_s: now,
+                    });
+                    self.edges.clear();
+                }
+            }
+            self.previous = Some((index, v));
+        }
+    }
+
+    fn edge(&mut self, t: f64, speeds: &mut Vec<SpeedEstimate>, events: &mut Vec<TachoEvent>) {
+        let s = &self.settings;
+        if let (Some(last), Some(period)) = (self.last_edge_s, self.period_s)
+            && t - last < s.min_period_share * period
+        {
+            events.push(TachoEvent::Glitch { time_s: t });
+            return;
+        }
+        if let Some(last) = self.last_edge_s {
+            let dt = t - last;
+            // count the pulses a dropout swallowed, so the phase stays continuous
+            let pulses = match self.period_s {
+                Some(p) if self.edges.is_empty() => (dt / p).round().max(1.0),
+                _ => 1.0,
+            };
+            self.period_s = Some(match self.period_s {
+                Some(p) if self.edges.len() > 2 => 0.8 * p + 0.2 * dt / pulses,
+                _ => dt / pulses,
+            });
+            self.pulse_count += pulses;
+        }
+        self.last_edge_s = Some(t);
+        self.edges.push_back((self.pulse_count, t));
+        if self.edges.len() > s.fit_edges {
+            self.edges.pop_front();
+        }
+        if self.edges.len() == s.fit_edges
+            && let Some(e) = fit_speed(&self.edges, s.pulses_per_rev)
+        {
+            speeds.push(e);
+        }
+    }
+}
+
+/// Quadratic least-squares fit of shaft phase (pulse count) against edge time, exact for a
+/// constant acceleration; the speed at the window's mean time.
+fn fit_speed(edges: &VecDeque<(f64, f64)>, pulses_per_rev: u32) -> Option<SpeedEstimate> {
+    let n = edges.len() as f64;
+    let c = edges.iter().map(|e| e.0).sum::<f64>() / n;
+    let t0 = edges.iter().map(|e| e.1).sum::<f64>() / n;
+    // count - c = a + b x + q x^2 with x = t - t0 (s)
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut r = nalgebra::Vector3::<f64>::zeros();
+    for &(k, t) in edges {
+        let x = t - t0;
+        let row = nalgebra::Vector3::new(1.0, x, x * x);
+        m += row * row.transpose();
+        r += row * (k - c);
+    }
+    let inv = m.try_inverse()?;
+    let p = inv * r;
+    let residual: f64 = edges
+        .iter()
+        .map(|&(k, t)| {
+            let x = t - t0;
+            let e = k - c - (p[0] + p[1] * x + p[2] * x * x);
+            e * e
+        })
+        .sum();
+    let sigma2 = residual / (n - 3.0).max(1.0);
+    let pulses_per_s = p[1];
+    if pulses_per_s <= 0.0 {
+        return None;
+    }
+    let ppr = f64::from(pulses_per_rev);
+    Some(SpeedEstimate {
+        time_s: t0,
+        speed_rpm: 60.0 * pulses_per_s / ppr,
+        std_rpm: 60.0 * (sigma2 * inv[(1, 1)]).sqrt() / ppr,
+    })
+}

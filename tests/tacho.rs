@@ -1,0 +1,97 @@
+//! Speed from the simulated tacho against the simulator's speed profile: at a 60 krpm hold
+//! with 51.2 kHz sampling and the simulator's noise, clean and with dropouts and glitches,
+//! and along a 314 rad/s^2 ramp.
+
+use spinrig::config::RigConfig;
+use spinrig::dsp::tacho::{SpeedEstimate, TachoEvent, TachoProcessor, TachoSettings};
+use spinrig::source::sim::{SimOptions, Simulation};
+use std::path::PathBuf;
+
+fn run(profile: &str, extra: &[&str]) -> (Vec<SpeedEstimate>, Vec<TachoEvent>) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("rig-configs/etc-prototype.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut o = vec![
+        format!("simulator.runup.profile={profile}"),
+        "simulator.runup.broadband_force_n=0.0".to_string(),
+    ];
+    o.extend(extra.iter().map(|s| s.to_string()));
+    let text = spinrig::config::apply_overrides(&text, &path, &o).unwrap();
+    let cfg = RigConfig::parse(&text, &path).unwrap();
+    let sim = Simulation::new(&cfg, &text, &SimOptions::default()).unwrap();
+    let mut p = TachoProcessor::new(TachoSettings::default(), cfg.daq.sample_rate_hz);
+    let (mut speeds, mut events) = (Vec::new(), Vec::new());
+    for b in sim.filter(|b| b.channel == "tacho") {
+        p.push(b.first_sample, &b.samples, &mut speeds, &mut events);
+    }
+    (speeds, events)
+}
+
+/// Mean and standard deviation of the relative error against `truth(t)`.
+fn stats(speeds: &[SpeedEstimate], truth: impl Fn(f64) -> Option<f64>) -> (f64, f64, usize) {
+    let e: Vec<f64> = speeds
+        .iter()
+        .filter_map(|s| truth(s.time_s).map(|w| s.speed_rpm / w - 1.0))
+        .collect();
+    let n = e.len() as f64;
+    let mean = e.iter().sum::<f64>() / n;
+    let sd = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    (mean, sd, e.len())
+}
+
+const HOLD: &str = "[{ramp_to_rpm=60000.0,rate_rad_s2=3000.0},{hold_s=3.0}]";
+/// Time to reach 60 krpm at 3000 rad/s^2.
+const RAMP_S: f64 = 6283.185307179586 / 3000.0;
+
+#[test]
+fn speed_at_60_krpm_is_within_0_05_percent_clean_and_with_dropouts_and_glitches() {
+    let hold = |t: f64| (t > RAMP_S + 0.05).then_some(60_000.0);
+    let (speeds, events) = run(HOLD, &[]);
+    let (mean, sd, n) = stats(&speeds, hold);
+    println!(
+        "60 krpm, clean: {n} estimates, mean {:+.5} %, sigma {:.5} %",
+        100.0 * mean,
+        100.0 * sd
+    );
+    assert!(events.is_empty(), "{events:?}");
+    assert!(n > 2000 && sd < 5e-4 && mean.abs() < 5e-4);
+
+    let (speeds, events) = run(
+        HOLD,
+        &[
+            "simulator.runup.tacho_dropouts_per_s=2.0",
+            "simulator.runup.tacho_glitches_per_s=20.0",
+        ],
+    );
+    let (mean, sd, n) = stats(&speeds, hold);
+    let glitches = events
+        .iter()
+        .filter(|e| matches!(e, TachoEvent::Glitch { .. }))
+        .count();
+    let dropouts = events
+        .iter()
+        .filter(|e| matches!(e, TachoEvent::Dropout { .. }))
+        .count();
+    println!(
+        "60 krpm, 2 dropouts/s and 20 glitches/s: {n} estimates, mean {:+.5} %, sigma {:.5} %, {glitches} glitches and {dropouts} dropouts reported",
+        100.0 * mean,
+        100.0 * sd
+    );
+    assert!(n > 1000 && sd < 5e-4 && mean.abs() < 5e-4);
+    assert!(
+        glitches > 40 && dropouts >= 4,
+        "{glitches} glitches, {dropouts} dropouts"
+    );
+}
+
+#[test]
+fn speed_follows_a_314_rad_s2_ramp() {
+    let (speeds, _) = run("[{ramp_to_rpm=60000.0,rate_rad_s2=314.16}]", &[]);
+    let rpm_per_s = 314.16 * 60.0 / (2.0 * std::f64::consts::PI);
+    let (mean, sd, n) = stats(&speeds, |t| (t > 1.0).then_some(rpm_per_s * t));
+    println!(
+        "ramp: {n} estimates above 3 krpm, mean {:+.5} %, sigma {:.5} %",
+        100.0 * mean,
+        100.0 * sd
+    );
+    assert!(sd < 5e-4 && mean.abs() < 2e-4);
+}
