@@ -7,17 +7,25 @@ use spinrig::dsp::tacho::{SpeedEstimate, TachoEvent, TachoProcessor, TachoSettin
 use spinrig::source::sim::{SimOptions, Simulation};
 use std::path::PathBuf;
 
-fn run(profile: &str, extra: &[&str]) -> (Vec<SpeedEstimate>, Vec<TachoEvent>) {
+/// The prototype's run-up simulation with config overrides.
+fn simulation(overrides: &[String]) -> (RigConfig, Simulation) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("rig-configs/etc-prototype.toml");
     let text = std::fs::read_to_string(&path).unwrap();
+    let text = spinrig::config::apply_overrides(&text, &path, overrides).unwrap();
+    let cfg = RigConfig::parse(&text, &path).unwrap();
+    let sim = Simulation::new(&cfg, &text, &SimOptions::default()).unwrap();
+    (cfg, sim)
+}
+
+const RAMP_314: &str = "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16}]";
+
+fn run(profile: &str, extra: &[&str]) -> (Vec<SpeedEstimate>, Vec<TachoEvent>) {
     let mut o = vec![
         format!("simulator.runup.profile={profile}"),
         "simulator.runup.broadband_force_n=0.0".to_string(),
     ];
     o.extend(extra.iter().map(|s| s.to_string()));
-    let text = spinrig::config::apply_overrides(&text, &path, &o).unwrap();
-    let cfg = RigConfig::parse(&text, &path).unwrap();
-    let sim = Simulation::new(&cfg, &text, &SimOptions::default()).unwrap();
+    let (cfg, sim) = simulation(&o);
     let mut p = TachoProcessor::new(TachoSettings::default(), cfg.daq.sample_rate_hz);
     let (mut speeds, mut events) = (Vec::new(), Vec::new());
     for b in sim.filter(|b| b.channel == "tacho") {
@@ -94,4 +102,74 @@ fn speed_follows_a_314_rad_s2_ramp() {
         100.0 * sd
     );
     assert!(sd < 5e-4 && mean.abs() < 2e-4);
+}
+
+#[test]
+fn without_the_tacho_the_1x_line_gives_the_speed_within_0_5_percent() {
+    use spinrig::dsp::vibration_speed::{VibrationSpeed, VibrationSpeedSettings};
+    let (cfg, sim) = simulation(&[RAMP_314.into()]);
+    let mut v = VibrationSpeed::new(VibrationSpeedSettings::default(), cfg.daq.sample_rate_hz);
+    let mut speeds = Vec::new();
+    for b in sim.filter(|b| b.channel == "accel") {
+        v.push(b.first_sample, &b.samples, &mut speeds);
+    }
+    let rpm_per_s = 314.16 * 60.0 / (2.0 * std::f64::consts::PI);
+    let mut errors: Vec<f64> = speeds
+        .iter()
+        .map(|s| (s.speed_rpm / (rpm_per_s * s.time_s) - 1.0).abs())
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    let first_rpm = speeds.first().map_or(0.0, |s| s.speed_rpm);
+    let p95 = errors[errors.len() * 95 / 100];
+    println!(
+        "1X tracking: {} estimates from {first_rpm:.0} rpm, median error {:.4} %, 95th percentile {:.4} %, worst {:.4} %",
+        speeds.len(),
+        100.0 * errors[errors.len() / 2],
+        100.0 * p95,
+        100.0 * errors.last().unwrap()
+    );
+    assert!(speeds.len() > 300);
+    assert!(*errors.last().unwrap() < 5e-3, "worst {:?}", errors.last());
+    assert!(
+        speeds
+            .iter()
+            .all(|s| s.source == spinrig::dsp::tacho::SpeedSource::Vibration)
+    );
+}
+
+#[test]
+fn the_speed_falls_back_to_the_1x_line_while_the_tacho_is_out() {
+    use spinrig::dsp::speed::SpeedMonitor;
+    use spinrig::dsp::tacho::SpeedSource;
+    let (cfg, sim) = simulation(&[
+        RAMP_314.into(),
+        "simulator.runup.tacho_dropouts_per_s=0.3".into(),
+        "simulator.runup.tacho_dropout_s=1.5".into(),
+    ]);
+    let mut m = SpeedMonitor::new(Some("tacho"), Some("accel"), cfg.daq.sample_rate_hz, 1);
+    let (mut out, mut events) = (Vec::new(), Vec::new());
+    for b in sim {
+        m.push(&b, &mut out, &mut events);
+    }
+    let rpm_per_s = 314.16 * 60.0 / (2.0 * std::f64::consts::PI);
+    let (tacho, vib): (Vec<_>, Vec<_>) = out.iter().partition(|e| e.source == SpeedSource::Tacho);
+    let worst = |v: &[&SpeedEstimate]| {
+        v.iter()
+            .filter(|e| e.time_s > 1.0)
+            .map(|e| (e.speed_rpm / (rpm_per_s * e.time_s) - 1.0).abs())
+            .fold(0.0f64, f64::max)
+    };
+    let dropouts = events
+        .iter()
+        .filter(|e| matches!(e, TachoEvent::Dropout { .. }))
+        .count();
+    println!(
+        "{dropouts} tacho dropouts; {} tacho estimates (worst {:.4} %), {} from the 1X line in the gaps (worst {:.4} %)",
+        tacho.len(),
+        100.0 * worst(&tacho),
+        vib.len(),
+        100.0 * worst(&vib)
+    );
+    assert!(dropouts >= 2 && !vib.is_empty());
+    assert!(worst(&tacho) < 5e-4 * 10.0 && worst(&vib) < 5e-3);
 }

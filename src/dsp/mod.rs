@@ -5,5 +5,7 @@ pub mod hammer;
 pub mod impact;
 pub mod modal;
 pub mod spectral;
+pub mod speed;
 pub mod tacho;
+pub mod vibration_speed;
 pub mod window;

@@ -38,14 +38,24 @@ impl Default for TachoSettings {
     }
 }
 
+/// Which measurement made a speed estimate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedSource {
+    Tacho,
+    /// The 1X line of the case accelerometer.
+    Vibration,
+}
+
 /// A speed estimate.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct SpeedEstimate {
+    pub source: SpeedSource,
     /// Time of the estimate from acquisition start, s (the centre of the fitted edges).
     pub time_s: f64,
     pub speed_rpm: f64,
-    /// Standard deviation of the estimate from the fit's residuals, rpm.
-    pub std_rpm: f64,
+    /// Standard deviation of the estimate from the fit's residuals, rpm (tacho only).
+    pub std_rpm: Option<f64>,
 }
 
 /// Something the tacho stream did that its user should know.
@@ -215,8 +225,9 @@ fn fit_speed(edges: &VecDeque<(f64, f64)>, pulses_per_rev: u32) -> Option<SpeedE
     }
     let ppr = f64::from(pulses_per_rev);
     Some(SpeedEstimate {
+        source: SpeedSource::Tacho,
         time_s: t0,
         speed_rpm: 60.0 * pulses_per_s / ppr,
-        std_rpm: 60.0 * (sigma2 * inv[(1, 1)]).sqrt() / ppr,
+        std_rpm: Some(60.0 * (sigma2 * inv[(1, 1)]).sqrt() / ppr),
     })
 }
