@@ -8,7 +8,7 @@
 //! 0.45 of the internal rate are left out; the rigid-body modes are kept (they give the
 //! accelerance's mass line).
 
-use super::{Common, SimError, SimOptions, clip};
+use super::{Common, Next, SimError, SimOptions, clip};
 use crate::config::{ChannelSpec, RigConfig, SimHammer};
 use crate::fem::eigen::C64;
 use crate::fem::modes::FreeFreeModes;
@@ -315,14 +315,11 @@ impl HammerSim {
     }
 
     pub(super) fn next_block(&mut self) -> Option<crate::proto::SampleBlock> {
-        if let Some(b) = self.common.pop() {
-            return Some(b);
-        }
-        let remaining = self.total_samples.saturating_sub(self.common.produced);
-        if remaining == 0 {
-            return None;
-        }
-        let n = remaining.min(self.common.block_size as u64) as usize;
+        let n = match self.common.next(self.total_samples) {
+            Next::Ready(b) => return Some(b),
+            Next::Done => return None,
+            Next::Generate(n) => n,
+        };
         let fs_internal = self.common.sample_rate_hz * OVERSAMPLE as f64;
         let mut bufs = [Vec::with_capacity(n), Vec::with_capacity(n)];
         for k in 0..n {

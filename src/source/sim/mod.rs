@@ -233,6 +233,25 @@ impl Common {
     fn pop(&mut self) -> Option<SampleBlock> {
         self.queue.pop_front()
     }
+
+    /// What the next block call does for a session of `total` samples per channel.
+    fn next(&mut self, total: u64) -> Next {
+        if let Some(b) = self.pop() {
+            return Next::Ready(b);
+        }
+        match total.saturating_sub(self.produced) {
+            0 => Next::Done,
+            remaining => Next::Generate(remaining.min(self.block_size as u64) as usize),
+        }
+    }
+}
+
+/// A queued block to hand out, the number of samples to generate for the next round, or the
+/// end of the session.
+enum Next {
+    Ready(SampleBlock),
+    Generate(usize),
+    Done,
 }
 
 /// Clips to the channel's range, as the ADC does.

@@ -9,7 +9,7 @@
 //! through the transmitted-force transfer tabulated every 10 Hz up to 10 kHz and every
 //! 2500 rpm, by overlap-save filtering in blocks of 4096 samples.
 
-use super::{Common, SimError, clip};
+use super::{Common, Next, SimError, clip};
 use crate::config::{ChannelSpec, ProfileStep, RigConfig, SimRunup};
 use crate::fem::campbell::Campbell;
 use crate::fem::eigen::C64;
@@ -410,14 +410,11 @@ impl RunupSim {
     }
 
     pub(super) fn next_block(&mut self) -> Option<crate::proto::SampleBlock> {
-        if let Some(b) = self.common.pop() {
-            return Some(b);
-        }
-        let remaining = self.total_samples.saturating_sub(self.common.produced);
-        if remaining == 0 {
-            return None;
-        }
-        let n = remaining.min(self.common.block_size as u64) as usize;
+        let n = match self.common.next(self.total_samples) {
+            Next::Ready(b) => return Some(b),
+            Next::Done => return None,
+            Next::Generate(n) => n,
+        };
         let fs = self.common.sample_rate_hz;
         let mut bufs: Vec<Vec<f32>> = self
             .channels
