@@ -4,7 +4,7 @@
 //!
 //! Memory is bounded by one open chunk (a second of data, or `MAX_CHUNK_BYTES`).
 
-use crate::proto::{FILE_DESCRIPTOR_SET, SampleBlock, SchemaName};
+use crate::proto::{FILE_DESCRIPTOR_SET, SampleBlock};
 use mcap::records::MessageHeader;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -109,7 +109,7 @@ pub struct RecordStats {
 pub struct Recorder<W: Write + Seek> {
     file: PathBuf,
     writer: mcap::Writer<W>,
-    schemas: HashMap<&'static str, u16>,
+    schemas: HashMap<String, u16>,
     channels: HashMap<String, u16>,
     sequence: u32,
     last_flush_wall: Instant,
@@ -181,10 +181,8 @@ impl<W: Write + Seek> Recorder<W> {
         }
     }
 
-    fn channel_id(&mut self, topic: &str, schema: &'static str) -> Result<u16, RecordError> {
-        if let Some(&id) = self.channels.get(topic) {
-            return Ok(id);
-        }
+    /// Adds the channel of a topic not seen yet (and its schema, if new).
+    fn new_channel(&mut self, topic: &str, schema: &str) -> Result<u16, RecordError> {
         let schema_id = match self.schemas.get(schema) {
             Some(&id) => id,
             None => {
@@ -192,7 +190,7 @@ impl<W: Write + Seek> Recorder<W> {
                     .writer
                     .add_schema(schema, "protobuf", FILE_DESCRIPTOR_SET)
                     .map_err(|e| self.err(e))?;
-                self.schemas.insert(schema, id);
+                self.schemas.insert(schema.to_string(), id);
                 id
             }
         };
@@ -221,13 +219,16 @@ impl<W: Write + Seek> Recorder<W> {
     }
 
     /// Records any spinrig message on `topic` at `log_time_ns`.
-    pub fn write<M: prost::Message + SchemaName>(
+    pub fn write<M: prost::Message + prost::Name>(
         &mut self,
         topic: &str,
         message: &M,
         log_time_ns: u64,
     ) -> Result<(), RecordError> {
-        let channel_id = self.channel_id(topic, M::SCHEMA)?;
+        let channel_id = match self.channels.get(topic) {
+            Some(&id) => id,
+            None => self.new_channel(topic, &M::full_name())?,
+        };
         let data = message.encode_to_vec();
         let header = MessageHeader {
             channel_id,

@@ -115,13 +115,14 @@ pub fn simulate(
             let mut out = Vec::new();
             let per_round = sim.channels().len().max(1) as u64;
             let mut produced = 0u64;
-            for block in sim.by_ref() {
+            let mut stream = sim.by_ref().peekable();
+            while let Some(block) = stream.next() {
                 blocks += 1;
                 samples += block.samples.len() as u64;
                 enc.encode(&block, &mut out);
                 produced += 1;
                 // the simulator gives one block per channel per round: write a round in time order
-                if produced % per_round != 0 {
+                if produced % per_round != 0 && stream.peek().is_some() {
                     continue;
                 }
                 out.sort_by_key(|f| f.t_ns);
@@ -132,11 +133,6 @@ pub fn simulate(
                     writeln!(w, "{}", format_candump_line(&f, &interface)).map_err(io)?;
                     frames += 1;
                 }
-            }
-            out.sort_by_key(|f| f.t_ns);
-            for f in out.drain(..) {
-                writeln!(w, "{}", format_candump_line(&f, &interface)).map_err(io)?;
-                frames += 1;
             }
             w.flush().map_err(io)?;
         }

@@ -10,18 +10,9 @@ use spinrig::source::can::{
     parse_candump_line,
 };
 use spinrig::source::sim::{SimOptions, Simulation};
-use std::path::PathBuf;
-use std::process::Command;
 
-fn spinrig() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_spinrig"))
-}
-
-fn config_path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("rig-configs")
-        .join(name)
-}
+mod common;
+use common::{config_path, spinrig};
 
 fn config(name: &str) -> (RigConfig, String) {
     let path = config_path(name);

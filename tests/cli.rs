@@ -1,22 +1,9 @@
 //! The `spinrig` binary as a user runs it: exit codes, stdout and stderr.
 
 use std::path::Path;
-use std::process::Command;
 
-fn spinrig() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_spinrig"))
-}
-
-/// Runs `spinrig ARGS`, which must succeed, and parses its stdout as one JSON document.
-fn json_of(args: &[&std::ffi::OsStr]) -> serde_json::Value {
-    let out = spinrig().args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("stdout is one JSON document")
-}
+mod common;
+use common::{json_ok as json_of, spinrig};
 
 #[test]
 fn predict_json_on_the_embedded_default_is_one_document() {

@@ -2,31 +2,11 @@
 //! recordings the modes against the simulator's truth, the hit verdicts against the injected
 //! faults, the comparison with the model; and a rotor that is not the model's fails it.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
-/// Runs `spinrig ARGS`, which must succeed; its stdout.
-fn run_ok(args: &[&std::ffi::OsStr]) -> Vec<u8> {
-    let out = Command::new(env!("CARGO_BIN_EXE_spinrig"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out.stdout
-}
-
-fn replay(path: &Path) -> serde_json::Value {
-    serde_json::from_slice(&run_ok(&[
-        "replay".as_ref(),
-        "--json".as_ref(),
-        path.as_ref(),
-    ]))
-    .unwrap()
-}
+mod common;
+use common::{replay_json as replay, run_ok};
 
 #[test]
 fn committed_hammer_recordings_give_the_truths_modes_and_pass_the_comparison() {

@@ -8,11 +8,9 @@ use spinrig::source::mcap::{Item, McapReader};
 use spinrig::source::sim::{SimOptions, Simulation};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn spinrig() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_spinrig"))
-}
+mod common;
+use common::{replay_json as replay_ok, spinrig};
 
 fn config(name: &str) -> (RigConfig, String) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -30,22 +28,6 @@ fn blocks_of(path: &Path) -> Vec<SampleBlock> {
             _ => None,
         })
         .collect()
-}
-
-/// `spinrig replay --json FILE`, which must succeed: its report.
-fn replay_ok(path: &Path) -> serde_json::Value {
-    let out = spinrig()
-        .args(["replay", "--json"])
-        .arg(path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}: {}",
-        path.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 fn record(sim: &mut Simulation, path: &Path) {
@@ -356,17 +338,12 @@ fn sigkill_loses_at_most_the_last_second_and_recover_reads_whole() {
     );
 
     let fixed = dir.path().join("fixed.mcap");
-    let out = spinrig()
-        .args(["recover", "--json"])
-        .arg(&path)
-        .arg(&fixed)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::run_ok(&[
+        "recover".as_ref(),
+        "--json".as_ref(),
+        path.as_os_str(),
+        fixed.as_os_str(),
+    ]);
     let v = replay_ok(&fixed);
     assert_eq!(v["complete"], true);
     assert_eq!(v["config_attached"], true);

@@ -147,17 +147,17 @@ impl HammerProcessor {
             e.1 = Some(block.samples.clone());
         }
         // feed complete pairs in order; a pair that never completes (a gap) is dropped
-        while let Some((&first, pair)) = self.pending.first_key_value() {
-            let (Some(f), Some(x)) = (&pair.0, &pair.1) else {
-                if self.pending.len() > 4 {
-                    self.pending.pop_first();
-                    continue;
+        while let Some(entry) = self.pending.first_entry() {
+            if entry.get().0.is_some() && entry.get().1.is_some() {
+                let (first, (f, x)) = entry.remove_entry();
+                if let (Some(f), Some(x)) = (f, x) {
+                    self.trigger.push(first, &f, &x, &mut self.records);
                 }
+            } else if self.pending.len() > 4 {
+                self.pending.pop_first();
+            } else {
                 break;
-            };
-            let (f, x) = (f.clone(), x.clone());
-            self.pending.pop_first();
-            self.trigger.push(first, &f, &x, &mut self.records);
+            }
         }
         let records = std::mem::take(&mut self.records);
         for r in records {

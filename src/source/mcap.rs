@@ -3,10 +3,11 @@
 //! yields every complete chunk, then says where the damage is and, when the file still has its
 //! summary, how much was lost.
 
-use crate::proto::{SampleBlock, SchemaName};
+use crate::proto::SampleBlock;
 use crate::record::DAQ_PREFIX;
 use mcap::records::Record;
 use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use prost::Name;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -41,7 +42,7 @@ pub enum McapReadError {
     WrongSchema {
         file: PathBuf,
         topic: String,
-        expected: &'static str,
+        expected: String,
         found: String,
     },
 }
@@ -223,12 +224,13 @@ impl<R: Read> McapReader<R> {
                 self.stats.first_log_time_ns.get_or_insert(header.log_time);
                 self.stats.last_log_time_ns = Some(header.log_time);
                 if channel.topic.starts_with(DAQ_PREFIX) {
-                    if channel.schema != SampleBlock::SCHEMA || channel.encoding != "protobuf" {
+                    if channel.schema != SampleBlock::full_name() || channel.encoding != "protobuf"
+                    {
                         self.done = true;
                         return Some(Err(McapReadError::WrongSchema {
                             file: self.file.clone(),
                             topic: channel.topic,
-                            expected: SampleBlock::SCHEMA,
+                            expected: SampleBlock::full_name(),
                             found: format!("{} ({})", channel.schema, channel.encoding),
                         }));
                     }
