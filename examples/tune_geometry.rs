@@ -261,6 +261,7 @@ pub fn config_meshed(p: &[f64], kind: Kind, element_mm: f64) -> RigConfig {
         test: None,
         simulator: None,
         processing: Default::default(),
+        acceptance: Default::default(),
     }
 }
 

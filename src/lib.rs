@@ -8,6 +8,7 @@
 //! and CAN, `record` the MCAP recorder, `recover` the repair of recordings whose writer died,
 //! `proto` the recording schema, `rng` the simulator's deterministic random numbers.
 
+pub mod accept;
 pub mod analysis;
 pub mod compare;
 pub mod config;

@@ -37,6 +37,24 @@ enum Command {
     Recover(RecoverArgs),
     /// Export a session's results: UFF 58 (FRF and coherence) and CSV tables.
     Export(ExportArgs),
+    /// Acceptance checks of recordings against the rig config's limits and the model
+    /// (exit 0 all passed, 1 a check failed, 2 bad input).
+    Accept(AcceptArgs),
+}
+
+#[derive(Args)]
+struct AcceptArgs {
+    /// Recordings (.mcap) of hammer tests or run-ups.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Check against this rig config instead of the one attached to each recording.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Also write the checks as JUnit XML.
+    #[arg(long, value_name = "FILE")]
+    junit: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -162,6 +180,8 @@ macro_rules! outln {
 /// Failure of a command, with its exit code.
 enum Failure {
     BadInput(String),
+    /// An acceptance check failed (exit 1); the report was printed.
+    Rejected,
 }
 
 fn load_config(path: Option<&PathBuf>) -> Result<RigConfig, ConfigError> {
@@ -272,6 +292,7 @@ fn run_replay(args: &ReplayArgs) -> Result<(), Failure> {
         realtime: args.realtime,
         record: args.record.clone(),
         analyse: true,
+        config: None,
     };
     let is_log = args.file.extension().is_some_and(|e| e == "log");
     let report = if is_log {
@@ -463,6 +484,73 @@ fn run_export(args: &ExportArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn run_accept(args: &AcceptArgs) -> Result<(), Failure> {
+    let config = args
+        .config
+        .as_ref()
+        .map(|p| RigConfig::load(p))
+        .transpose()
+        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let mut report = spinrig::accept::AcceptReport::default();
+    for path in &args.files {
+        let options = ReplayOptions {
+            analyse: true,
+            config: config.clone(),
+            ..Default::default()
+        };
+        let file = path.display().to_string();
+        let r = spinrig::replay::replay_mcap(path, &options, |_| {})
+            .map_err(|e| Failure::BadInput(e.to_string()))?;
+        if let Some(d) = &r.damage {
+            return Err(Failure::BadInput(format!(
+                "{file}: {}\n  {}",
+                d.error, d.explanation
+            )));
+        }
+        if let Some(e) = &r.analysis_error {
+            return Err(Failure::BadInput(format!(
+                "{file}: cannot be analysed: {e}"
+            )));
+        }
+        let test = r.session.get("test").cloned().unwrap_or_default();
+        let checks = match (&r.hammer, &r.runup) {
+            (Some(h), _) => spinrig::accept::hammer_checks(&file, h),
+            (_, Some(u)) if u.order_1x.is_empty() => {
+                return Err(Failure::BadInput(format!(
+                    "{file}: no 1X cut: the recording has neither tacho edges nor a 1X line on '{}'",
+                    u.response_channel
+                )));
+            }
+            (_, Some(u)) => spinrig::accept::runup_checks(&file, u),
+            (None, None) => {
+                return Err(Failure::BadInput(format!(
+                    "{file}: the session's test is '{}'; accept checks hammer tests and run-ups",
+                    if test.is_empty() {
+                        "not recorded"
+                    } else {
+                        test.as_str()
+                    }
+                )));
+            }
+        };
+        report.add(&file, &test, checks);
+    }
+    if let Some(out) = &args.junit {
+        std::fs::write(out, report.junit())
+            .map_err(|e| Failure::BadInput(format!("{}: {e}", out.display())))?;
+    }
+    if args.json {
+        print_json(&report)?;
+    } else {
+        out!("{}", report.table());
+    }
+    if report.passed {
+        Ok(())
+    } else {
+        Err(Failure::Rejected)
+    }
+}
+
 fn run_recover(args: &RecoverArgs) -> Result<(), Failure> {
     let report = spinrig::recover::recover(&args.input, &args.output)
         .map_err(|e| Failure::BadInput(e.to_string()))?;
@@ -523,6 +611,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => run_replay(args),
         Command::Recover(args) => run_recover(args),
         Command::Export(args) => run_export(args),
+        Command::Accept(args) => run_accept(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -530,5 +619,6 @@ fn main() -> ExitCode {
             eprintln!("spinrig: {message}");
             ExitCode::from(2)
         }
+        Err(Failure::Rejected) => ExitCode::from(1),
     }
 }

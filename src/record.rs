@@ -263,6 +263,12 @@ impl<W: Write + Seek> Recorder<W> {
             R::Frf(m) => self.write(topic, m, log_time_ns),
             R::Modes(m) => self.write(topic, m, log_time_ns),
             R::Comparison(m) => self.write(topic, m, log_time_ns),
+            R::Speed(m) => self.write(topic, m, log_time_ns),
+            R::Order(m) => self.write(topic, m, log_time_ns),
+            R::Waterfall(m) => self.write(topic, m, log_time_ns),
+            R::Critical(m) => self.write(topic, m, log_time_ns),
+            R::Balance(m) => self.write(topic, m, log_time_ns),
+            R::Alarm(m) => self.write(topic, m, log_time_ns),
         }
     }
 

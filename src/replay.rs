@@ -49,6 +49,9 @@ pub struct ReplayReport {
     /// Hammer sessions: `hits`, `frf`, `modes`, `comparison`, `verdict`.
     #[serde(flatten)]
     pub hammer: Option<crate::analysis::HammerResults>,
+    /// Spin-up sessions: `speed`, `order_1x`, `order_2x`, `critical_speeds`, `balance`, ...
+    #[serde(flatten)]
+    pub runup: Option<crate::analysis::RunupResults>,
     /// Why the session could not be analysed, when it could not.
     pub analysis_error: Option<String>,
 }
@@ -72,8 +75,16 @@ pub struct ReplayOptions {
     pub realtime: bool,
     /// Re-record what is replayed (a candump log becomes an MCAP recording).
     pub record: Option<PathBuf>,
-    /// Process the session (hammer tests today) with the attached rig config.
+    /// Process the session (hammer test or run-up) with the attached rig config ...
     pub analyse: bool,
+    /// ... or with this one instead.
+    pub config: Option<RigConfig>,
+}
+
+/// The analysis of one session, by test kind.
+pub enum SessionAnalysis {
+    Hammer(Box<crate::analysis::HammerAnalysis>),
+    Runup(Box<crate::analysis::RunupAnalysis>),
 }
 
 /// Sleeps so that data time `t_ns` is not delivered before its wall-clock moment.
@@ -122,7 +133,8 @@ pub fn replay_mcap(
     let mut recorder: Option<Recorder<BufWriter<File>>> = None;
     let mut pending_session: Option<Session> = None;
     let mut config_text: Option<String> = None;
-    let mut analysis: Option<crate::analysis::HammerAnalysis> = None;
+    let mut analysis: Option<SessionAnalysis> = None;
+    let mut messages = Vec::new();
     let mut analysis_tried = false;
     let mut error = None;
     for item in reader.by_ref() {
@@ -141,7 +153,12 @@ pub fn replay_mcap(
                 report.channels.entry(b.channel.clone()).or_default().add(b);
                 if options.analyse && !analysis_tried {
                     analysis_tried = true;
-                    match hammer_analysis(path, &report.session, config_text.as_deref()) {
+                    match session_analysis(
+                        path,
+                        &report.session,
+                        config_text.as_deref(),
+                        options.config.as_ref(),
+                    ) {
                         Ok(a) => analysis = a,
                         Err(e) => {
                             tracing::warn!(file = %path.display(), "not analysed: {e}");
@@ -149,17 +166,22 @@ pub fn replay_mcap(
                         }
                     }
                 }
-                if let Some(a) = analysis.as_mut() {
-                    let new_hits = a.push(b);
-                    if !new_hits.is_empty()
-                        && let Some(rec) = recorder.as_mut()
-                    {
-                        let t = b.t0_ns;
-                        for (topic, m) in a.results().messages(&new_hits, t) {
-                            rec.write_result(topic, &m, t)?;
+                match analysis.as_mut() {
+                    Some(SessionAnalysis::Hammer(a)) => {
+                        let new_hits = a.push(b);
+                        if !new_hits.is_empty() && recorder.is_some() {
+                            messages.extend(a.results().messages(&new_hits, b.t0_ns));
                         }
                     }
+                    Some(SessionAnalysis::Runup(a)) => a.push(b, &mut messages),
+                    None => {}
                 }
+                if let Some(rec) = recorder.as_mut() {
+                    for (topic, m) in messages.drain(..) {
+                        rec.write_result(topic, &m, b.t0_ns)?;
+                    }
+                }
+                messages.clear();
             }
             Item::Message { topic, data, .. } => {
                 *report.results.entry(topic.clone()).or_insert(0) += 1;
@@ -196,10 +218,23 @@ pub fn replay_mcap(
         }
         on_item(&item);
     }
-    if let Some(rec) = recorder {
+    match analysis {
+        Some(SessionAnalysis::Hammer(a)) => report.hammer = Some(a.results()),
+        Some(SessionAnalysis::Runup(a)) => report.runup = Some(a.finish(&mut messages)),
+        None => {}
+    }
+    if let Some(mut rec) = recorder {
+        let end_ns = report
+            .channels
+            .values()
+            .map(|c| c.last_t0_ns)
+            .max()
+            .unwrap_or(0);
+        for (topic, m) in messages.drain(..) {
+            rec.write_result(topic, &m, end_ns)?;
+        }
         rec.finish()?;
     }
-    report.hammer = analysis.map(|a| a.results());
     let stats = reader.stats().clone();
     report.skipped_topics = stats.skipped_topics.clone();
     report.complete = stats.complete && error.is_none();
@@ -231,22 +266,37 @@ pub fn replay_mcap(
     Ok(report)
 }
 
-/// The hammer analysis a recording asks for: `None` for other tests.
-fn hammer_analysis(
+/// The analysis a recording asks for, with its attached config or `config`: `None` for a test
+/// kind that has none.
+fn session_analysis(
     path: &Path,
     session: &BTreeMap<String, String>,
     config_text: Option<&str>,
-) -> Result<Option<crate::analysis::HammerAnalysis>, String> {
-    if session.get("test").map(String::as_str) != Some("hammer") {
+    config: Option<&RigConfig>,
+) -> Result<Option<SessionAnalysis>, String> {
+    let test = session.get("test").map(String::as_str);
+    if !matches!(test, Some("hammer" | "runup")) {
         return Ok(None);
     }
-    let text = config_text.ok_or("the recording has no rig config attached")?;
-    let origin = PathBuf::from(format!(
-        "{}:{}",
-        path.display(),
-        crate::record::CONFIG_ATTACHMENT
-    ));
-    let config = RigConfig::parse(text, &origin).map_err(|e| e.to_string())?;
+    let parsed;
+    let config = match config {
+        Some(c) => c,
+        None => {
+            let text =
+                config_text.ok_or("the recording has no rig config attached (give --config)")?;
+            let origin = PathBuf::from(format!(
+                "{}:{}",
+                path.display(),
+                crate::record::CONFIG_ATTACHMENT
+            ));
+            parsed = RigConfig::parse(text, &origin).map_err(|e| e.to_string())?;
+            &parsed
+        }
+    };
+    if test == Some("runup") {
+        return crate::analysis::RunupAnalysis::new(config)
+            .map(|a| Some(SessionAnalysis::Runup(Box::new(a))));
+    }
     let point = |key: &str| -> Result<f64, String> {
         session
             .get(key)
@@ -254,11 +304,11 @@ fn hammer_analysis(
             .ok_or_else(|| format!("spinrig.session has no {key}"))
     };
     crate::analysis::HammerAnalysis::new(
-        &config,
+        config,
         point("excitation_point_mm")?,
         point("response_point_mm")?,
     )
-    .map(Some)
+    .map(|a| Some(SessionAnalysis::Hammer(Box::new(a))))
 }
 
 fn session_from(meta: &BTreeMap<String, String>, config: &[u8], source: &str) -> Session {

@@ -277,11 +277,74 @@ impl Default for HammerProcessing {
     }
 }
 
+/// Processing of spin-up tests (online and offline alike).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunupProcessing {
+    /// A waterfall row every this much speed change, rpm ...
+    pub waterfall_step_rpm: f64,
+    /// ... or, when set, every this many seconds instead.
+    pub waterfall_step_s: Option<f64>,
+    /// Samples per waterfall spectrum (Hann window).
+    pub waterfall_frame: usize,
+    pub waterfall_max_hz: f64,
+    /// An order block closes after this many revolutions, or after `order_max_block_s`.
+    pub order_block_revs: u32,
+    pub order_max_block_s: f64,
+    /// A 1X peak is a critical speed only with at least this phase change across it.
+    pub min_phase_shift_deg: f64,
+    /// Alarm when the speed comes within this share of the burst speed, %.
+    pub burst_margin_pct: f64,
+}
+
+impl Default for RunupProcessing {
+    fn default() -> Self {
+        Self {
+            waterfall_step_rpm: 1000.0,
+            waterfall_step_s: None,
+            waterfall_frame: 8192,
+            waterfall_max_hz: 10_000.0,
+            order_block_revs: 16,
+            order_max_block_s: 0.05,
+            min_phase_shift_deg: 30.0,
+            burst_margin_pct: 5.0,
+        }
+    }
+}
+
 #[derive(Clone, Debug, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessingSection {
     #[serde(default)]
     pub hammer: HammerProcessing,
+    #[serde(default)]
+    pub runup: RunupProcessing,
+}
+
+/// The limits of `spinrig accept` and of the run-up alarms. Hammer recordings are checked
+/// against `processing.hammer` (`tolerance_pct`, `min_coherence`, `band_hz`).
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AcceptanceSection {
+    /// Largest error of a measured critical speed against the predicted one, %.
+    pub critical_speed_tolerance_pct: f64,
+    /// Least margin between the highest speed and the first flexural critical, %.
+    pub min_separation_margin_pct: f64,
+    /// Largest 1X amplitude of the response channel (also the vibration alarm), its unit.
+    pub max_one_x: f64,
+    /// Largest residual unbalance, as an ISO 21940 balance grade, mm/s.
+    pub max_balance_grade_mm_s: f64,
+}
+
+impl Default for AcceptanceSection {
+    fn default() -> Self {
+        Self {
+            critical_speed_tolerance_pct: 5.0,
+            min_separation_margin_pct: 15.0,
+            max_one_x: 20.0,
+            max_balance_grade_mm_s: 16.0,
+        }
+    }
 }
 
 /// Validation of the acquisition sections, called from `RigConfig::check`.
@@ -434,6 +497,40 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
     share(v, &format!("{f}.min_coherence"), h.min_coherence);
     range(v, &format!("{f}.force_limits_n"), h.force_limits_n);
     v.positive(&format!("{f}.tolerance_pct"), h.tolerance_pct);
+    let r = &config.processing.runup;
+    let f = "processing.runup";
+    v.positive(&format!("{f}.waterfall_step_rpm"), r.waterfall_step_rpm);
+    if let Some(t) = r.waterfall_step_s {
+        v.positive(&format!("{f}.waterfall_step_s"), t);
+    }
+    if !(256..=1 << 18).contains(&r.waterfall_frame) {
+        v.add(
+            &format!("{f}.waterfall_frame"),
+            format!("{} is outside 256 to 262144", r.waterfall_frame),
+        );
+    }
+    v.positive(&format!("{f}.waterfall_max_hz"), r.waterfall_max_hz);
+    if r.order_block_revs < 2 {
+        v.add(&format!("{f}.order_block_revs"), "must be at least 2");
+    }
+    v.positive(&format!("{f}.order_max_block_s"), r.order_max_block_s);
+    v.non_negative(&format!("{f}.min_phase_shift_deg"), r.min_phase_shift_deg);
+    v.non_negative(&format!("{f}.burst_margin_pct"), r.burst_margin_pct);
+    let a = &config.acceptance;
+    let f = "acceptance";
+    v.positive(
+        &format!("{f}.critical_speed_tolerance_pct"),
+        a.critical_speed_tolerance_pct,
+    );
+    v.non_negative(
+        &format!("{f}.min_separation_margin_pct"),
+        a.min_separation_margin_pct,
+    );
+    v.positive(&format!("{f}.max_one_x"), a.max_one_x);
+    v.positive(
+        &format!("{f}.max_balance_grade_mm_s"),
+        a.max_balance_grade_mm_s,
+    );
     if let Some(sim) = &config.simulator {
         if let Some(h) = &sim.hammer {
             let f = "simulator.hammer";

@@ -9,8 +9,9 @@
 mod acquisition;
 
 pub use acquisition::{
-    CanLayout, CanSection, ChannelSpec, DaqSection, HammerProcessing, ProcessingSection,
-    ProfileStep, SampleFormat, SimHammer, SimRunup, SimulatorSection, TestSpec,
+    AcceptanceSection, CanLayout, CanSection, ChannelSpec, DaqSection, HammerProcessing,
+    ProcessingSection, ProfileStep, RunupProcessing, SampleFormat, SimHammer, SimRunup,
+    SimulatorSection, TestSpec,
 };
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -325,6 +326,8 @@ pub struct RigConfig {
     pub simulator: Option<SimulatorSection>,
     #[serde(default)]
     pub processing: ProcessingSection,
+    #[serde(default)]
+    pub acceptance: AcceptanceSection,
 }
 
 impl RigConfig {

@@ -3,7 +3,7 @@
 //! dropout, a dead sensor, a drive without position feedback). Every estimate carries its
 //! source.
 
-use super::tacho::{SpeedEstimate, TachoEvent, TachoProcessor, TachoSettings};
+use super::tacho::{SpeedEstimate, TachoEdge, TachoEvent, TachoProcessor, TachoSettings};
 use super::vibration_speed::{VibrationSpeed, VibrationSpeedSettings};
 use crate::proto::SampleBlock;
 
@@ -14,6 +14,7 @@ pub struct SpeedMonitor {
     vibration: VibrationSpeed,
     stale_s: f64,
     last_tacho_s: Option<f64>,
+    last_tacho_rpm: Option<f64>,
     tacho_out: Vec<SpeedEstimate>,
     vibration_out: Vec<SpeedEstimate>,
 }
@@ -38,9 +39,19 @@ impl SpeedMonitor {
             vibration: VibrationSpeed::new(VibrationSpeedSettings::default(), sample_rate_hz),
             stale_s: 0.2,
             last_tacho_s: None,
+            last_tacho_rpm: None,
             tacho_out: Vec::new(),
             vibration_out: Vec::new(),
         }
+    }
+
+    /// The tacho edges accepted since the last call (the phase reference of order tracking).
+    pub fn drain_edges(&mut self) -> std::vec::Drain<'_, TachoEdge> {
+        self.tacho.drain_edges()
+    }
+
+    pub fn pulses_per_rev(&self) -> u32 {
+        self.tacho.pulses_per_rev()
     }
 
     /// Feeds a block of either channel; estimates and tacho events go to the outputs.
@@ -59,9 +70,22 @@ impl SpeedMonitor {
             );
             for e in self.tacho_out.drain(..) {
                 self.last_tacho_s = Some(e.time_s);
+                self.last_tacho_rpm = Some(e.speed_rpm);
                 out.push(e);
             }
         } else if self.accel_channel.as_deref() == Some(block.channel.as_str()) {
+            let end_s = (block.first_sample + block.samples.len() as u64) as f64
+                / block.sample_rate_hz.max(f64::MIN_POSITIVE);
+            if self
+                .last_tacho_s
+                .is_some_and(|t| end_s - t < 0.5 * self.stale_s)
+            {
+                // the tacho is fresh: no spectra needed, only the buffer kept ready
+                let hz = self.last_tacho_rpm.map(|v| v / 60.0);
+                self.vibration
+                    .push_idle(block.first_sample, &block.samples, hz);
+                return;
+            }
             self.vibration
                 .push(block.first_sample, &block.samples, &mut self.vibration_out);
             for e in self.vibration_out.drain(..) {

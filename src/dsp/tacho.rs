@@ -79,6 +79,20 @@ pub struct TachoProcessor {
     period_s: Option<f64>,
     /// A rising edge waiting for its pulse to stay high: its time and the samples seen high.
     pending: Option<(f64, u32)>,
+    /// Accepted edges since the last `drain_edges`.
+    new_edges: Vec<TachoEdge>,
+}
+
+/// An accepted tacho edge: the shaft's phase reference for order tracking.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TachoEdge {
+    /// Pulses counted since the first edge; dropouts add the pulses they swallowed, so
+    /// `pulse / pulses_per_rev` revolutions have passed (the count is continuous).
+    pub pulse: f64,
+    /// Time from acquisition start, s.
+    pub time_s: f64,
+    /// The first edge after a gap or dropout: the phase before it is not tied to it.
+    pub after_gap: bool,
 }
 
 impl TachoProcessor {
@@ -93,7 +107,18 @@ impl TachoProcessor {
             last_edge_s: None,
             period_s: None,
             pending: None,
+            new_edges: Vec::new(),
         }
+    }
+
+    /// Pulses per revolution this processor was set up with.
+    pub fn pulses_per_rev(&self) -> u32 {
+        self.settings.pulses_per_rev
+    }
+
+    /// The edges accepted since the last call, oldest first.
+    pub fn drain_edges(&mut self) -> std::vec::Drain<'_, TachoEdge> {
+        self.new_edges.drain(..)
     }
 
     /// Feeds samples from index `first`; speed estimates and events go to the outputs.
@@ -181,6 +206,11 @@ impl TachoProcessor {
             self.pulse_count += pulses;
         }
         self.last_edge_s = Some(t);
+        self.new_edges.push(TachoEdge {
+            pulse: self.pulse_count,
+            time_s: t,
+            after_gap: self.edges.is_empty(),
+        });
         self.edges.push_back((self.pulse_count, t));
         if self.edges.len() > s.fit_edges {
             self.edges.pop_front();

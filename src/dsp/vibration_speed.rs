@@ -69,6 +69,24 @@ impl VibrationSpeed {
         }
     }
 
+    /// Keeps the frame buffer current without estimating (while another source gives the
+    /// speed, `known_hz` the shaft frequency it gives), so that estimates can start at once,
+    /// tracking from there, when they are needed.
+    pub fn push_idle(&mut self, first: u64, samples: &[f32], known_hz: Option<f64>) {
+        if self.next_index.is_some_and(|i| i != first) {
+            self.buffer.clear();
+        }
+        self.next_index = Some(first + samples.len() as u64);
+        self.track_hz = known_hz;
+        let n = self.settings.frame;
+        self.buffer.extend(samples.iter().map(|&x| f64::from(x)));
+        if self.buffer.len() > n {
+            let extra = self.buffer.len() - n;
+            self.buffer.drain(..extra);
+        }
+        self.since_last = self.settings.hop;
+    }
+
     /// Feeds accelerometer samples from index `first`; estimates go to `out`.
     pub fn push(&mut self, first: u64, samples: &[f32], out: &mut Vec<SpeedEstimate>) {
         if self.next_index.is_some_and(|i| i != first) {

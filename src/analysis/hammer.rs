@@ -1,8 +1,8 @@
-//! A session's analysis, the same live and offline: for a hammer test, the processor set up
-//! from the rig config and the session's points, fed block by block, and its results held
-//! against the embedded model's prediction at the same excitation and response points (the
-//! accelerometer's mass is in the config's rotor).
+//! Hammer-test analysis: the hit processor set up from the rig config and the session's points,
+//! fed block by block, and its results held against the embedded model's prediction at the same
+//! excitation and response points (the accelerometer's mass is in the config's rotor).
 
+use super::ResultMessage;
 use crate::compare::{ModeComparison, Verdict, compare_modes, frac, verdict};
 use crate::config::RigConfig;
 use crate::dsp::hammer::{FRF_FORM, HammerProcessor, HitReport};
@@ -38,6 +38,9 @@ pub struct HammerResults {
     pub modes: Vec<ModeEstimate>,
     pub comparison: Vec<ModeComparison>,
     pub verdict: Option<Verdict>,
+    /// The limits in force: natural-frequency tolerance, %, and the least coherence.
+    pub tolerance_pct: f64,
+    pub min_coherence: f64,
 }
 
 pub struct HammerAnalysis {
@@ -47,6 +50,7 @@ pub struct HammerAnalysis {
     resp_dof: usize,
     band_hz: [f64; 2],
     tolerance_pct: f64,
+    min_coherence: f64,
     tau_s: f64,
 }
 
@@ -82,6 +86,7 @@ impl HammerAnalysis {
             resp_dof,
             band_hz: p.band_hz,
             tolerance_pct: p.tolerance_pct,
+            min_coherence: p.min_coherence,
             tau_s: p.exponential_tau_s,
         })
     }
@@ -168,6 +173,8 @@ impl HammerAnalysis {
             modes,
             comparison,
             verdict,
+            tolerance_pct: self.tolerance_pct,
+            min_coherence: self.min_coherence,
         }
     }
 }
@@ -263,13 +270,4 @@ impl HammerResults {
         }
         out
     }
-}
-
-/// One results message, ready to record.
-#[derive(Clone, Debug, PartialEq)]
-pub enum ResultMessage {
-    Hit(crate::proto::HitVerdict),
-    Frf(crate::proto::Frf),
-    Modes(crate::proto::Modes),
-    Comparison(crate::proto::Comparison),
 }

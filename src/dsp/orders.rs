@@ -1,0 +1,332 @@
+//! Order tracking: the complex amplitudes of chosen shaft orders (1X, 2X) of a response channel,
+//! with their phase relative to the tacho pulse, over blocks of whole revolutions.
+//!
+//! Between the first and the last tacho edge of a block the shaft phase is a least-squares
+//! quadratic in time fitted to the edges (exact for a constant acceleration, and it averages
+//! the edges' timing jitter out); each sample is demodulated by `exp(-j k theta)` with a
+//! phasor advanced by recurrence (no trigonometry per sample), and the mean over the block's
+//! whole revolutions gives the order: a response `A cos(k theta + phi)` yields amplitude `A`
+//! and phase `phi`, `theta` the shaft angle from the tacho's rising edge.
+
+use super::tacho::TachoEdge;
+use crate::fem::eigen::C64;
+use std::collections::VecDeque;
+use std::f64::consts::PI;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct OrderSettings {
+    /// Orders to track (1 = once a revolution).
+    pub orders: Vec<u32>,
+    /// A block closes after this many revolutions ...
+    pub block_revs: u32,
+    /// ... or once it spans this long, with at least `min_block_revs` revolutions.
+    pub max_block_s: f64,
+    pub min_block_revs: u32,
+}
+
+impl Default for OrderSettings {
+    fn default() -> Self {
+        Self {
+            orders: vec![1, 2],
+            block_revs: 16,
+            max_block_s: 0.05,
+            min_block_revs: 2,
+        }
+    }
+}
+
+/// One order's amplitude and phase over one block.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct OrderPoint {
+    pub order: u32,
+    /// Centre of the block from acquisition start, s.
+    pub time_s: f64,
+    /// Mean speed over the block.
+    pub speed_rpm: f64,
+    /// Peak amplitude, channel units.
+    pub amplitude: f64,
+    /// Phase relative to the tacho pulse, degrees in (-180, 180].
+    pub phase_deg: f64,
+}
+
+impl OrderPoint {
+    pub fn complex(&self) -> C64 {
+        C64::from_polar(self.amplitude, self.phase_deg.to_radians())
+    }
+}
+
+pub struct OrderTracker {
+    settings: OrderSettings,
+    sample_rate_hz: f64,
+    pulses_per_rev: f64,
+    /// Edges from the start of the current block on.
+    edges: VecDeque<TachoEdge>,
+    /// Response samples from `first_index` on.
+    samples: VecDeque<f32>,
+    first_index: u64,
+    sums: Vec<C64>,
+}
+
+impl OrderTracker {
+    pub fn new(settings: OrderSettings, sample_rate_hz: f64, pulses_per_rev: u32) -> Self {
+        let sums = vec![C64::new(0.0, 0.0); settings.orders.len()];
+        Self {
+            settings,
+            sample_rate_hz,
+            pulses_per_rev: f64::from(pulses_per_rev.max(1)),
+            edges: VecDeque::new(),
+            samples: VecDeque::new(),
+            first_index: 0,
+            sums,
+        }
+    }
+
+    /// Feeds tacho edges (in time order); finished blocks go to `out`.
+    pub fn push_edges(&mut self, edges: &[TachoEdge], out: &mut Vec<OrderPoint>) {
+        for &e in edges {
+            if e.after_gap {
+                // the phase before a gap is not tied to what follows: start a new block
+                self.edges.clear();
+            }
+            self.edges.push_back(e);
+        }
+        self.close_blocks(out);
+    }
+
+    /// Feeds response samples from index `first`; finished blocks go to `out`.
+    pub fn push_samples(&mut self, first: u64, samples: &[f32], out: &mut Vec<OrderPoint>) {
+        let end = self.first_index + self.samples.len() as u64;
+        if self.samples.is_empty() || first != end {
+            // a gap in the samples (or the first block): blocks cannot span it
+            self.samples.clear();
+            self.first_index = first;
+            if let Some(&last) = self.edges.back() {
+                self.edges.clear();
+                if last.time_s * self.sample_rate_hz >= first as f64 {
+                    self.edges.push_back(last);
+                }
+            }
+        }
+        self.samples.extend(samples);
+        self.close_blocks(out);
+        self.trim();
+    }
+
+    fn close_blocks(&mut self, out: &mut Vec<OrderPoint>) {
+        loop {
+            let Some(&start) = self.edges.front() else {
+                return;
+            };
+            let fs = self.sample_rate_hz;
+            if start.time_s * fs < self.first_index as f64 {
+                // the block would start before the samples held: start at a later edge
+                self.edges.pop_front();
+                continue;
+            }
+            let available_end = (self.first_index + self.samples.len() as u64) as f64 / fs;
+            let s = &self.settings;
+            let mut end = None;
+            for (j, e) in self.edges.iter().enumerate().skip(1) {
+                let revs = (e.pulse - start.pulse) / self.pulses_per_rev;
+                let whole = (revs - revs.round()).abs() < 1e-9;
+                if e.time_s > available_end {
+                    break;
+                }
+                if whole
+                    && (revs >= f64::from(s.block_revs)
+                        || (revs >= f64::from(s.min_block_revs)
+                            && e.time_s - start.time_s >= s.max_block_s))
+                {
+                    end = Some(j);
+                    break;
+                }
+            }
+            let Some(j) = end else {
+                return;
+            };
+            self.block(j, out);
+            // the block's last edge starts the next one
+            self.edges.drain(..j);
+        }
+    }
+
+    /// Demodulates the samples between edge 0 and edge `j` of the held edges.
+    fn block(&mut self, j: usize, out: &mut Vec<OrderPoint>) {
+        let fs = self.sample_rate_hz;
+        let (t0, t1) = (self.edges[0].time_s, self.edges[j].time_s);
+        let Some((a, b, q, tm)) = fit_phase(self.edges.range(..=j)) else {
+            return;
+        };
+        let i0 = (t0 * fs).ceil() as u64;
+        let i1 = (t1 * fs).ceil() as u64;
+        let (Some(lo), Some(hi)) = (
+            i0.checked_sub(self.first_index),
+            i1.checked_sub(self.first_index),
+        ) else {
+            return;
+        };
+        let (lo, hi) = (lo as usize, (hi as usize).min(self.samples.len()));
+        if hi <= lo {
+            return;
+        }
+        // theta(t) = 2 pi (a + b x + q x^2) / ppr with x = t - tm: a phasor recurrence
+        let k_rad = 2.0 * PI / self.pulses_per_rev;
+        let dt = 1.0 / fs;
+        let x0 = (self.first_index + lo as u64) as f64 * dt - tm;
+        let theta0 = k_rad * (a + b * x0 + q * x0 * x0);
+        let step0 = k_rad * (b * dt + q * (2.0 * x0 * dt + dt * dt));
+        let step_change = k_rad * 2.0 * q * dt * dt;
+        for s in &mut self.sums {
+            *s = C64::new(0.0, 0.0);
+        }
+        let max_order = self.settings.orders.iter().copied().max().unwrap_or(1);
+        let mut rot = C64::from_polar(1.0, -theta0);
+        let mut step = C64::from_polar(1.0, -step0);
+        let change = C64::from_polar(1.0, -step_change);
+        // renormalise the phasors now and then so rounding does not grow
+        let mut since_norm = 0;
+        let direct = self.settings.orders == [1, 2];
+        for &x in self.samples.range(lo..hi) {
+            let x = f64::from(x);
+            if direct {
+                self.sums[0] += rot * x;
+                self.sums[1] += rot * rot * x;
+            } else {
+                let mut p = rot;
+                for order in 1..=max_order {
+                    if let Some(i) = self.settings.orders.iter().position(|&o| o == order) {
+                        self.sums[i] += p * x;
+                    }
+                    p *= rot;
+                }
+            }
+            rot *= step;
+            step *= change;
+            since_norm += 1;
+            if since_norm == 256 {
+                since_norm = 0;
+                rot /= rot.norm();
+                step /= step.norm();
+            }
+        }
+        let n = (hi - lo) as f64;
+        let speed_rpm =
+            60.0 * (self.edges[j].pulse - self.edges[0].pulse) / self.pulses_per_rev / (t1 - t0);
+        for (i, &order) in self.settings.orders.iter().enumerate() {
+            let c = 2.0 * self.sums[i] / n;
+            out.push(OrderPoint {
+                order,
+                time_s: 0.5 * (t0 + t1),
+                speed_rpm,
+                amplitude: c.norm(),
+                phase_deg: c.arg().to_degrees(),
+            });
+        }
+    }
+
+    /// Drops samples no block can use any more, and bounds the buffer when no edge comes.
+    fn trim(&mut self) {
+        let fs = self.sample_rate_hz;
+        let keep_from = match self.edges.front() {
+            Some(e) => (e.time_s * fs).floor().max(0.0) as u64,
+            // no tacho edge: keep one second for the edge that may still come
+            None => (self.first_index + self.samples.len() as u64).saturating_sub(fs as u64),
+        };
+        if keep_from > self.first_index {
+            let n = ((keep_from - self.first_index) as usize).min(self.samples.len());
+            self.samples.drain(..n);
+            self.first_index += n as u64;
+        }
+    }
+}
+
+/// Least-squares `pulse = a + b x + q x^2`, `x = t - tm` over edges: `(a, b, q, tm)`.
+fn fit_phase<'a>(
+    edges: impl Iterator<Item = &'a TachoEdge> + Clone,
+) -> Option<(f64, f64, f64, f64)> {
+    let n = edges.clone().count() as f64;
+    if n < 2.0 {
+        return None;
+    }
+    let tm = edges.clone().map(|e| e.time_s).sum::<f64>() / n;
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut r = nalgebra::Vector3::<f64>::zeros();
+    for e in edges {
+        let x = e.time_s - tm;
+        let row = nalgebra::Vector3::new(1.0, x, x * x);
+        m += row * row.transpose();
+        r += row * e.pulse;
+    }
+    if n < 3.0 {
+        // two edges: a straight line
+        let m2 = nalgebra::Matrix2::new(m[(0, 0)], m[(0, 1)], m[(1, 0)], m[(1, 1)]);
+        let p = m2.try_inverse()? * nalgebra::Vector2::new(r[0], r[1]);
+        return Some((p[0], p[1], 0.0, tm));
+    }
+    let p = m.try_inverse()? * r;
+    Some((p[0], p[1], p[2], tm))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A constant-acceleration shaft with a 1X and a 2X component: both recovered (the block is
+    /// not a whole number of samples, so a 1/M leakage of the other order remains).
+    #[test]
+    fn recovers_amplitude_and_phase_on_a_ramp() {
+        let fs = 51_200.0;
+        let (w0, alpha) = (2000.0, 300.0); // rad/s, rad/s^2
+        let angle = |t: f64| w0 * t + 0.5 * alpha * t * t;
+        let n = (fs * 1.0) as usize;
+        let x: Vec<f32> = (0..n)
+            .map(|i| {
+                let th = angle(i as f64 / fs);
+                (2.0 * (th + 0.7).cos() + 0.5 * (2.0 * th - 1.2).cos()) as f32
+            })
+            .collect();
+        // edges where the angle passes whole turns
+        let mut edges = Vec::new();
+        let mut k = 0.0;
+        loop {
+            let target = 2.0 * PI * k;
+            let t = (-w0 + (w0 * w0 + 2.0 * alpha * target).sqrt()) / alpha;
+            if t > 1.0 {
+                break;
+            }
+            edges.push(TachoEdge {
+                pulse: k,
+                time_s: t,
+                after_gap: k == 0.0,
+            });
+            k += 1.0;
+        }
+        let mut tr = OrderTracker::new(OrderSettings::default(), fs, 1);
+        let mut out = Vec::new();
+        for (c, chunk) in x.chunks(1000).enumerate() {
+            tr.push_samples((c * 1000) as u64, chunk, &mut out);
+            let upto = (c + 1) as f64 * 1000.0 / fs;
+            let new: Vec<TachoEdge> = edges
+                .iter()
+                .copied()
+                .filter(|e| e.time_s <= upto && e.time_s > upto - 1000.0 / fs)
+                .collect();
+            tr.push_edges(&new, &mut out);
+        }
+        assert!(out.len() > 40, "{} points", out.len());
+        for p in &out {
+            let (a, ph) = if p.order == 1 {
+                (2.0, 0.7)
+            } else {
+                (0.5, -1.2)
+            };
+            assert!((p.amplitude - a).abs() < 3e-3 * a, "{p:?}");
+            assert!((p.phase_deg - f64::to_degrees(ph)).abs() < 0.3, "{p:?}");
+            let w = w0 + alpha * p.time_s;
+            assert!(
+                (p.speed_rpm - w * 30.0 / PI).abs() < 1e-3 * p.speed_rpm,
+                "{p:?}"
+            );
+        }
+    }
+}

@@ -1,0 +1,174 @@
+//! Waterfall map: amplitude spectra of a response channel taken at speed steps (every
+//! `step_rpm` of speed change, for run-ups and coast-downs alike) or at time steps, each row
+//! stamped with the speed at its centre. Hann window, scaled so that a sinusoid of amplitude A
+//! reads A at its bin; the FFT is planned once and its buffers reused.
+
+use crate::fem::eigen::C64;
+use realfft::{RealFftPlanner, RealToComplex};
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+/// When a row is taken.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum WaterfallStep {
+    SpeedRpm(f64),
+    TimeS(f64),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct WaterfallSettings {
+    pub step: WaterfallStep,
+    pub frame: usize,
+    pub max_freq_hz: f64,
+}
+
+/// One row of the map.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct WaterfallRow {
+    /// Centre of the frame from acquisition start, s.
+    pub time_s: f64,
+    pub speed_rpm: f64,
+    pub freq_step_hz: f64,
+    /// Peak amplitude per bin from 0 Hz, channel units.
+    pub amplitude: Vec<f32>,
+}
+
+pub struct Waterfall {
+    settings: WaterfallSettings,
+    sample_rate_hz: f64,
+    fft: Arc<dyn RealToComplex<f64>>,
+    window: Vec<f64>,
+    gain: f64,
+    buffer: VecDeque<f32>,
+    next_index: Option<u64>,
+    last_row: Option<(f64, f64)>,
+    input: Vec<f64>,
+    output: Vec<C64>,
+    bins: usize,
+}
+
+impl Waterfall {
+    pub fn new(settings: WaterfallSettings, sample_rate_hz: f64) -> Self {
+        let n = settings.frame.max(16);
+        let fft = RealFftPlanner::<f64>::new().plan_fft_forward(n);
+        let window: Vec<f64> = (0..n)
+            .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos())
+            .collect();
+        let gain = 2.0 / window.iter().sum::<f64>();
+        let df = sample_rate_hz / n as f64;
+        let bins = ((settings.max_freq_hz / df).floor() as usize + 1).min(n / 2 + 1);
+        Self {
+            input: fft.make_input_vec(),
+            output: fft.make_output_vec(),
+            fft,
+            window,
+            gain,
+            buffer: VecDeque::with_capacity(n + 1),
+            next_index: None,
+            last_row: None,
+            bins,
+            settings: WaterfallSettings {
+                frame: n,
+                ..settings
+            },
+            sample_rate_hz,
+        }
+    }
+
+    pub fn freq_step_hz(&self) -> f64 {
+        self.sample_rate_hz / self.settings.frame as f64
+    }
+
+    /// Feeds samples from index `first` with the current speed (`None` while unknown): a row,
+    /// when one is due.
+    pub fn push(
+        &mut self,
+        first: u64,
+        samples: &[f32],
+        speed_rpm: Option<f64>,
+    ) -> Option<WaterfallRow> {
+        if self.next_index.is_some_and(|i| i != first) {
+            self.buffer.clear();
+        }
+        self.next_index = Some(first + samples.len() as u64);
+        let n = self.settings.frame;
+        self.buffer.extend(samples);
+        if self.buffer.len() > n {
+            let extra = self.buffer.len() - n;
+            self.buffer.drain(..extra);
+        }
+        if self.buffer.len() < n {
+            return None;
+        }
+        let end = first + samples.len() as u64;
+        let time_s = (end as f64 - 0.5 * n as f64) / self.sample_rate_hz;
+        let due = match (self.settings.step, self.last_row, speed_rpm) {
+            (WaterfallStep::SpeedRpm(_), _, None) => false,
+            (WaterfallStep::SpeedRpm(step), None, Some(v)) => v >= 0.5 * step,
+            (WaterfallStep::SpeedRpm(step), Some((_, last)), Some(v)) => (v - last).abs() >= step,
+            (WaterfallStep::TimeS(_), None, _) => true,
+            (WaterfallStep::TimeS(step), Some((t, _)), _) => time_s - t >= step,
+        };
+        if !due {
+            return None;
+        }
+        let speed = speed_rpm.unwrap_or(f64::NAN);
+        self.last_row = Some((time_s, speed));
+        for (i, (x, w)) in self.buffer.iter().zip(&self.window).enumerate() {
+            self.input[i] = f64::from(*x) * w;
+        }
+        self.fft.process(&mut self.input, &mut self.output).ok()?;
+        Some(WaterfallRow {
+            time_s,
+            speed_rpm: speed,
+            freq_step_hz: self.freq_step_hz(),
+            amplitude: self.output[..self.bins]
+                .iter()
+                .map(|c| (c.norm() * self.gain) as f32)
+                .collect(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sinusoid_reads_its_amplitude_and_rows_follow_speed_steps() {
+        let fs = 51_200.0;
+        let mut w = Waterfall::new(
+            WaterfallSettings {
+                step: WaterfallStep::SpeedRpm(1000.0),
+                frame: 8192,
+                max_freq_hz: 10_000.0,
+            },
+            fs,
+        );
+        let f = 1000.0; // exactly on bin 160
+        let mut rows = Vec::new();
+        for b in 0..200u64 {
+            let x: Vec<f32> = (0..1024)
+                .map(|i| {
+                    let t = (b * 1024 + i) as f64 / fs;
+                    (3.0 * (2.0 * std::f64::consts::PI * f * t).sin()) as f32
+                })
+                .collect();
+            let speed = 250.0 * b as f64; // rpm, rising
+            if let Some(r) = w.push(b * 1024, &x, Some(speed)) {
+                rows.push(r);
+            }
+        }
+        assert!(rows.len() >= 45, "{} rows", rows.len());
+        for pair in rows.windows(2) {
+            assert!((pair[1].speed_rpm - pair[0].speed_rpm - 1000.0).abs() < 1.0);
+        }
+        let r = &rows[10];
+        assert_eq!(r.amplitude.len(), 1601);
+        assert!(
+            (f64::from(r.amplitude[160]) - 3.0).abs() < 1e-3,
+            "{}",
+            r.amplitude[160]
+        );
+    }
+}
