@@ -155,11 +155,14 @@ pub fn runup_checks(file: &str, r: &RunupResults) -> Vec<Check> {
         *i += 1;
         let detail = match (&c.measured, c.error_pct) {
             (Some(m), Some(e)) => format!(
-                "{e:+.2} % (limit +/-{} %), amplification factor {}, phase shift {} deg",
+                "{e:+.2} % (limit +/-{} %), amplification factor {}, {}",
                 c.tolerance_pct,
                 m.amplification_factor
                     .map_or("-".into(), |x| format!("{x:.2}")),
-                m.phase_shift_deg.map_or("-".into(), |x| format!("{x:.0}"))
+                match (m.phase_checked, m.phase_shift_deg) {
+                    (true, Some(x)) => format!("phase shift {x:.0} deg"),
+                    _ => "phase not checked (no tacho: amplitude of the 1X line only)".into(),
+                }
             ),
             _ => format!(
                 "no 1X peak with a phase shift within 15 % of the predicted {:.0} rpm",
@@ -220,6 +223,9 @@ pub fn runup_checks(file: &str, r: &RunupResults) -> Vec<Check> {
                 "G {:.2} +/- {:.2} mm/s ({} fit, misfit {:.1} %); predicted: the design grade",
                 b.balance_grade_mm_s, b.balance_grade_std_mm_s, b.fit, b.fit_error_pct
             ),
+            None if r.one_x_source == "vibration" => {
+                "the unbalance fit needs the 1X phase, which only the tacho gives".into()
+            }
             None => "too few 1X points to fit the unbalance".into(),
         },
     ));

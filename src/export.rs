@@ -1,7 +1,7 @@
 //! Exports of a session's results for other tools: UFF 58 (the FRF and its coherence, as modal
-//! software and pyuff read them) and CSV tables.
+//! software and pyuff read them) and CSV tables (hammer tests and run-ups).
 
-use crate::analysis::{FrfReport, HammerResults};
+use crate::analysis::{FrfReport, HammerResults, RunupResults};
 use std::io::{self, Write};
 
 /// Where the FRF was measured, for the UFF records' headers.
@@ -154,14 +154,8 @@ pub fn write_uff58(w: &mut impl Write, frf: &FrfReport, info: &UffInfo) -> io::R
 
 /// CSV tables of a hammer session: `frf.csv`, `hits.csv`, `modes.csv`, `comparison.csv`.
 pub fn write_csv(dir: &std::path::Path, r: &HammerResults) -> io::Result<Vec<std::path::PathBuf>> {
-    std::fs::create_dir_all(dir)?;
-    let mut written = Vec::new();
-    let mut file = |name: &str, text: String| -> io::Result<()> {
-        let p = dir.join(name);
-        std::fs::write(&p, text)?;
-        written.push(p);
-        Ok(())
-    };
+    let mut out = CsvDir::create(dir)?;
+    let mut file = |name: &str, text: String| out.write(name, text);
     let mut s = String::from("index,time_s,peak_force_n,accepted,reason,coherence_with\n");
     for h in &r.hits {
         s += &format!(
@@ -219,7 +213,7 @@ pub fn write_csv(dir: &std::path::Path, r: &HammerResults) -> io::Result<Vec<std
         );
     }
     file("comparison.csv", s)?;
-    Ok(written)
+    Ok(out.written)
 }
 
 /// `YYYY-MM-DD HH:MM:SS UTC` of a time in ns since the Unix epoch (civil calendar).
@@ -242,6 +236,137 @@ pub fn utc_date(t_ns: u64) -> String {
         rem % 3600 / 60,
         rem % 60
     )
+}
+
+/// A directory the CSV tables go into, and the files written.
+struct CsvDir<'a> {
+    dir: &'a std::path::Path,
+    written: Vec<std::path::PathBuf>,
+}
+
+impl<'a> CsvDir<'a> {
+    fn create(dir: &'a std::path::Path) -> io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        Ok(Self {
+            dir,
+            written: Vec::new(),
+        })
+    }
+    fn write(&mut self, name: &str, text: String) -> io::Result<()> {
+        let p = self.dir.join(name);
+        std::fs::write(&p, text)?;
+        self.written.push(p);
+        Ok(())
+    }
+}
+
+/// Writes a run-up's tables into `dir`: `speed.csv`, `orders.csv` (1X with the prediction, 2X),
+/// `waterfall.csv` (a row per spectrum, a column per bin), `waterfall_peaks.csv`,
+/// `critical_speeds.csv` and `campbell.csv` (the predicted branches).
+pub fn write_runup_csv(
+    dir: &std::path::Path,
+    r: &RunupResults,
+) -> io::Result<Vec<std::path::PathBuf>> {
+    use std::fmt::Write as _;
+    let mut out = CsvDir::create(dir)?;
+    let mut file = |name: &str, text: String| out.write(name, text);
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
+    let mut s = String::from("time_s,speed_rpm,source,std_rpm\n");
+    for e in &r.speed.trace {
+        let source = match e.source {
+            crate::dsp::tacho::SpeedSource::Tacho => "tacho",
+            crate::dsp::tacho::SpeedSource::Vibration => "vibration",
+        };
+        let _ = writeln!(
+            s,
+            "{},{},{source},{}",
+            e.time_s,
+            e.speed_rpm,
+            opt(e.std_rpm)
+        );
+    }
+    file("speed.csv", s)?;
+    let unit = "amplitude";
+    let mut s = format!("order,time_s,speed_rpm,{unit},phase_deg,predicted_{unit}\n");
+    for (i, p) in r.order_1x.iter().enumerate() {
+        let phase = if p.phase_deg.is_finite() {
+            p.phase_deg.to_string()
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            s,
+            "1,{},{},{},{phase},{}",
+            p.time_s,
+            p.speed_rpm,
+            p.amplitude,
+            opt(r.predicted_1x.get(i).copied())
+        );
+    }
+    for p in &r.order_2x {
+        let _ = writeln!(
+            s,
+            "2,{},{},{},{},",
+            p.time_s, p.speed_rpm, p.amplitude, p.phase_deg
+        );
+    }
+    file("orders.csv", s)?;
+    let mut s = String::from("time_s,speed_rpm");
+    if let Some(w) = r.waterfall.first() {
+        for k in 0..w.amplitude.len() {
+            let _ = write!(s, ",{}_hz", k as f64 * w.freq_step_hz);
+        }
+    }
+    s.push('\n');
+    for w in &r.waterfall {
+        let _ = write!(s, "{},{}", w.time_s, w.speed_rpm);
+        for a in &w.amplitude {
+            let _ = write!(s, ",{a}");
+        }
+        s.push('\n');
+    }
+    file("waterfall.csv", s)?;
+    let mut s = String::from("speed_rpm,freq_hz\n");
+    for (v, f) in &r.waterfall_peaks {
+        let _ = writeln!(s, "{v},{f}");
+    }
+    file("waterfall_peaks.csv", s)?;
+    let mut s = String::from(
+        "sweep,predicted_rpm,campbell_rpm,measured_rpm,error_pct,amplification_factor,\
+         phase_shift_deg,tolerance_pct,passed\n",
+    );
+    for c in &r.critical_speeds {
+        let m = c.measured.as_ref();
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{}",
+            c.sweep,
+            c.predicted_rpm,
+            opt(c.campbell_rpm),
+            opt(m.map(|m| m.speed_rpm)),
+            opt(c.error_pct),
+            opt(m.and_then(|m| m.amplification_factor)),
+            opt(m.and_then(|m| m.phase_shift_deg)),
+            c.tolerance_pct,
+            c.passed
+        );
+    }
+    file("critical_speeds.csv", s)?;
+    let c = &r.campbell;
+    let mut s = String::from("speed_rpm");
+    for (i, b) in c.branches.iter().enumerate() {
+        let _ = write!(s, ",{}_{:?}_{i}_hz", b.mode.replace(' ', "_"), b.whirl);
+    }
+    s.push('\n');
+    for (k, v) in c.speeds_rpm.iter().enumerate() {
+        let _ = write!(s, "{v}");
+        for b in &c.branches {
+            let _ = write!(s, ",{}", opt(b.freq_hz.get(k).copied()));
+        }
+        s.push('\n');
+    }
+    file("campbell.csv", s)?;
+    Ok(out.written)
 }
 
 #[cfg(test)]

@@ -59,15 +59,18 @@ struct AcceptArgs {
 
 #[derive(Args)]
 struct ExportArgs {
-    /// The recording (.mcap) of a hammer test.
+    /// The recording (.mcap) of a hammer test or a run-up.
     file: PathBuf,
     /// Write the averaged H1 and its coherence as UFF 58 (ASCII, double precision).
     #[arg(long, value_name = "OUT")]
     uff: Option<PathBuf>,
-    /// Write hits.csv, frf.csv, modes.csv and comparison.csv into this directory.
+    /// Write the tables into this directory: hits.csv, frf.csv, modes.csv and comparison.csv
+    /// for a hammer test; speed.csv, orders.csv, waterfall.csv, waterfall_peaks.csv,
+    /// critical_speeds.csv and campbell.csv for a run-up.
     #[arg(long, value_name = "DIR")]
     csv: Option<PathBuf>,
-    /// Write frf.svg and frf.png (FRF with the prediction, coherence, rejected hits) here.
+    /// Write the plots here: frf.svg/.png (FRF with the prediction, coherence, rejected hits)
+    /// for a hammer test; waterfall.png, campbell.svg/.png and bode.svg/.png for a run-up.
     #[arg(long, value_name = "DIR")]
     plots: Option<PathBuf>,
     #[arg(long)]
@@ -389,6 +392,75 @@ fn replay_table(r: &ReplayReport) -> String {
             d.wrong_length
         );
     }
+    if let Some(h) = &r.hammer {
+        let accepted = h.hits.iter().filter(|x| x.accepted).count();
+        let _ = writeln!(
+            s,
+            "hammer: {} hits, {accepted} accepted; {}",
+            h.hits.len(),
+            h.verdict
+                .as_ref()
+                .map_or("no verdict", |v| v.reason.as_str())
+        );
+    }
+    if let Some(u) = &r.runup {
+        let sources: Vec<String> = u
+            .speed
+            .estimates
+            .iter()
+            .map(|(k, n)| format!("{n} from the {k}"))
+            .collect();
+        let _ = writeln!(
+            s,
+            "speed: up to {:.0} rpm; {} estimates ({}); {} tacho dropouts, {} glitches",
+            u.speed.max_speed_rpm,
+            u.speed.estimates.values().sum::<u64>(),
+            sources.join(", "),
+            u.speed.tacho_dropouts,
+            u.speed.tacho_glitches
+        );
+        let _ = writeln!(
+            s,
+            "orders: {} 1X points ({}), {} 2X; waterfall: {} rows",
+            u.order_1x.len(),
+            u.one_x_source,
+            u.order_2x.len(),
+            u.waterfall_rows
+        );
+        for c in &u.critical_speeds {
+            let _ = writeln!(
+                s,
+                "critical speed ({}): measured {}, predicted {:.0} rpm (Campbell {}), {}",
+                c.sweep,
+                c.measured.as_ref().map_or("none".into(), |m| format!(
+                    "{:.0} rpm, amplification factor {}",
+                    m.speed_rpm,
+                    m.amplification_factor
+                        .map_or("-".into(), |x| format!("{x:.2}"))
+                )),
+                c.predicted_rpm,
+                c.campbell_rpm.map_or("-".into(), |x| format!("{x:.0}")),
+                if c.passed {
+                    "within tolerance"
+                } else {
+                    "OUT OF TOLERANCE"
+                }
+            );
+        }
+        if let Some(b) = &u.balance {
+            let _ = writeln!(
+                s,
+                "balance: G {:.2} +/- {:.2} mm/s ({} fit; limit G {})",
+                b.balance_grade_mm_s, b.balance_grade_std_mm_s, b.fit, b.limit_mm_s
+            );
+        }
+        for a in &u.alarms {
+            let _ = writeln!(s, "ALARM {} at {:.2} s: {}", a.kind, a.time_s, a.message);
+        }
+    }
+    if let Some(e) = &r.analysis_error {
+        let _ = writeln!(s, "not analysed: {e}");
+    }
     let _ = writeln!(s, "read in {:.3} s", r.wall_time_s);
     s
 }
@@ -412,69 +484,89 @@ fn run_export(args: &ExportArgs) -> Result<(), Failure> {
         )));
     }
     let file = args.file.display();
-    let results = match (&report.hammer, &report.analysis_error) {
-        (Some(r), _) => r,
-        (None, Some(e)) => {
-            return Err(Failure::BadInput(format!(
-                "{file}: cannot be analysed: {e}"
-            )));
+    if let Some(e) = &report.analysis_error {
+        return Err(Failure::BadInput(format!(
+            "{file}: cannot be analysed: {e}"
+        )));
+    }
+    let mut title = format!(
+        "{} ({})",
+        report.session.get("rig").map_or("", String::as_str),
+        args.file
+            .file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+    );
+    let csv_err = |dir: &PathBuf| {
+        let d = dir.display().to_string();
+        move |e: std::io::Error| Failure::BadInput(format!("{d}: {e}"))
+    };
+    let plot_err = |e: spinrig::plots::PlotError| Failure::BadInput(e.to_string());
+    let mut written: Vec<PathBuf> = Vec::new();
+    match (&report.hammer, &report.runup) {
+        (Some(results), _) => {
+            if let Some(out) = &args.uff {
+                let frf = results.frf.as_ref().ok_or_else(|| {
+                    Failure::BadInput(format!("{file}: no accepted hit, so no FRF to export"))
+                })?;
+                let point = |k: &str| {
+                    report
+                        .session
+                        .get(k)
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(0.0)
+                };
+                let info = spinrig::export::UffInfo {
+                    rig: report.session.get("rig").cloned().unwrap_or_default(),
+                    excitation_point_mm: point("excitation_point_mm"),
+                    response_point_mm: point("response_point_mm"),
+                    date: report
+                        .session
+                        .get("start_ns")
+                        .and_then(|v| v.parse().ok())
+                        .map_or_else(String::new, spinrig::export::utc_date),
+                };
+                let io = |e: std::io::Error| Failure::BadInput(format!("{}: {e}", out.display()));
+                let mut w = std::io::BufWriter::new(std::fs::File::create(out).map_err(io)?);
+                spinrig::export::write_uff58(&mut w, frf, &info).map_err(io)?;
+                std::io::Write::flush(&mut w).map_err(io)?;
+                written.push(out.clone());
+            }
+            if let Some(dir) = &args.csv {
+                written.extend(spinrig::export::write_csv(dir, results).map_err(csv_err(dir))?);
+            }
+            if let Some(dir) = &args.plots {
+                title += &format!(
+                    ": {}",
+                    results
+                        .verdict
+                        .as_ref()
+                        .map_or("no verdict", |v| v.reason.as_str())
+                );
+                written
+                    .extend(spinrig::plots::hammer_plots(dir, results, &title).map_err(plot_err)?);
+            }
+        }
+        (None, Some(r)) => {
+            if args.uff.is_some() {
+                return Err(Failure::BadInput(format!(
+                    "{file}: a run-up has no FRF: --uff is for hammer tests (use --csv or --plots)"
+                )));
+            }
+            if let Some(dir) = &args.csv {
+                written.extend(spinrig::export::write_runup_csv(dir, r).map_err(csv_err(dir))?);
+            }
+            if let Some(dir) = &args.plots {
+                written.extend(spinrig::plots::runup_plots(dir, r, &title).map_err(plot_err)?);
+            }
         }
         (None, None) => {
             return Err(Failure::BadInput(format!(
-                "{file}: a {} session; export covers hammer tests",
+                "{file}: a {} session; export covers hammer tests and run-ups",
                 report.session.get("test").map_or("unknown", String::as_str)
             )));
         }
-    };
-    let mut written = Vec::new();
-    if let Some(out) = &args.uff {
-        let frf = results.frf.as_ref().ok_or_else(|| {
-            Failure::BadInput(format!("{file}: no accepted hit, so no FRF to export"))
-        })?;
-        let point = |k: &str| {
-            report
-                .session
-                .get(k)
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(0.0)
-        };
-        let info = spinrig::export::UffInfo {
-            rig: report.session.get("rig").cloned().unwrap_or_default(),
-            excitation_point_mm: point("excitation_point_mm"),
-            response_point_mm: point("response_point_mm"),
-            date: report
-                .session
-                .get("start_ns")
-                .and_then(|v| v.parse().ok())
-                .map_or_else(String::new, spinrig::export::utc_date),
-        };
-        let io = |e: std::io::Error| Failure::BadInput(format!("{}: {e}", out.display()));
-        let mut w = std::io::BufWriter::new(std::fs::File::create(out).map_err(io)?);
-        spinrig::export::write_uff58(&mut w, frf, &info).map_err(io)?;
-        std::io::Write::flush(&mut w).map_err(io)?;
-        written.push(out.display().to_string());
     }
-    if let Some(dir) = &args.csv {
-        let files = spinrig::export::write_csv(dir, results)
-            .map_err(|e| Failure::BadInput(format!("{}: {e}", dir.display())))?;
-        written.extend(files.iter().map(|p| p.display().to_string()));
-    }
-    if let Some(dir) = &args.plots {
-        let title = format!(
-            "{} ({}): {}",
-            report.session.get("rig").map_or("", String::as_str),
-            args.file
-                .file_name()
-                .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
-            results
-                .verdict
-                .as_ref()
-                .map_or("no verdict".to_string(), |v| v.reason.clone())
-        );
-        let files = spinrig::plots::hammer_plots(dir, results, &title)
-            .map_err(|e| Failure::BadInput(e.to_string()))?;
-        written.extend(files.iter().map(|p| p.display().to_string()));
-    }
+    let written: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
     if args.json {
         return print_json(&serde_json::json!({ "written": written }));
     }

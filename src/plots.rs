@@ -1,8 +1,12 @@
 //! Plots of a session's results, SVG and PNG (plotters, with the DejaVu font bundled so that
 //! no system font library is needed): for a hammer test, the FRF magnitude and phase with the
-//! model's prediction overlaid, the coherence below, and the rejected hits listed.
+//! model's prediction overlaid, the coherence below, and the rejected hits listed; for a
+//! run-up, the waterfall colour map with the predicted Campbell branches and the shaft orders
+//! over it, the Campbell diagram with the measured points (resonance humps of the waterfall,
+//! measured critical speeds), and the Bode plot of the 1X cut with the predicted unbalance
+//! response.
 
-use crate::analysis::HammerResults;
+use crate::analysis::{HammerResults, RunupResults};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -186,4 +190,322 @@ pub fn hammer_plots(dir: &Path, r: &HammerResults, title: &str) -> Result<Vec<Pa
         draw(&root, r, title).map_err(|m| err(&png, m))?;
     }
     Ok(vec![svg, png])
+}
+
+/// Writes `waterfall.png`, `campbell.svg`/`.png` and `bode.svg`/`.png` into `dir`.
+pub fn runup_plots(dir: &Path, r: &RunupResults, title: &str) -> Result<Vec<PathBuf>, PlotError> {
+    register_font();
+    let err = |file: &Path, message: String| PlotError {
+        file: file.to_path_buf(),
+        message,
+    };
+    std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
+    let mut written = Vec::new();
+    let png = dir.join("waterfall.png");
+    {
+        let root = BitMapBackend::new(&png, (1100, 800)).into_drawing_area();
+        draw_waterfall(&root, r, title).map_err(|m| err(&png, m))?;
+    }
+    written.push(png);
+    const SIZE: (u32, u32) = (1000, 750);
+    for name in ["campbell", "bode"] {
+        let (svg, png) = (
+            dir.join(format!("{name}.svg")),
+            dir.join(format!("{name}.png")),
+        );
+        let svg_root = SVGBackend::new(&svg, SIZE).into_drawing_area();
+        let png_root = BitMapBackend::new(&png, SIZE).into_drawing_area();
+        let (a, b) = match name {
+            "campbell" => (campbell(&svg_root, r, title), campbell(&png_root, r, title)),
+            _ => (bode(&svg_root, r, title), bode(&png_root, r, title)),
+        };
+        // the backends write their files when dropped
+        drop((svg_root, png_root));
+        a.map_err(|m| err(&svg, m))?;
+        b.map_err(|m| err(&png, m))?;
+        written.extend([svg, png]);
+    }
+    Ok(written)
+}
+
+/// The run's speed range, rpm.
+fn speed_top(r: &RunupResults) -> f64 {
+    (r.speed.max_speed_rpm * 1.05).max(1000.0)
+}
+
+/// Predicted forward and backward branches (|frequency|, Hz) up to `top_rpm`.
+fn branches(r: &RunupResults, top_rpm: f64) -> Vec<(bool, Vec<(f64, f64)>)> {
+    let c = &r.campbell;
+    c.branches
+        .iter()
+        .map(|b| {
+            let forward = b.whirl == crate::fem::campbell::Whirl::Forward;
+            let pts = c
+                .speeds_rpm
+                .iter()
+                .zip(&b.freq_hz)
+                .filter(|(s, _)| **s <= top_rpm)
+                .map(|(&s, &f)| (s, f.abs()))
+                .collect();
+            (forward, pts)
+        })
+        .collect()
+}
+
+fn campbell<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &RunupResults,
+    title: &str,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let top = speed_top(r);
+    let f_max =
+        r.waterfall_freq_step_hz * (r.waterfall.first().map_or(1, |w| w.amplitude.len()) as f64);
+    let f_max = if f_max > 0.0 { f_max } else { 10_000.0 };
+    let mut c = ChartBuilder::on(root)
+        .caption(format!("Campbell diagram: {title}"), ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..top, 0.0..f_max)
+        .map_err(e)?;
+    c.configure_mesh()
+        .x_desc("speed, rpm")
+        .y_desc("frequency, Hz")
+        .draw()
+        .map_err(e)?;
+    for (i, (forward, pts)) in branches(r, top).into_iter().enumerate() {
+        let color = if forward { RED } else { BLUE };
+        let s = c
+            .draw_series(LineSeries::new(pts, color.stroke_width(2)))
+            .map_err(e)?;
+        if i < 2 {
+            s.label(if forward {
+                "predicted forward whirl"
+            } else {
+                "predicted backward whirl"
+            })
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+        }
+    }
+    for k in [1.0, 2.0] {
+        c.draw_series(LineSeries::new(
+            vec![(0.0, 0.0), (top, k * top / 60.0)],
+            BLACK.mix(0.5),
+        ))
+        .map_err(e)?;
+    }
+    c.draw_series(
+        r.waterfall_peaks
+            .iter()
+            .map(|&(s, f)| Circle::new((s, f), 3, GREEN.mix(0.8).filled())),
+    )
+    .map_err(e)?
+    .label("measured: resonance humps in the waterfall")
+    .legend(|(x, y)| Circle::new((x + 8, y), 3, GREEN.filled()));
+    c.draw_series(r.critical_speeds.iter().filter_map(|k| {
+        k.measured
+            .as_ref()
+            .map(|m| Cross::new((m.speed_rpm, m.speed_rpm / 60.0), 8, BLACK.stroke_width(2)))
+    }))
+    .map_err(e)?
+    .label("measured critical speed (1X peak)")
+    .legend(|(x, y)| Cross::new((x + 8, y), 5, BLACK.stroke_width(2)));
+    c.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+fn bode<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &RunupResults,
+    title: &str,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let (upper, lower) = root.split_vertically(root.dim_in_pixel().1 * 60 / 100);
+    let top = speed_top(r);
+    let a_max = r
+        .order_1x
+        .iter()
+        .map(|p| p.amplitude)
+        .chain(r.predicted_curve.iter().map(|p| p.1))
+        .fold(0.0, f64::max)
+        .max(1e-9)
+        * 1.1;
+    let mut c = ChartBuilder::on(&upper)
+        .caption(
+            format!("1X of {}: {title}", r.response_channel),
+            ("sans-serif", 18),
+        )
+        .margin(10)
+        .x_label_area_size(24)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..top, 0.0..a_max)
+        .map_err(e)?;
+    c.configure_mesh()
+        .y_desc("1X amplitude")
+        .draw()
+        .map_err(e)?;
+    c.draw_series(LineSeries::new(
+        r.order_1x.iter().map(|p| (p.speed_rpm, p.amplitude)),
+        &BLUE,
+    ))
+    .map_err(e)?
+    .label(format!("measured ({})", r.one_x_source))
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLUE));
+    c.draw_series(LineSeries::new(
+        r.predicted_curve.iter().copied(),
+        RED.stroke_width(2),
+    ))
+    .map_err(e)?
+    .label("predicted: model response to the fitted unbalance")
+    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RED));
+    for k in &r.critical_speeds {
+        c.draw_series(LineSeries::new(
+            vec![(k.predicted_rpm, 0.0), (k.predicted_rpm, a_max)],
+            RED.mix(0.4),
+        ))
+        .map_err(e)?;
+        if let Some(m) = &k.measured {
+            c.draw_series(LineSeries::new(
+                vec![(m.speed_rpm, 0.0), (m.speed_rpm, a_max)],
+                BLUE.mix(0.4),
+            ))
+            .map_err(e)?;
+        }
+    }
+    c.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    let mut c = ChartBuilder::on(&lower)
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..top, -180.0..180.0)
+        .map_err(e)?;
+    c.configure_mesh()
+        .x_desc("speed, rpm")
+        .y_desc("1X phase, deg (tacho)")
+        .draw()
+        .map_err(e)?;
+    c.draw_series(
+        r.order_1x
+            .iter()
+            .filter(|p| p.phase_deg.is_finite())
+            .map(|p| Circle::new((p.speed_rpm, p.phase_deg), 1, BLUE.filled())),
+    )
+    .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+fn draw_waterfall<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    r: &RunupResults,
+    title: &str,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    // the run-up rows (up to the highest speed), bottom to top
+    let t_max = r
+        .order_1x
+        .iter()
+        .max_by(|a, b| a.speed_rpm.total_cmp(&b.speed_rpm))
+        .map_or(f64::INFINITY, |p| p.time_s);
+    let rows: Vec<_> = r
+        .waterfall
+        .iter()
+        .filter(|w| w.time_s <= t_max + 0.5 && w.speed_rpm.is_finite())
+        .collect();
+    let Some(first) = rows.first() else {
+        return Err("no waterfall rows (no speed estimate during the run)".into());
+    };
+    let df = first.freq_step_hz;
+    let f_max = df * first.amplitude.len() as f64;
+    let top = speed_top(r);
+    let (lo_db, hi_db) = rows.iter().flat_map(|w| w.amplitude.iter().skip(2)).fold(
+        (f64::INFINITY, f64::NEG_INFINITY),
+        |(l, h), &a| {
+            let d = 20.0 * f64::from(a).max(1e-9).log10();
+            (l.min(d), h.max(d))
+        },
+    );
+    let lo_db = lo_db.max(hi_db - 60.0);
+    let mut c = ChartBuilder::on(root)
+        .caption(
+            format!(
+                "waterfall of {} (run-up), dB re 1 unit: {title}",
+                r.response_channel
+            ),
+            ("sans-serif", 18),
+        )
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..f_max, 0.0..top)
+        .map_err(e)?;
+    c.configure_mesh()
+        .x_desc("frequency, Hz")
+        .y_desc("speed, rpm")
+        .disable_mesh()
+        .draw()
+        .map_err(e)?;
+    // each row fills the band halfway to its neighbours
+    for (i, w) in rows.iter().enumerate() {
+        let below = if i > 0 {
+            rows[i - 1].speed_rpm
+        } else {
+            2.0 * w.speed_rpm - rows.get(1).map_or(w.speed_rpm + 1000.0, |n| n.speed_rpm)
+        };
+        let above = rows
+            .get(i + 1)
+            .map_or(2.0 * w.speed_rpm - below, |n| n.speed_rpm);
+        let (y0, y1) = (0.5 * (below + w.speed_rpm), 0.5 * (w.speed_rpm + above));
+        // a cell per bin pair, so the map stays light
+        c.draw_series(w.amplitude.chunks(2).enumerate().map(|(k, pair)| {
+            let a = pair.iter().fold(0.0f32, |m, &x| m.max(x));
+            let d = 20.0 * f64::from(a).max(1e-9).log10();
+            let g = ((d - lo_db) / (hi_db - lo_db)).clamp(0.0, 1.0);
+            let color = ViridisRGB::get_color(g);
+            let f0 = 2.0 * k as f64 * df;
+            Rectangle::new([(f0, y0), (f0 + 2.0 * df, y1)], color.filled())
+        }))
+        .map_err(e)?;
+    }
+    for (forward, pts) in branches(r, top) {
+        let color = if forward { RED } else { WHITE };
+        c.draw_series(LineSeries::new(
+            pts.into_iter().map(|(s, f)| (f, s)),
+            color.stroke_width(2),
+        ))
+        .map_err(e)?;
+    }
+    for k in [1.0, 2.0] {
+        c.draw_series(LineSeries::new(
+            vec![(0.0, 0.0), (k * top / 60.0, top)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
 }

@@ -19,6 +19,15 @@ const RAMP_314: &str =
 /// Simulates the prototype's run-up with overrides, analyses it block by block as replay does:
 /// the results and the truth.
 fn analyse(seed: u64, overrides: &[&str]) -> (RunupResults, serde_json::Value) {
+    analyse_channels(seed, overrides, |_| true)
+}
+
+/// As `analyse`, feeding only the channels `keep` accepts.
+fn analyse_channels(
+    seed: u64,
+    overrides: &[&str],
+    keep: impl Fn(&str) -> bool,
+) -> (RunupResults, serde_json::Value) {
     let path = config_path("etc-prototype.toml");
     let text = std::fs::read_to_string(&path).unwrap();
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
@@ -32,7 +41,7 @@ fn analyse(seed: u64, overrides: &[&str]) -> (RunupResults, serde_json::Value) {
     let truth = sim.truth().unwrap();
     let mut a = RunupAnalysis::new(&cfg).unwrap();
     let mut messages = Vec::new();
-    for b in sim {
+    for b in sim.filter(|b| keep(&b.channel)) {
         a.push(&b, &mut messages);
     }
     (a.finish(&mut messages), truth)
@@ -137,6 +146,24 @@ fn critical_speed_with_tacho_dropouts_and_on_the_default_profile() {
     assert!(r.alarms.is_empty(), "{:?}", r.alarms);
 }
 
+#[test]
+fn critical_speed_without_the_tacho_from_the_1x_line() {
+    // the tacho sends nothing (a dead sensor, a drive without position feedback)
+    let (r, truth) = analyse_channels(7, &[RAMP_314], |c| c != "tacho");
+    let t = truth_peak_rpm(&truth);
+    let e = errors(&r, t);
+    println!(
+        "no tacho: {} 1X points from the 1X line, critical {e:?} against {t:.0} rpm",
+        r.order_1x.len()
+    );
+    assert_eq!(r.one_x_source, "vibration");
+    assert_eq!(r.speed.estimates.get("tacho"), None);
+    assert!(e.len() == 1 && e[0].1.abs() < 1.0, "{e:?}");
+    let m = r.critical_speeds[0].measured.as_ref().unwrap();
+    assert!(!m.phase_checked && m.phase_shift_deg.is_none(), "{m:?}");
+    assert!(r.balance.is_none());
+}
+
 fn simulate(out: &std::path::Path, effect: Option<&str>) {
     let mut args: Vec<&OsStr> = ["simulate", "--seed", "21", "--set", RAMP_314]
         .iter()
@@ -218,6 +245,39 @@ fn accept_passes_on_the_model_and_fails_on_stiffer_supports_naming_the_check() {
     assert!(
         xml.contains("name=\"critical_speed.run-up.1\">\n      <failure"),
         "{xml}"
+    );
+
+    // the run-up's plots and tables
+    let plots = dir.path().join("plots");
+    let csv = dir.path().join("csv");
+    common::run_ok(&[
+        OsStr::new("export"),
+        model.as_os_str(),
+        OsStr::new("--plots"),
+        plots.as_os_str(),
+        OsStr::new("--csv"),
+        csv.as_os_str(),
+    ]);
+    for f in [
+        "waterfall.png",
+        "campbell.svg",
+        "campbell.png",
+        "bode.svg",
+        "bode.png",
+    ] {
+        let n = std::fs::metadata(plots.join(f)).unwrap().len();
+        assert!(n > 10_000, "{f}: {n} bytes");
+    }
+    let criticals = std::fs::read_to_string(csv.join("critical_speeds.csv")).unwrap();
+    assert!(
+        criticals.lines().nth(1).unwrap().starts_with("run-up,"),
+        "{criticals}"
+    );
+    let orders = std::fs::read_to_string(csv.join("orders.csv")).unwrap();
+    assert!(
+        orders.lines().count() > 1000,
+        "{} lines",
+        orders.lines().count()
     );
 
     // bad input: exit 2 and the file named

@@ -17,7 +17,7 @@ use crate::dsp::critical::{CriticalSettings, MeasuredPeak, find_peaks};
 use crate::dsp::orders::{OrderPoint, OrderSettings, OrderTracker};
 use crate::dsp::speed::SpeedMonitor;
 use crate::dsp::tacho::{SpeedEstimate, SpeedSource, TachoEdge, TachoEvent};
-use crate::dsp::waterfall::{Waterfall, WaterfallRow, WaterfallSettings, WaterfallStep};
+use crate::dsp::waterfall::{Waterfall, WaterfallRow, WaterfallSettings, WaterfallStep, row_peaks};
 use crate::fem::eigen::C64;
 use crate::fem::response::transmitted_force;
 use crate::fem::supported::Fidelity;
@@ -256,6 +256,9 @@ pub struct RunupPrediction {
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct RunupResults {
     pub response_channel: String,
+    /// What the 1X cut came from: `"tacho"` (amplitude and phase) or `"vibration"` (the 1X
+    /// line's amplitude, no phase: no balance estimate, peaks not checked for a phase shift).
+    pub one_x_source: &'static str,
     pub speed: SpeedSummary,
     pub order_1x: Vec<OrderPoint>,
     pub order_2x: Vec<OrderPoint>,
@@ -263,6 +266,9 @@ pub struct RunupResults {
     pub predicted_1x: Vec<f64>,
     pub waterfall_rows: usize,
     pub waterfall_freq_step_hz: f64,
+    /// Resonance humps seen in the waterfall rows off the shaft orders: `(speed rpm, Hz)`,
+    /// the measured points of the Campbell diagram.
+    pub waterfall_peaks: Vec<(f64, f64)>,
     pub peaks: Vec<SweepPeak>,
     pub critical_speeds: Vec<CriticalCheck>,
     /// The checks published while the run passed each predicted critical.
@@ -315,6 +321,8 @@ pub struct RunupAnalysis {
     last_speed_pub_s: f64,
     last_trace_s: f64,
     max_one_x: f64,
+    /// The 1X cut comes from the response's 1X line (no tacho): amplitude only.
+    vibration_cut: bool,
     scratch_speeds: Vec<SpeedEstimate>,
     scratch_events: Vec<TachoEvent>,
     scratch_edges: Vec<TachoEdge>,
@@ -396,6 +404,7 @@ impl RunupAnalysis {
             last_speed_pub_s: f64::NEG_INFINITY,
             last_trace_s: f64::NEG_INFINITY,
             max_one_x: 0.0,
+            vibration_cut: false,
             scratch_speeds: Vec::new(),
             scratch_events: Vec::new(),
             scratch_edges: Vec::new(),
@@ -469,6 +478,33 @@ impl RunupAnalysis {
         *self.summary.estimates.entry(source).or_insert(0) += 1;
         self.summary.max_speed_rpm = self.summary.max_speed_rpm.max(s.speed_rpm);
         self.current = Some(s);
+        if let Some(amplitude) = s.line_amplitude
+            && (self.one_x.is_empty() || self.vibration_cut)
+        {
+            // no tacho cut: the 1X line's amplitude makes the cut (no phase)
+            self.vibration_cut = true;
+            let p = OrderPoint {
+                order: 1,
+                time_s: s.time_s,
+                speed_rpm: s.speed_rpm,
+                amplitude,
+                phase_deg: f64::NAN,
+            };
+            out.push((
+                "/spinrig/orders",
+                ResultMessage::Order(pb::OrderPoint {
+                    t_ns: self.t_ns(p.time_s),
+                    channel: self.response_channel.clone(),
+                    order: 1,
+                    time_s: p.time_s,
+                    speed_rpm: p.speed_rpm,
+                    amplitude,
+                    phase_deg: f64::NAN,
+                    predicted_amplitude: 0.0,
+                }),
+            ));
+            self.on_one_x(p, out);
+        }
         if s.time_s - self.last_trace_s >= TRACE_STEP_S {
             self.last_trace_s = s.time_s;
             self.summary.trace.push(s);
@@ -577,6 +613,18 @@ impl RunupAnalysis {
             self.two_x.push(p);
             return;
         }
+        if self.vibration_cut {
+            // the tacho has come: its cut, with phase, replaces the one from the 1X line
+            self.vibration_cut = false;
+            self.one_x.clear();
+            self.max_point = None;
+            self.max_one_x = 0.0;
+        }
+        self.on_one_x(p, out);
+    }
+
+    /// A 1X point from the tacho's order tracking or, without a tacho, from the 1X line.
+    fn on_one_x(&mut self, p: OrderPoint, out: &mut Vec<(&'static str, ResultMessage)>) {
         self.one_x.push(p);
         if self.max_point.is_none_or(|(_, v)| p.speed_rpm > v) {
             self.max_point = Some((p.time_s, p.speed_rpm));
@@ -587,6 +635,7 @@ impl RunupAnalysis {
             time_s: p.time_s,
             speed_rpm: p.speed_rpm,
             std_rpm: None,
+            line_amplitude: None,
         };
         let limit = self.acceptance.max_one_x;
         let msg = format!(
@@ -676,6 +725,7 @@ impl RunupAnalysis {
             time_s: p.time_s,
             speed_rpm: p.speed_rpm,
             std_rpm: None,
+            line_amplitude: None,
         };
         let msg = format!(
             "residual unbalance G {:.1} mm/s is over the limit G {} ({} fit, misfit {:.0} %); the \
@@ -721,6 +771,10 @@ impl RunupAnalysis {
     /// Residual unbalance fitted to the 1X points: two planes when the data tell them apart, else one
     /// static unbalance (the planes' design arrangement, scaled and turned).
     fn balance(&self, points: &[OrderPoint]) -> Option<BalanceReport> {
+        if self.vibration_cut {
+            // the fit needs the 1X phase, which only the tacho gives
+            return None;
+        }
         let m = &self.model;
         let top = points.iter().map(|p| p.speed_rpm).fold(0.0, f64::max);
         let grid_top = *m.grid_rpm.last()?;
@@ -874,8 +928,21 @@ impl RunupAnalysis {
     }
 
     fn measured_peaks(&self, points: &[OrderPoint]) -> Vec<MeasuredPeak> {
-        let pts: Vec<(f64, C64)> = points.iter().map(|p| (p.speed_rpm, p.complex())).collect();
-        find_peaks(&pts, &self.critical)
+        let phase_known = !self.vibration_cut;
+        let pts: Vec<(f64, C64)> = points
+            .iter()
+            .map(|p| match phase_known {
+                true => (p.speed_rpm, p.complex()),
+                false => (p.speed_rpm, C64::new(p.amplitude, 0.0)),
+            })
+            .collect();
+        find_peaks(
+            &pts,
+            &CriticalSettings {
+                phase_known,
+                ..self.critical.clone()
+            },
+        )
     }
 
     fn check_message(&self, c: &CriticalCheck) -> pb::CriticalSpeedCheck {
@@ -963,6 +1030,11 @@ impl RunupAnalysis {
         let top = self.summary.max_speed_rpm.max(1.0);
         RunupResults {
             response_channel: self.response_channel.clone(),
+            one_x_source: if self.vibration_cut {
+                "vibration"
+            } else {
+                "tacho"
+            },
             speed: self.summary.clone(),
             predicted_1x: self
                 .one_x
@@ -972,6 +1044,15 @@ impl RunupAnalysis {
             order_1x: self.one_x.clone(),
             order_2x: self.two_x.clone(),
             waterfall_rows: self.rows.len(),
+            waterfall_peaks: self
+                .rows
+                .iter()
+                .flat_map(|row| {
+                    row_peaks(row, 60.0, 400.0, 10.0, 200.0)
+                        .into_iter()
+                        .map(|f| (row.speed_rpm, f))
+                })
+                .collect(),
             waterfall_freq_step_hz: self.waterfall.freq_step_hz(),
             peaks,
             critical_speeds,

@@ -25,6 +25,9 @@ pub struct CriticalSettings {
     pub min_snr: f64,
     /// The peak's speed is the maximum of a cubic fitted to the points above this share of it.
     pub vertex_share: f64,
+    /// The cut has a phase (a tacho reference); without one a peak is judged on its amplitude
+    /// alone and says so (`phase_checked: false`).
+    pub phase_known: bool,
 }
 
 impl Default for CriticalSettings {
@@ -35,6 +38,7 @@ impl Default for CriticalSettings {
             min_phase_shift_deg: 30.0,
             min_snr: 10.0,
             vertex_share: 0.8,
+            phase_known: true,
         }
     }
 }
@@ -54,6 +58,8 @@ pub struct MeasuredPeak {
     pub phase_shift_deg: Option<f64>,
     /// A peak with the phase shift: a critical speed.
     pub critical: bool,
+    /// False when the cut had no phase (no tacho): the peak was not checked for a phase shift.
+    pub phase_checked: bool,
 }
 
 /// Peaks of a cut given as `(speed_rpm, complex amplitude)` points of one sweep direction.
@@ -163,9 +169,13 @@ pub fn find_peaks(points: &[(f64, C64)], s: &CriticalSettings) -> Vec<MeasuredPe
             _ => (None, "lower side only"),
         };
         let top = upper.unwrap_or(peak_rpm + (peak_rpm - lower));
-        let phase_shift = (top <= speed[n - 1])
+        let phase_shift = (s.phase_known && top <= speed[n - 1])
             .then(|| (interp(top, &speed, &phase) - interp(lower, &speed, &phase)).to_degrees());
-        let critical = phase_shift.is_some_and(|d| d.abs() >= s.min_phase_shift_deg);
+        let critical = if s.phase_known {
+            phase_shift.is_some_and(|d| d.abs() >= s.min_phase_shift_deg)
+        } else {
+            true
+        };
         peaks.push(MeasuredPeak {
             speed_rpm: peak_rpm,
             amplitude: amp[i],
@@ -174,6 +184,7 @@ pub fn find_peaks(points: &[(f64, C64)], s: &CriticalSettings) -> Vec<MeasuredPe
             half_power_method: method,
             phase_shift_deg: phase_shift,
             critical,
+            phase_checked: s.phase_known,
         });
     }
     peaks

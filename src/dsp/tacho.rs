@@ -56,6 +56,8 @@ pub struct SpeedEstimate {
     pub speed_rpm: f64,
     /// Standard deviation of the estimate from the fit's residuals, rpm (tacho only).
     pub std_rpm: Option<f64>,
+    /// Peak amplitude of the 1X line, response units (vibration only).
+    pub line_amplitude: Option<f64>,
 }
 
 /// Something the tacho stream did that its user should know.
@@ -259,5 +261,6 @@ fn fit_speed(edges: &VecDeque<(f64, f64)>, pulses_per_rev: u32) -> Option<SpeedE
         time_s: t0,
         speed_rpm: 60.0 * pulses_per_s / ppr,
         std_rpm: Some(60.0 * (sigma2 * inv[(1, 1)]).sqrt() / ppr),
+        line_amplitude: None,
     })
 }

@@ -46,16 +46,19 @@ pub struct VibrationSpeed {
     track_hz: Option<f64>,
     input: Vec<f64>,
     output: Vec<crate::fem::eigen::C64>,
+    /// Spectrum magnitude to sinusoid amplitude: 2 / (sum of the window).
+    amplitude_gain: f64,
 }
 
 impl VibrationSpeed {
     pub fn new(settings: VibrationSpeedSettings, sample_rate_hz: f64) -> Self {
         let fft = RealFftPlanner::<f64>::new().plan_fft_forward(settings.frame);
         let n = settings.frame;
-        let window = (0..n)
+        let window: Vec<f64> = (0..n)
             .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos())
             .collect();
         Self {
+            amplitude_gain: 2.0 / window.iter().sum::<f64>(),
             input: fft.make_input_vec(),
             output: fft.make_output_vec(),
             fft,
@@ -151,11 +154,14 @@ impl VibrationSpeed {
         let d = (0.5 * (a - c) / (a - 2.0 * b + c)).clamp(-0.5, 0.5);
         let f = (k as f64 + d) * df;
         self.track_hz = Some(f);
+        // the parabola's top in log power, i.e. the line's amplitude between bins
+        let top_ln_power = b - 0.25 * (a - c) * d;
         Some(SpeedEstimate {
             source: SpeedSource::Vibration,
             time_s,
             speed_rpm: 60.0 * f,
             std_rpm: None,
+            line_amplitude: Some((0.5 * top_ln_power).exp() * self.amplitude_gain),
         })
     }
 }

@@ -130,6 +130,66 @@ impl Waterfall {
     }
 }
 
+/// Resonance humps of a row: frequencies of local maxima of the power spectrum smoothed over
+/// `+/- smooth_hz` (one frame's periodogram scatters by its own size; the humps of these damped
+/// modes are hundreds of Hz wide) that are the largest within `+/- half_width_hz`, stand
+/// `min_ratio` above the row's median and lie off the shaft orders 1X to 4X (by 3 %, and by
+/// more than the smoothing spreads a line) and above `min_hz`. The measured points of a Campbell diagram.
+pub fn row_peaks(
+    row: &WaterfallRow,
+    smooth_hz: f64,
+    half_width_hz: f64,
+    min_ratio: f64,
+    min_hz: f64,
+) -> Vec<f64> {
+    let a = &row.amplitude;
+    let n = a.len();
+    let bins = |hz: f64| (hz / row.freq_step_hz.max(f64::MIN_POSITIVE)).round() as usize;
+    let (w, half_width) = (bins(smooth_hz), bins(half_width_hz).max(1));
+    if n < 2 * half_width + 5 {
+        return Vec::new();
+    }
+    // running sum of power for the smoothing
+    let mut cumulative = Vec::with_capacity(n + 1);
+    cumulative.push(0.0);
+    for &x in a {
+        let last = cumulative[cumulative.len() - 1];
+        cumulative.push(last + f64::from(x) * f64::from(x));
+    }
+    let smooth: Vec<f64> = (0..n)
+        .map(|i| {
+            let (lo, hi) = (i.saturating_sub(w), (i + w + 1).min(n));
+            (cumulative[hi] - cumulative[lo]) / (hi - lo) as f64
+        })
+        .collect();
+    let mut sorted = smooth.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[n / 2];
+    let shaft_hz = row.speed_rpm / 60.0;
+    let mut out = Vec::new();
+    for i in 1..n - 1 {
+        let f = i as f64 * row.freq_step_hz;
+        if f < min_hz || smooth[i] < min_ratio * median {
+            continue;
+        }
+        let (lo, hi) = (i.saturating_sub(half_width), (i + half_width + 1).min(n));
+        if smooth[lo..hi].iter().any(|&x| x > smooth[i]) {
+            continue;
+        }
+        // off the orders by 3 %, and by more than the smoothing spreads a line
+        let guard_hz = smooth_hz + 4.0 * row.freq_step_hz;
+        let on_order = shaft_hz.is_finite()
+            && (1..=4).any(|k| {
+                let fk = k as f64 * shaft_hz;
+                (f - fk).abs() <= (0.03 * fk).max(guard_hz)
+            });
+        if !on_order {
+            out.push(f);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
