@@ -277,6 +277,8 @@ pub struct RunupResults {
     pub max_one_x: f64,
     pub max_one_x_limit: f64,
     pub alarms: Vec<AlarmReport>,
+    /// Orders of the further response channels, if the rig has more than one.
+    pub other_channels: Vec<ChannelOrders>,
     pub prediction: RunupPrediction,
     /// The limits the checks and alarms used.
     pub acceptance: AcceptanceSection,
@@ -296,8 +298,30 @@ pub struct SweepPeak {
     pub peak: MeasuredPeak,
 }
 
+/// Orders and waterfall of a further response channel (a second accelerometer): published and
+/// reported, while the critical speeds, unbalance and alarms come from the first one.
+struct SecondaryChannel {
+    name: String,
+    orders: OrderTracker,
+    waterfall: Waterfall,
+    one_x: Vec<OrderPoint>,
+    two_x: Vec<OrderPoint>,
+    rows: usize,
+}
+
+/// The 1X and 2X cuts of a further response channel.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ChannelOrders {
+    pub channel: String,
+    pub order_1x: Vec<OrderPoint>,
+    pub order_2x: Vec<OrderPoint>,
+    pub waterfall_rows: usize,
+    pub max_one_x: f64,
+}
+
 pub struct RunupAnalysis {
     model: RunupModel,
+    secondary: Vec<SecondaryChannel>,
     acceptance: AcceptanceSection,
     burst_margin_pct: f64,
     critical: CriticalSettings,
@@ -323,6 +347,8 @@ pub struct RunupAnalysis {
     max_one_x: f64,
     /// The 1X cut comes from the response's 1X line (no tacho): amplitude only.
     vibration_cut: bool,
+    /// The model's unit unbalance responses at each point of `one_x`.
+    one_x_units: Vec<Vec<C64>>,
     scratch_speeds: Vec<SpeedEstimate>,
     scratch_events: Vec<TachoEvent>,
     scratch_edges: Vec<TachoEdge>,
@@ -361,9 +387,8 @@ impl RunupAnalysis {
             )
         })
         .collect();
-        Ok(Self {
-            speed: SpeedMonitor::new(tacho.map(|c| c.name.as_str()), Some(&response.name), fs, 1),
-            orders: OrderTracker::new(
+        let orders = || {
+            OrderTracker::new(
                 OrderSettings {
                     orders: vec![1, 2],
                     block_revs: p.order_block_revs,
@@ -372,8 +397,10 @@ impl RunupAnalysis {
                 },
                 fs,
                 1,
-            ),
-            waterfall: Waterfall::new(
+            )
+        };
+        let waterfall = || {
+            Waterfall::new(
                 WaterfallSettings {
                     step: match p.waterfall_step_s {
                         Some(s) => WaterfallStep::TimeS(s),
@@ -383,7 +410,26 @@ impl RunupAnalysis {
                     max_freq_hz: p.waterfall_max_hz.min(0.5 * fs),
                 },
                 fs,
-            ),
+            )
+        };
+        let secondary = config
+            .channels
+            .iter()
+            .filter(|c| c.role == ChannelRole::Response && c.name != response.name)
+            .map(|c| SecondaryChannel {
+                name: c.name.clone(),
+                orders: orders(),
+                waterfall: waterfall(),
+                one_x: Vec::new(),
+                two_x: Vec::new(),
+                rows: 0,
+            })
+            .collect();
+        Ok(Self {
+            speed: SpeedMonitor::new(tacho.map(|c| c.name.as_str()), Some(&response.name), fs, 1),
+            orders: orders(),
+            waterfall: waterfall(),
+            secondary,
             model,
             acceptance: config.acceptance.clone(),
             burst_margin_pct: p.burst_margin_pct,
@@ -405,6 +451,7 @@ impl RunupAnalysis {
             last_trace_s: f64::NEG_INFINITY,
             max_one_x: 0.0,
             vibration_cut: false,
+            one_x_units: Vec::new(),
             scratch_speeds: Vec::new(),
             scratch_events: Vec::new(),
             scratch_edges: Vec::new(),
@@ -426,6 +473,9 @@ impl RunupAnalysis {
         let is_tacho = self.tacho_channel.as_deref() == Some(block.channel.as_str());
         let is_response = block.channel == self.response_channel;
         if !is_tacho && !is_response {
+            if let Some(i) = self.secondary.iter().position(|c| c.name == block.channel) {
+                self.push_secondary(i, block, out);
+            }
             return;
         }
         if self.epoch_ns.is_none() && block.sample_rate_hz > 0.0 {
@@ -451,6 +501,11 @@ impl RunupAnalysis {
             let mut edges = std::mem::take(&mut self.scratch_edges);
             edges.extend(self.speed.drain_edges());
             self.orders.push_edges(&edges, &mut orders);
+            for i in 0..self.secondary.len() {
+                let mut points = Vec::new();
+                self.secondary[i].orders.push_edges(&edges, &mut points);
+                self.secondary_points(i, points, out);
+            }
             edges.clear();
             self.scratch_edges = edges;
         } else {
@@ -468,6 +523,67 @@ impl RunupAnalysis {
             self.on_order(p, out);
         }
         self.scratch_orders = orders;
+    }
+
+    fn push_secondary(
+        &mut self,
+        i: usize,
+        block: &crate::proto::SampleBlock,
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) {
+        let mut points = Vec::new();
+        let speed = self.current.map(|s| s.speed_rpm);
+        let c = &mut self.secondary[i];
+        c.orders
+            .push_samples(block.first_sample, &block.samples, &mut points);
+        if let Some(row) = c.waterfall.push(block.first_sample, &block.samples, speed) {
+            c.rows += 1;
+            let t_ns = self.t_ns(row.time_s);
+            out.push((
+                "/spinrig/waterfall",
+                ResultMessage::Waterfall(pb::WaterfallRow {
+                    t_ns,
+                    channel: self.secondary[i].name.clone(),
+                    time_s: row.time_s,
+                    speed_rpm: row.speed_rpm,
+                    freq_step_hz: row.freq_step_hz,
+                    amplitude: row.amplitude,
+                }),
+            ));
+        }
+        self.secondary_points(i, points, out);
+    }
+
+    fn secondary_points(
+        &mut self,
+        i: usize,
+        points: Vec<OrderPoint>,
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) {
+        for p in points {
+            out.push((
+                "/spinrig/orders",
+                self.order_message(&self.secondary[i].name, &p),
+            ));
+            let c = &mut self.secondary[i];
+            match p.order {
+                1 => c.one_x.push(p),
+                _ => c.two_x.push(p),
+            }
+        }
+    }
+
+    fn order_message(&self, channel: &str, p: &OrderPoint) -> ResultMessage {
+        ResultMessage::Order(pb::OrderPoint {
+            t_ns: self.t_ns(p.time_s),
+            channel: channel.to_string(),
+            order: p.order,
+            time_s: p.time_s,
+            speed_rpm: p.speed_rpm,
+            amplitude: p.amplitude,
+            phase_deg: p.phase_deg,
+            predicted_amplitude: 0.0,
+        })
     }
 
     fn on_speed(&mut self, s: SpeedEstimate, out: &mut Vec<(&'static str, ResultMessage)>) {
@@ -492,16 +608,7 @@ impl RunupAnalysis {
             };
             out.push((
                 "/spinrig/orders",
-                ResultMessage::Order(pb::OrderPoint {
-                    t_ns: self.t_ns(p.time_s),
-                    channel: self.response_channel.clone(),
-                    order: 1,
-                    time_s: p.time_s,
-                    speed_rpm: p.speed_rpm,
-                    amplitude,
-                    phase_deg: f64::NAN,
-                    predicted_amplitude: 0.0,
-                }),
+                self.order_message(&self.response_channel, &p),
             ));
             self.on_one_x(p, out);
         }
@@ -523,11 +630,14 @@ impl RunupAnalysis {
             ));
         }
         if let Some(burst) = self.model.burst_rpm {
-            let limit = burst * (1.0 - self.burst_margin_pct / 100.0);
-            let msg = format!(
-                "speed {:.0} rpm is within {} % of the burst speed {burst:.0} rpm",
-                s.speed_rpm, self.burst_margin_pct
-            );
+            let margin = self.burst_margin_pct;
+            let limit = burst * (1.0 - margin / 100.0);
+            let msg = move || {
+                format!(
+                    "speed {:.0} rpm is within {margin} % of the burst speed {burst:.0} rpm",
+                    s.speed_rpm
+                )
+            };
             self.alarm(
                 "burst_limit",
                 s.speed_rpm > limit,
@@ -539,12 +649,15 @@ impl RunupAnalysis {
             );
         }
         if let Some(flex) = self.model.first_flexural_rpm {
-            let limit = flex / (1.0 + self.acceptance.min_separation_margin_pct / 100.0);
-            let msg = format!(
-                "speed {:.0} rpm is inside the {} % separation margin of the first flexural \
-                 critical ({flex:.0} rpm)",
-                s.speed_rpm, self.acceptance.min_separation_margin_pct
-            );
+            let margin = self.acceptance.min_separation_margin_pct;
+            let limit = flex / (1.0 + margin / 100.0);
+            let msg = move || {
+                format!(
+                    "speed {:.0} rpm is inside the {margin} % separation margin of the first \
+                     flexural critical ({flex:.0} rpm)",
+                    s.speed_rpm
+                )
+            };
             self.alarm(
                 "separation_margin",
                 s.speed_rpm > limit,
@@ -565,11 +678,13 @@ impl RunupAnalysis {
         s: SpeedEstimate,
         value: f64,
         limit: f64,
-        message: String,
+        message: impl FnOnce() -> String,
         out: &mut Vec<(&'static str, ResultMessage)>,
     ) {
         let active = self.alarm_active.entry(kind).or_insert(false);
         if on && !*active {
+            // the message is written only when the alarm is raised
+            let message = message();
             tracing::warn!(kind, speed_rpm = s.speed_rpm, "alarm: {message}");
             out.push((
                 "/spinrig/alarms",
@@ -598,16 +713,7 @@ impl RunupAnalysis {
     fn on_order(&mut self, p: OrderPoint, out: &mut Vec<(&'static str, ResultMessage)>) {
         out.push((
             "/spinrig/orders",
-            ResultMessage::Order(pb::OrderPoint {
-                t_ns: self.t_ns(p.time_s),
-                channel: self.response_channel.clone(),
-                order: p.order,
-                time_s: p.time_s,
-                speed_rpm: p.speed_rpm,
-                amplitude: p.amplitude,
-                phase_deg: p.phase_deg,
-                predicted_amplitude: 0.0,
-            }),
+            self.order_message(&self.response_channel, &p),
         ));
         if p.order == 2 {
             self.two_x.push(p);
@@ -617,6 +723,7 @@ impl RunupAnalysis {
             // the tacho has come: its cut, with phase, replaces the one from the 1X line
             self.vibration_cut = false;
             self.one_x.clear();
+            self.one_x_units.clear();
             self.max_point = None;
             self.max_one_x = 0.0;
         }
@@ -626,6 +733,7 @@ impl RunupAnalysis {
     /// A 1X point from the tacho's order tracking or, without a tacho, from the 1X line.
     fn on_one_x(&mut self, p: OrderPoint, out: &mut Vec<(&'static str, ResultMessage)>) {
         self.one_x.push(p);
+        self.one_x_units.push(self.model.unit_at(p.speed_rpm));
         if self.max_point.is_none_or(|(_, v)| p.speed_rpm > v) {
             self.max_point = Some((p.time_s, p.speed_rpm));
         }
@@ -638,10 +746,13 @@ impl RunupAnalysis {
             line_amplitude: None,
         };
         let limit = self.acceptance.max_one_x;
-        let msg = format!(
-            "1X of {} is {:.3} at {:.0} rpm, over the limit {limit}",
-            self.response_channel, p.amplitude, p.speed_rpm
-        );
+        let channel = self.response_channel.clone();
+        let msg = move || {
+            format!(
+                "1X of {channel} is {:.3} at {:.0} rpm, over the limit {limit}",
+                p.amplitude, p.speed_rpm
+            )
+        };
         self.alarm(
             "vibration",
             p.amplitude > limit,
@@ -658,7 +769,7 @@ impl RunupAnalysis {
                 continue;
             }
             self.triggers[i].2 = true;
-            let balance = self.balance(&self.one_x);
+            let balance = self.balance();
             let checks = self.checks("run-up", &self.one_x, balance.as_ref(), p.time_s);
             let trigger = self.triggers[i].0;
             if let Some(c) = checks.into_iter().min_by(|a, b| {
@@ -704,7 +815,7 @@ impl RunupAnalysis {
         let first_trigger = self.triggers.first().map_or(f64::INFINITY, |t| t.0);
         if let Some(p) = self.one_x.last().copied()
             && p.speed_rpm > 0.3 * first_trigger
-            && let Some(b) = self.balance(&self.one_x)
+            && let Some(b) = self.balance()
         {
             self.publish_balance(&b, p, out);
         }
@@ -727,16 +838,19 @@ impl RunupAnalysis {
             std_rpm: None,
             line_amplitude: None,
         };
-        let msg = format!(
-            "residual unbalance G {:.1} mm/s is over the limit G {} ({} fit, misfit {:.0} %); the \
-             1X would reach {:.2} at the rated {:.0} rpm: balance the rotor before going higher",
-            b.balance_grade_mm_s,
-            b.limit_mm_s,
-            b.fit,
-            b.fit_error_pct,
-            b.predicted_one_x_at_max_speed,
-            self.model.rated_speed_rpm
-        );
+        let rated = self.model.rated_speed_rpm;
+        let msg = || {
+            format!(
+                "residual unbalance G {:.1} mm/s is over the limit G {} ({} fit, misfit {:.0} %); \
+                 the 1X would reach {:.2} at the rated {rated:.0} rpm: balance the rotor before \
+                 going higher",
+                b.balance_grade_mm_s,
+                b.limit_mm_s,
+                b.fit,
+                b.fit_error_pct,
+                b.predicted_one_x_at_max_speed,
+            )
+        };
         let on = b.balance_grade_mm_s > b.limit_mm_s;
         self.alarm(
             "balance_grade",
@@ -768,28 +882,28 @@ impl RunupAnalysis {
         }
     }
 
-    /// Residual unbalance fitted to the 1X points: two planes when the data tell them apart, else one
+    /// Residual unbalance fitted to the 1X cut so far: two planes when the data tell them apart, else one
     /// static unbalance (the planes' design arrangement, scaled and turned).
-    fn balance(&self, points: &[OrderPoint]) -> Option<BalanceReport> {
+    fn balance(&self) -> Option<BalanceReport> {
         if self.vibration_cut {
             // the fit needs the 1X phase, which only the tacho gives
             return None;
         }
         let m = &self.model;
-        let top = points.iter().map(|p| p.speed_rpm).fold(0.0, f64::max);
+        let top = self.one_x.iter().map(|p| p.speed_rpm).fold(0.0, f64::max);
         let grid_top = *m.grid_rpm.last()?;
-        let used: Vec<&OrderPoint> = points
-            .iter()
-            .filter(|p| p.speed_rpm >= 0.1 * top && p.speed_rpm <= grid_top)
-            .collect();
         let planes = m.unit_response.len();
-        if used.len() < 4 || planes == 0 {
+        // the unit responses were looked up as the points came
+        let rows: Vec<(&[C64], C64)> = self
+            .one_x
+            .iter()
+            .zip(&self.one_x_units)
+            .filter(|(p, _)| p.speed_rpm >= 0.1 * top && p.speed_rpm <= grid_top)
+            .map(|(p, h)| (h.as_slice(), p.complex()))
+            .collect();
+        if rows.len() < 4 || planes == 0 {
             return None;
         }
-        let rows: Vec<(Vec<C64>, C64)> = used
-            .iter()
-            .map(|p| (m.unit_at(p.speed_rpm), p.complex()))
-            .collect();
         // complex least squares; each parameter's standard deviation from the residual variance
         let solve =
             |basis: &dyn Fn(&[C64]) -> Vec<C64>, k: usize| -> Option<(Vec<C64>, Vec<f64>)> {
@@ -1014,7 +1128,7 @@ impl RunupAnalysis {
 
     pub fn results(&self) -> RunupResults {
         let m = &self.model;
-        let balance = self.balance(&self.one_x);
+        let balance = self.balance();
         let end_s = self.one_x.last().map_or(0.0, |p| p.time_s);
         let mut peaks = Vec::new();
         let mut critical_speeds = Vec::new();
@@ -1061,6 +1175,17 @@ impl RunupAnalysis {
             max_one_x: self.max_one_x,
             max_one_x_limit: self.acceptance.max_one_x,
             alarms: self.alarms.clone(),
+            other_channels: self
+                .secondary
+                .iter()
+                .map(|c| ChannelOrders {
+                    channel: c.name.clone(),
+                    order_1x: c.one_x.clone(),
+                    order_2x: c.two_x.clone(),
+                    waterfall_rows: c.rows,
+                    max_one_x: c.one_x.iter().map(|p| p.amplitude).fold(0.0, f64::max),
+                })
+                .collect(),
             acceptance: self.acceptance.clone(),
             prediction: RunupPrediction {
                 rated_speed_rpm: m.rated_speed_rpm,

@@ -83,6 +83,8 @@ pub struct TachoProcessor {
     pending: Option<(f64, u32)>,
     /// Accepted edges since the last `drain_edges`.
     new_edges: Vec<TachoEdge>,
+    /// A sample index beyond this with no new edge is a dropout.
+    dropout_index: Option<u64>,
 }
 
 /// An accepted tacho edge: the shaft's phase reference for order tracking.
@@ -110,6 +112,7 @@ impl TachoProcessor {
             period_s: None,
             pending: None,
             new_edges: Vec::new(),
+            dropout_index: None,
         }
     }
 
@@ -170,17 +173,12 @@ impl TachoProcessor {
                     self.pending = Some(((pi as f64 + frac) / fs, 1));
                 }
             }
-            if let Some(period) = self.period_s
-                && let Some(last) = self.last_edge_s
-            {
-                let now = index as f64 / fs;
-                if now - last > s.dropout_periods * period && !self.edges.is_empty() {
-                    events.push(TachoEvent::Dropout {
-                        from_s: last,
-                        to_s: now,
-                    });
-                    self.edges.clear();
-                }
+            if self.dropout_index.is_some_and(|d| index > d) && !self.edges.is_empty() {
+                events.push(TachoEvent::Dropout {
+                    from_s: self.last_edge_s.unwrap_or(0.0),
+                    to_s: index as f64 / fs,
+                });
+                self.edges.clear();
             }
             self.previous = Some((index, v));
         }
@@ -208,6 +206,9 @@ impl TachoProcessor {
             self.pulse_count += pulses;
         }
         self.last_edge_s = Some(t);
+        if let Some(p) = self.period_s {
+            self.dropout_index = Some(((t + s.dropout_periods * p) * self.sample_rate_hz) as u64);
+        }
         self.new_edges.push(TachoEdge {
             pulse: self.pulse_count,
             time_s: t,

@@ -132,9 +132,10 @@ impl VibrationSpeed {
         }
         let power: Vec<f64> = self.output[lo..=hi].iter().map(|c| c.norm_sqr()).collect();
         let (peak, &p) = power.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
-        let mut sorted = power.clone();
-        sorted.sort_by(f64::total_cmp);
-        let median = sorted[sorted.len() / 2].max(f64::MIN_POSITIVE);
+        let mut scratch = power.clone();
+        let mid = scratch.len() / 2;
+        let (_, &mut median, _) = scratch.select_nth_unstable_by(mid, f64::total_cmp);
+        let median = median.max(f64::MIN_POSITIVE);
         if 10.0 * (p / median).log10() < s.min_snr_db {
             self.track_hz = None;
             return None;

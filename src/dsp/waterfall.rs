@@ -162,9 +162,8 @@ pub fn row_peaks(
             (cumulative[hi] - cumulative[lo]) / (hi - lo) as f64
         })
         .collect();
-    let mut sorted = smooth.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[n / 2];
+    let mut scratch = smooth.clone();
+    let (_, &mut median, _) = scratch.select_nth_unstable_by(n / 2, f64::total_cmp);
     let shaft_hz = row.speed_rpm / 60.0;
     let mut out = Vec::new();
     for i in 1..n - 1 {

@@ -88,6 +88,8 @@ struct ChannelInfo {
     topic: String,
     schema: String,
     encoding: String,
+    /// Schema and encoding are `spinrig.v1.SampleBlock` in protobuf.
+    sample_block: bool,
 }
 
 /// Streams a recording.
@@ -203,18 +205,21 @@ impl<R: Read> McapReader<R> {
             }
             Record::Channel(c) => {
                 let (schema, _) = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                let sample_block =
+                    schema == SampleBlock::full_name() && c.message_encoding == "protobuf";
                 self.channels.insert(
                     c.id,
                     ChannelInfo {
                         topic: c.topic,
                         schema,
                         encoding: c.message_encoding,
+                        sample_block,
                     },
                 );
                 None
             }
             Record::Message { header, data } => {
-                let Some(channel) = self.channels.get(&header.channel_id).cloned() else {
+                let Some(channel) = self.channels.get(&header.channel_id) else {
                     return Some(Err(self.damaged(format!(
                         "message {} refers to channel {} that was never defined",
                         header.sequence, header.channel_id
@@ -224,8 +229,8 @@ impl<R: Read> McapReader<R> {
                 self.stats.first_log_time_ns.get_or_insert(header.log_time);
                 self.stats.last_log_time_ns = Some(header.log_time);
                 if channel.topic.starts_with(DAQ_PREFIX) {
-                    if channel.schema != SampleBlock::full_name() || channel.encoding != "protobuf"
-                    {
+                    if !channel.sample_block {
+                        let channel = channel.clone();
                         self.done = true;
                         return Some(Err(McapReadError::WrongSchema {
                             file: self.file.clone(),
@@ -234,9 +239,10 @@ impl<R: Read> McapReader<R> {
                             found: format!("{} ({})", channel.schema, channel.encoding),
                         }));
                     }
-                    match <SampleBlock as prost::Message>::decode(data.as_ref()) {
+                    match crate::proto::decode_sample_block(data.as_ref()) {
                         Ok(block) => Some(Ok(Item::Block(block))),
                         Err(e) => {
+                            let channel = channel.clone();
                             self.done = true;
                             Some(Err(McapReadError::Decode {
                                 file: self.file.clone(),
@@ -250,13 +256,14 @@ impl<R: Read> McapReader<R> {
                     }
                 } else if channel.topic.starts_with("/spinrig/") {
                     Some(Ok(Item::Message {
-                        topic: channel.topic,
-                        schema: channel.schema,
+                        topic: channel.topic.clone(),
+                        schema: channel.schema.clone(),
                         log_time_ns: header.log_time,
                         data: data.into_owned(),
                     }))
                 } else {
-                    *self.stats.skipped_topics.entry(channel.topic).or_insert(0) += 1;
+                    let topic = channel.topic.clone();
+                    *self.stats.skipped_topics.entry(topic).or_insert(0) += 1;
                     None
                 }
             }
