@@ -248,3 +248,24 @@ fn acquisition_mistakes_are_named() {
     let e = error_of(&text);
     assert!(e.contains("rig.case_mass_kg"), "{e}");
 }
+
+#[test]
+fn run_up_processing_and_acceptance_mistakes_are_named() {
+    let text = prototype_text()
+        .replace("order_block_revs = 16", "order_block_revs = 1")
+        .replace("waterfall_frame = 8192", "waterfall_frame = 64")
+        .replace("max_one_x = 20.0", "max_one_x = -1.0")
+        .replace(
+            "critical_speed_tolerance_pct = 5.0",
+            "critical_speed_tolerance_pct = 0.0",
+        );
+    let e = error_of(&text);
+    for field in [
+        "processing.runup.order_block_revs",
+        "processing.runup.waterfall_frame",
+        "acceptance.max_one_x",
+        "acceptance.critical_speed_tolerance_pct",
+    ] {
+        assert!(e.contains(field), "{field} in {e}");
+    }
+}
