@@ -130,7 +130,7 @@ fn replay_record_writes_the_results_topics() {
 }
 
 #[test]
-fn export_writes_uff58_and_csv_and_refuses_a_runup() {
+fn export_writes_uff58_and_csv_and_refuses_uff_for_a_runup() {
     let dir = tempfile::tempdir().unwrap();
     let rec = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("recordings");
     let uff = dir.path().join("h.uff");
@@ -177,7 +177,7 @@ fn export_writes_uff58_and_csv_and_refuses_a_runup() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("runup session") && err.contains("runup-60krpm.mcap"),
+        err.contains("a run-up has no FRF") && err.contains("runup-60krpm.mcap"),
         "{err}"
     );
 }
