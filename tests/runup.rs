@@ -164,6 +164,48 @@ fn critical_speed_without_the_tacho_from_the_1x_line() {
     assert!(r.balance.is_none());
 }
 
+#[test]
+fn alarms_are_raised_once_each_when_their_limits_are_crossed() {
+    // limits set so that this run crosses them: the burst alarm from 0.3 x 152.7 krpm, the
+    // separation alarm from 256 krpm / 5, the vibration alarm at 1X over 1 m/s^2, the balance
+    // alarm for a grade over G 5 (the rotor has G 9)
+    let (r, _) = analyse(
+        8,
+        &[
+            RAMP_314,
+            "processing.runup.burst_margin_pct=70.0",
+            "acceptance.min_separation_margin_pct=400.0",
+            "acceptance.max_one_x=1.0",
+            "acceptance.max_balance_grade_mm_s=5.0",
+        ],
+    );
+    for a in &r.alarms {
+        println!(
+            "{:<18} at {:6.2} s, {:6.0} rpm: {}",
+            a.kind, a.time_s, a.speed_rpm, a.message
+        );
+    }
+    let kinds: Vec<&str> = r.alarms.iter().map(|a| a.kind).collect();
+    let first = |kind: &str| r.alarms.iter().find(|a| a.kind == kind).unwrap();
+    for kind in [
+        "burst_limit",
+        "separation_margin",
+        "vibration",
+        "balance_grade",
+    ] {
+        assert_eq!(
+            kinds.iter().filter(|k| **k == kind).count(),
+            1,
+            "{kind}: {kinds:?}"
+        );
+    }
+    assert!((first("burst_limit").speed_rpm / (0.3 * 152_683.0) - 1.0).abs() < 0.01);
+    assert!((first("separation_margin").speed_rpm / (256_072.0 / 5.0) - 1.0).abs() < 0.01);
+    // the balance alarm comes before the critical is reached: time to stop and balance
+    assert!(first("balance_grade").speed_rpm < 38_000.0);
+    assert!(first("vibration").value > 1.0);
+}
+
 fn simulate(out: &std::path::Path, effect: Option<&str>) {
     let mut args: Vec<&OsStr> = ["simulate", "--seed", "21", "--set", RAMP_314]
         .iter()

@@ -28,6 +28,8 @@ use crate::signal::ChannelRole;
 use std::collections::BTreeMap;
 
 const GRID_STEP_RPM: f64 = 200.0;
+/// An alarm raised over its limit clears below this share of it.
+const ALARM_CLEAR: f64 = 0.9;
 /// Speed estimates published at most this often (data time).
 const SPEED_PUBLISH_S: f64 = 0.01;
 /// Speed trace kept for the report: one estimate per this much data time.
@@ -638,15 +640,7 @@ impl RunupAnalysis {
                     s.speed_rpm
                 )
             };
-            self.alarm(
-                "burst_limit",
-                s.speed_rpm > limit,
-                s,
-                s.speed_rpm,
-                limit,
-                msg,
-                out,
-            );
+            self.alarm("burst_limit", s, s.speed_rpm, limit, msg, out);
         }
         if let Some(flex) = self.model.first_flexural_rpm {
             let margin = self.acceptance.min_separation_margin_pct;
@@ -658,15 +652,7 @@ impl RunupAnalysis {
                     s.speed_rpm
                 )
             };
-            self.alarm(
-                "separation_margin",
-                s.speed_rpm > limit,
-                s,
-                s.speed_rpm,
-                limit,
-                msg,
-                out,
-            );
+            self.alarm("separation_margin", s, s.speed_rpm, limit, msg, out);
         }
     }
 
@@ -674,7 +660,6 @@ impl RunupAnalysis {
     fn alarm(
         &mut self,
         kind: &'static str,
-        on: bool,
         s: SpeedEstimate,
         value: f64,
         limit: f64,
@@ -682,6 +667,7 @@ impl RunupAnalysis {
         out: &mut Vec<(&'static str, ResultMessage)>,
     ) {
         let active = self.alarm_active.entry(kind).or_insert(false);
+        let on = value > limit;
         if on && !*active {
             // the message is written only when the alarm is raised
             let message = message();
@@ -707,7 +693,14 @@ impl RunupAnalysis {
                 message,
             });
         }
-        *self.alarm_active.entry(kind).or_insert(false) = on;
+        // raised above the limit, cleared only below ALARM_CLEAR of it (noise at the limit
+        // raises an alarm once, not at every point)
+        let active = self.alarm_active.entry(kind).or_insert(false);
+        if on {
+            *active = true;
+        } else if value < ALARM_CLEAR * limit {
+            *active = false;
+        }
     }
 
     fn on_order(&mut self, p: OrderPoint, out: &mut Vec<(&'static str, ResultMessage)>) {
@@ -753,15 +746,7 @@ impl RunupAnalysis {
                 p.amplitude, p.speed_rpm
             )
         };
-        self.alarm(
-            "vibration",
-            p.amplitude > limit,
-            s,
-            p.amplitude,
-            limit,
-            msg,
-            out,
-        );
+        self.alarm("vibration", s, p.amplitude, limit, msg, out);
         // online: the run has passed a predicted critical
         for i in 0..self.triggers.len() {
             let (_, past, done) = self.triggers[i];
@@ -851,10 +836,8 @@ impl RunupAnalysis {
                 b.predicted_one_x_at_max_speed,
             )
         };
-        let on = b.balance_grade_mm_s > b.limit_mm_s;
         self.alarm(
             "balance_grade",
-            on,
             s,
             b.balance_grade_mm_s,
             b.limit_mm_s,
