@@ -332,3 +332,40 @@ fn accept_passes_on_the_model_and_fails_on_stiffer_supports_naming_the_check() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("bad.mcap"));
 }
+
+#[test]
+fn accept_exits_2_on_a_run_up_with_neither_tacho_nor_1x_line() {
+    // no tacho channel (its role changed) and a balanced rotor without broadband forcing: the
+    // accelerometer holds noise only
+    let dir = tempfile::tempdir().unwrap();
+    let quiet = dir.path().join("quiet.mcap");
+    let args = [
+        "simulate",
+        "--seed",
+        "3",
+        "--set",
+        "simulator.runup.profile=[{ramp_to_rpm=20000.0,rate_rad_s2=1000.0}]",
+        "--set",
+        "channels[0].role=\"force\"",
+        "--set",
+        "unbalance.balance_grade_mm_s=1e-9",
+        "--set",
+        "simulator.runup.broadband_force_n=0.0",
+        "--set",
+        "simulator.runup.two_x_unbalance_ratio=0.0",
+    ];
+    let mut a: Vec<&OsStr> = args.iter().map(OsStr::new).collect();
+    a.extend([OsStr::new("-o"), quiet.as_os_str()]);
+    common::run_ok(&a);
+    let out = spinrig()
+        .args([OsStr::new("accept"), quiet.as_os_str()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("quiet.mcap") && err.contains("neither tacho edges nor a 1X line"),
+        "{err}"
+    );
+    assert!(out.stdout.is_empty());
+}
