@@ -147,6 +147,19 @@ fn critical_speed_with_tacho_dropouts_and_on_the_default_profile() {
 }
 
 #[test]
+fn two_marks_on_the_shaft_give_the_same_speed_and_critical() {
+    let (r, truth) = analyse(1, &[RAMP_314, "channels[0].pulses_per_rev=2"]);
+    let t = truth_peak_rpm(&truth);
+    let e = errors(&r, t);
+    println!(
+        "2 pulses a revolution: top speed {:.1} rpm, critical {e:?} against {t:.0} rpm",
+        r.speed.max_speed_rpm
+    );
+    assert!((r.speed.max_speed_rpm / 60_000.0 - 1.0).abs() < 1e-3);
+    assert!(e.len() == 1 && e[0].1.abs() < 1.0, "{e:?}");
+}
+
+#[test]
 fn critical_speed_without_the_tacho_from_the_1x_line() {
     // the tacho sends nothing (a dead sensor, a drive without position feedback)
     let (r, truth) = analyse_channels(7, &[RAMP_314], |c| c != "tacho");

@@ -363,6 +363,7 @@ impl RunupAnalysis {
             .channel(ChannelRole::Response)
             .ok_or("the rig config has no channel with role = \"response\"")?;
         let tacho = config.channel(ChannelRole::Tacho);
+        let ppr = tacho.map_or(1, |c| c.pulses_per_rev);
         let model = RunupModel::new(config)?;
         let p = &config.processing.runup;
         let fs = config.daq.sample_rate_hz;
@@ -398,7 +399,7 @@ impl RunupAnalysis {
                     min_block_revs: 2,
                 },
                 fs,
-                1,
+                ppr,
             )
         };
         let waterfall = || {
@@ -428,7 +429,12 @@ impl RunupAnalysis {
             })
             .collect();
         Ok(Self {
-            speed: SpeedMonitor::new(tacho.map(|c| c.name.as_str()), Some(&response.name), fs, 1),
+            speed: SpeedMonitor::new(
+                tacho.map(|c| c.name.as_str()),
+                Some(&response.name),
+                fs,
+                ppr,
+            ),
             orders: orders(),
             waterfall: waterfall(),
             secondary,

@@ -89,7 +89,14 @@ pub struct ChannelSpec {
     /// Sensor noise, RMS in engineering units (the simulator adds it).
     #[serde(default)]
     pub noise_rms: f64,
+    /// Tacho channels: pulses a revolution (marks on the shaft), default 1.
+    #[serde(default = "default_pulses_per_rev")]
+    pub pulses_per_rev: u32,
     pub can: Option<CanLayout>,
+}
+
+fn default_pulses_per_rev() -> u32 {
+    1
 }
 
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -375,6 +382,12 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
         }
         v.positive(&format!("{f}.range"), c.range);
         v.non_negative(&format!("{f}.noise_rms"), c.noise_rms);
+        if !(1..=360).contains(&c.pulses_per_rev) {
+            v.add(
+                &format!("{f}.pulses_per_rev"),
+                format!("{} is outside 1 to 360", c.pulses_per_rev),
+            );
+        }
         if let Some(can) = &c.can {
             if can.id > 0x1FFF_FFFF {
                 v.add(

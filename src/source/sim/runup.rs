@@ -154,6 +154,7 @@ pub struct RunupSim {
     ols_out: Vec<f64>,
     unbalance_planes: Vec<serde_json::Value>,
     effective: RigConfig,
+    pulses_per_rev: u32,
 }
 
 impl RunupSim {
@@ -291,6 +292,9 @@ impl RunupSim {
             fft,
             ifft,
             unbalance_planes,
+            pulses_per_rev: config
+                .channel(ChannelRole::Tacho)
+                .map_or(1, |c| c.pulses_per_rev),
             effective: config.clone(),
             common,
         })
@@ -451,17 +455,20 @@ impl RunupSim {
         self.common.pop()
     }
 
-    /// Tacho voltage: 0/5 V, high for `tacho_duty` of a revolution from angle 0, linear edges.
+    /// Tacho voltage: 0/5 V, high for `tacho_duty` of each mark's share of a revolution from
+    /// angle 0, linear edges.
     fn tacho(&mut self, t: f64, w: f64, angle: f64, fs: f64, rise_s: f64) -> f64 {
         let s = &self.settings;
         if self.rng_tacho.chance(s.tacho_dropouts_per_s / fs) {
             self.dropout_until_s = t + s.tacho_dropout_s;
         }
-        let frac = (angle / (2.0 * PI)).rem_euclid(1.0);
+        // `pulses_per_rev` marks, the first at angle 0
+        let ppr = f64::from(self.pulses_per_rev);
+        let frac = (angle * ppr / (2.0 * PI)).rem_euclid(1.0);
         let mut v = if w <= 0.0 {
             if frac < s.tacho_duty { 5.0 } else { 0.0 }
         } else {
-            let period = 2.0 * PI / w;
+            let period = 2.0 * PI / (w * ppr);
             if frac < s.tacho_duty {
                 5.0 * (frac * period / rise_s).min(1.0)
             } else {
