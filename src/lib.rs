@@ -12,6 +12,7 @@ pub mod accept;
 pub mod analysis;
 pub mod compare;
 pub mod config;
+pub mod daemon;
 pub mod dsp;
 pub mod effects;
 pub mod export;

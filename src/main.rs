@@ -37,9 +37,29 @@ enum Command {
     Recover(RecoverArgs),
     /// Export a session's results: UFF 58 (FRF and coherence) and CSV tables.
     Export(ExportArgs),
+    /// The daemon: the simulated rig of the config at real time, recorded and analysed, until
+    /// it ends or SIGTERM/SIGINT; SIGHUP starts a new session file.
+    Run(RunArgs),
     /// Acceptance checks of recordings against the rig config's limits and the model
     /// (exit 0 all passed, 1 a check failed, 2 bad input).
     Accept(AcceptArgs),
+}
+
+#[derive(Args)]
+struct RunArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Directory of the session files; default $STATE_DIRECTORY (systemd) or ./sessions.
+    #[arg(long, value_name = "DIR")]
+    record_dir: Option<PathBuf>,
+    /// Stop after this many seconds of data.
+    #[arg(long, value_name = "S")]
+    duration: Option<f64>,
+    /// No status line on stderr (it is off under systemd anyway).
+    #[arg(long)]
+    quiet: bool,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -576,6 +596,40 @@ fn run_export(args: &ExportArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
+    let (config, text) = load_config_with(args.config.config.as_ref(), &args.config.set)
+        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let options = spinrig::daemon::RunOptions {
+        record_dir: args
+            .record_dir
+            .clone()
+            .unwrap_or_else(spinrig::daemon::default_record_dir),
+        duration_s: args.duration,
+        status_line: !args.quiet && !spinrig::daemon::under_systemd(),
+    };
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| Failure::BadInput(format!("cannot start the runtime: {e}")))?;
+    let report = runtime
+        .block_on(spinrig::daemon::run(&config, &text, &options))
+        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    if args.json {
+        return print_json(&report);
+    }
+    outln!(
+        "{} blocks ({} samples) recorded in {}; {} results messages; {} blocks not analysed; stopped by {} after {:.1} s",
+        report.blocks,
+        report.samples,
+        report.files.join(", "),
+        report.results_messages,
+        report.skipped_analysis,
+        report.stopped_by,
+        report.wall_time_s
+    );
+    Ok(())
+}
+
 fn run_accept(args: &AcceptArgs) -> Result<(), Failure> {
     let config = args
         .config
@@ -704,6 +758,7 @@ fn main() -> ExitCode {
         Command::Recover(args) => run_recover(args),
         Command::Export(args) => run_export(args),
         Command::Accept(args) => run_accept(args),
+        Command::Run(args) => run_daemon(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
