@@ -662,7 +662,6 @@ impl RunupAnalysis {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn alarm(
         &mut self,
         kind: &'static str,
