@@ -646,7 +646,14 @@ impl RunupAnalysis {
                     s.speed_rpm
                 )
             };
-            self.alarm("burst_limit", s, s.speed_rpm, limit, msg, out);
+            self.alarm(
+                "burst_limit",
+                (s.time_s, s.speed_rpm),
+                s.speed_rpm,
+                limit,
+                msg,
+                out,
+            );
         }
         if let Some(flex) = self.model.first_flexural_rpm {
             let margin = self.acceptance.min_separation_margin_pct;
@@ -658,14 +665,21 @@ impl RunupAnalysis {
                     s.speed_rpm
                 )
             };
-            self.alarm("separation_margin", s, s.speed_rpm, limit, msg, out);
+            self.alarm(
+                "separation_margin",
+                (s.time_s, s.speed_rpm),
+                s.speed_rpm,
+                limit,
+                msg,
+                out,
+            );
         }
     }
 
     fn alarm(
         &mut self,
         kind: &'static str,
-        s: SpeedEstimate,
+        (time_s, speed_rpm): (f64, f64),
         value: f64,
         limit: f64,
         message: impl FnOnce() -> String,
@@ -676,14 +690,14 @@ impl RunupAnalysis {
         if on && !*active {
             // the message is written only when the alarm is raised
             let message = message();
-            tracing::warn!(kind, speed_rpm = s.speed_rpm, "alarm: {message}");
+            tracing::warn!(kind, speed_rpm, "alarm: {message}");
             out.push((
                 "/spinrig/alarms",
                 ResultMessage::Alarm(pb::Alarm {
-                    t_ns: self.t_ns(s.time_s),
+                    t_ns: self.t_ns(time_s),
                     kind: kind.into(),
-                    time_s: s.time_s,
-                    speed_rpm: s.speed_rpm,
+                    time_s,
+                    speed_rpm,
                     value,
                     limit,
                     message: message.clone(),
@@ -691,8 +705,8 @@ impl RunupAnalysis {
             ));
             self.alarms.push(AlarmReport {
                 kind,
-                time_s: s.time_s,
-                speed_rpm: s.speed_rpm,
+                time_s,
+                speed_rpm,
                 value,
                 limit,
                 message,
@@ -736,13 +750,7 @@ impl RunupAnalysis {
             self.max_point = Some((p.time_s, p.speed_rpm));
         }
         self.max_one_x = self.max_one_x.max(p.amplitude);
-        let s = SpeedEstimate {
-            source: SpeedSource::Tacho,
-            time_s: p.time_s,
-            speed_rpm: p.speed_rpm,
-            std_rpm: None,
-            line_amplitude: None,
-        };
+        let s = (p.time_s, p.speed_rpm);
         let limit = self.acceptance.max_one_x;
         let channel = self.response_channel.clone();
         let msg = move || {
@@ -821,13 +829,7 @@ impl RunupAnalysis {
             "/spinrig/balance",
             ResultMessage::Balance(self.balance_message(b, p.time_s)),
         ));
-        let s = SpeedEstimate {
-            source: SpeedSource::Tacho,
-            time_s: p.time_s,
-            speed_rpm: p.speed_rpm,
-            std_rpm: None,
-            line_amplitude: None,
-        };
+        let s = (p.time_s, p.speed_rpm);
         let rated = self.model.rated_speed_rpm;
         let msg = || {
             format!(
