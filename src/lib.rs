@@ -17,6 +17,7 @@ pub mod dsp;
 pub mod effects;
 pub mod export;
 pub mod fem;
+pub mod live;
 pub mod optim;
 pub mod plots;
 pub mod predict;

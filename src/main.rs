@@ -58,6 +58,9 @@ struct RunArgs {
     /// No status line on stderr (it is off under systemd anyway).
     #[arg(long)]
     quiet: bool,
+    /// No live view (Foxglove WebSocket server), whatever `daemon.live.enabled` says.
+    #[arg(long)]
+    no_live: bool,
     #[arg(long)]
     json: bool,
 }
@@ -606,6 +609,8 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
             .unwrap_or_else(spinrig::daemon::default_record_dir),
         duration_s: args.duration,
         status_line: !args.quiet && !spinrig::daemon::under_systemd(),
+        live: !args.no_live,
+        shutdown: None,
     };
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -618,12 +623,14 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
         return print_json(&report);
     }
     outln!(
-        "{} blocks ({} samples) recorded in {}; {} results messages; {} blocks not analysed; stopped by {} after {:.1} s",
+        "{} blocks ({} samples) recorded in {} (reports {}); {} results messages; {} blocks not analysed; {} source failures; stopped by {} after {:.1} s",
         report.blocks,
         report.samples,
         report.files.join(", "),
+        report.reports.join(", "),
         report.results_messages,
         report.skipped_analysis,
+        report.source_failures,
         report.stopped_by,
         report.wall_time_s
     );
@@ -742,15 +749,38 @@ fn run_predict(args: &PredictArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Logs to stderr, or to journald when systemd runs the daemon and journald answers.
+fn init_logging(cli: &Cli) {
+    use tracing_subscriber::prelude::*;
+    // the daemon tells what it is doing; one-shot commands speak only of trouble
+    let default = if matches!(cli.command, Command::Run(_)) {
+        "info"
+    } else {
+        "warn"
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_env("SPINRIG_LOG")
+        .unwrap_or_else(|_| default.into());
+    let journald = (matches!(cli.command, Command::Run(_)) && spinrig::daemon::under_systemd())
+        .then(|| tracing_journald::layer().ok())
+        .flatten();
+    let registry = tracing_subscriber::registry().with(filter);
+    match journald {
+        Some(j) => registry
+            .with(j.with_syslog_identifier("spinrig".into()))
+            .init(),
+        None => registry
+            .with(
+                tracing_subscriber::fmt::layer()
+                    .with_writer(std::io::stderr)
+                    .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())),
+            )
+            .init(),
+    }
+}
+
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_env("SPINRIG_LOG")
-                .unwrap_or_else(|_| "warn".into()),
-        )
-        .init();
     let cli = Cli::parse();
+    init_logging(&cli);
     let result = match &cli.command {
         Command::Predict(args) => run_predict(args),
         Command::Simulate(args) => run_simulate(args),

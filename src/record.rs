@@ -75,6 +75,36 @@ pub struct Session {
 }
 
 impl Session {
+    /// The session of a rig acquiring live or from a log (`source`: `can`, `candump`): the
+    /// test and its measurement points from `[test]` (a run-up when the config names none).
+    pub fn from_config(
+        config: &crate::config::RigConfig,
+        config_toml: &str,
+        source: &str,
+        start_ns: u64,
+    ) -> Self {
+        let point = |name: &Option<String>| {
+            name.as_ref().and_then(|n| {
+                config
+                    .measurement_points
+                    .iter()
+                    .find(|p| &p.name == n)
+                    .map(|p| p.position_mm)
+            })
+        };
+        let test = config.test.as_ref();
+        Session {
+            test: test.map_or(TestKind::Runup, |t| t.kind),
+            rig: config.rig.name.clone(),
+            excitation_point_mm: test.and_then(|t| point(&t.excitation_point)),
+            response_point_mm: test.and_then(|t| point(&t.response_point)),
+            source: source.into(),
+            start_ns,
+            config_toml: config_toml.to_string(),
+            extra: BTreeMap::new(),
+        }
+    }
+
     pub fn metadata(&self) -> BTreeMap<String, String> {
         let mut m = self.extra.clone();
         m.insert("test".into(), self.test.as_str().into());
@@ -257,19 +287,7 @@ impl<W: Write + Seek> Recorder<W> {
         message: &crate::analysis::ResultMessage,
         log_time_ns: u64,
     ) -> Result<(), RecordError> {
-        use crate::analysis::ResultMessage as R;
-        match message {
-            R::Hit(m) => self.write(topic, m, log_time_ns),
-            R::Frf(m) => self.write(topic, m, log_time_ns),
-            R::Modes(m) => self.write(topic, m, log_time_ns),
-            R::Comparison(m) => self.write(topic, m, log_time_ns),
-            R::Speed(m) => self.write(topic, m, log_time_ns),
-            R::Order(m) => self.write(topic, m, log_time_ns),
-            R::Waterfall(m) => self.write(topic, m, log_time_ns),
-            R::Critical(m) => self.write(topic, m, log_time_ns),
-            R::Balance(m) => self.write(topic, m, log_time_ns),
-            R::Alarm(m) => self.write(topic, m, log_time_ns),
-        }
+        crate::analysis::each_message!(message, m => self.write(topic, m, log_time_ns))
     }
 
     /// Closes the open chunk and pushes it to the file.

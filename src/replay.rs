@@ -415,19 +415,10 @@ pub fn replay_candump(
         if recorder.is_none()
             && let Some(p) = &options.record
         {
-            let session = Session {
-                test: config
-                    .test
-                    .as_ref()
-                    .map_or(crate::record::TestKind::Runup, |t| t.kind),
-                rig: config.rig.name.clone(),
-                excitation_point_mm: None,
-                response_point_mm: None,
-                source: "candump".into(),
-                start_ns: frame.t_ns,
-                config_toml: config_toml.to_string(),
-                extra: [("candump_file".to_string(), path.display().to_string())].into(),
-            };
+            let mut session = Session::from_config(config, config_toml, "candump", frame.t_ns);
+            session
+                .extra
+                .insert("candump_file".to_string(), path.display().to_string());
             recorder = Some(Recorder::create(p, &session)?);
         }
         decoder.push(&frame, &mut out);

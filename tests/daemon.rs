@@ -6,9 +6,13 @@
 
 mod common;
 
+use prost::Message;
+use std::io::{BufRead, BufReader};
 use std::os::unix::net::UnixDatagram;
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
+use tungstenite::Message as Ws;
 
 fn signal(pid: u32, name: &str) {
     let ok = Command::new("kill")
@@ -28,7 +32,7 @@ fn run_notifies_systemd_rotates_on_sighup_and_finishes_on_sigterm() {
         .unwrap();
     let sessions = dir.path().join("sessions");
     let mut child = common::spinrig()
-        .args(["run", "--quiet", "--record-dir"])
+        .args(["run", "--quiet", "--no-live", "--record-dir"])
         .arg(&sessions)
         .args([
             "--set",
@@ -68,6 +72,7 @@ fn run_notifies_systemd_rotates_on_sighup_and_finishes_on_sigterm() {
     let mut files: Vec<_> = std::fs::read_dir(&sessions)
         .unwrap()
         .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
         .collect();
     files.sort();
     assert_eq!(files.len(), 2, "{files:?}");
@@ -96,5 +101,255 @@ fn run_notifies_systemd_rotates_on_sighup_and_finishes_on_sigterm() {
             reports[1]["results"][topic].as_u64().unwrap_or(0) > 0,
             "{topic}"
         );
+    }
+}
+
+/// A Foxglove WebSocket client (protocol `foxglove.sdk.v1`): subscribes to `topics` as they
+/// are advertised and returns the first message of each, decoded by the caller.
+struct LiveClient {
+    ws: tungstenite::WebSocket<std::net::TcpStream>,
+    /// channel id -> topic, from the advertisements
+    topics: std::collections::HashMap<u64, String>,
+    /// subscription id -> topic
+    subscriptions: std::collections::HashMap<u32, String>,
+}
+
+impl LiveClient {
+    fn connect(port: u16) -> Self {
+        use tungstenite::client::IntoClientRequest;
+        let mut request = format!("ws://127.0.0.1:{port}")
+            .into_client_request()
+            .unwrap();
+        request
+            .headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        let stream = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+        let (ws, _) = tungstenite::client(request, stream).unwrap();
+        ws.get_ref()
+            .set_read_timeout(Some(Duration::from_millis(500)))
+            .unwrap();
+        Self {
+            ws,
+            topics: Default::default(),
+            subscriptions: Default::default(),
+        }
+    }
+
+    /// Reads until a message of every topic in `wanted` came, or `limit_s` passed.
+    fn receive(
+        &mut self,
+        wanted: &[&str],
+        limit_s: f64,
+    ) -> std::collections::HashMap<String, Vec<u8>> {
+        let mut got = std::collections::HashMap::new();
+        let start = Instant::now();
+        let mut next_sub = 1u32;
+        while start.elapsed().as_secs_f64() < limit_s && got.len() < wanted.len() {
+            let msg = match self.ws.read() {
+                Ok(m) => m,
+                Err(tungstenite::Error::Io(e))
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    continue;
+                }
+                Err(e) => {
+                    println!("live view connection ended: {e}");
+                    break;
+                }
+            };
+            match msg {
+                Ws::Text(text) => {
+                    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+                    if v["op"] != "advertise" {
+                        continue;
+                    }
+                    let mut subs = Vec::new();
+                    for c in v["channels"].as_array().unwrap() {
+                        let (id, topic) = (c["id"].as_u64().unwrap(), c["topic"].as_str().unwrap());
+                        assert_eq!(c["encoding"], "protobuf", "{topic}");
+                        self.topics.insert(id, topic.to_string());
+                        if wanted.contains(&topic) {
+                            subs.push(serde_json::json!({"id": next_sub, "channelId": id}));
+                            self.subscriptions.insert(next_sub, topic.to_string());
+                            next_sub += 1;
+                        }
+                    }
+                    if !subs.is_empty() {
+                        let op = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+                        self.ws.send(Ws::text(op.to_string())).unwrap();
+                    }
+                }
+                Ws::Binary(data) => {
+                    // opcode 1 (message data), subscription id u32, log time u64, payload
+                    if data.first() != Some(&1) || data.len() < 13 {
+                        continue;
+                    }
+                    let sub = u32::from_le_bytes(data[1..5].try_into().unwrap());
+                    if let Some(topic) = self.subscriptions.get(&sub) {
+                        got.entry(topic.clone())
+                            .or_insert_with(|| data[13..].to_vec());
+                    }
+                }
+                _ => {}
+            }
+        }
+        got
+    }
+}
+
+/// Starts `spinrig run` with the live view on a port of the system's choice; the child, the
+/// port it logged, and the rest of its stderr as it comes.
+#[allow(clippy::zombie_processes)] // the caller waits for it
+fn start_live(
+    args: &[&str],
+    sessions: &std::path::Path,
+) -> (std::process::Child, u16, mpsc::Receiver<String>) {
+    let mut child = common::spinrig()
+        .args([
+            "run",
+            "--quiet",
+            "--set",
+            "daemon.live.port=0",
+            "--record-dir",
+        ])
+        .arg(sessions)
+        .args(args)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(60) {
+        let Ok(line) = rx.recv_timeout(Duration::from_secs(1)) else {
+            continue;
+        };
+        if let Some(i) = line.find("url=ws://127.0.0.1:") {
+            let port: u16 = line[i + 19..]
+                .split_whitespace()
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap();
+            return (child, port, rx);
+        }
+    }
+    panic!("no live view URL logged");
+}
+
+fn mcap_files(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn live_view_serves_speed_and_raw_channels_of_a_run_up_and_the_frf_of_a_hammer_test() {
+    let dir = tempfile::tempdir().unwrap();
+    // a spin-up: speed and the decimated raw channels
+    let sessions = dir.path().join("runup");
+    let (mut child, port, _log) = start_live(
+        &[
+            "--set",
+            "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=3000.0},{hold_s=30.0}]",
+        ],
+        &sessions,
+    );
+    let mut client = LiveClient::connect(port);
+    let got = client.receive(
+        &["/spinrig/speed", "/live/accel", "/spinrig/waterfall"],
+        20.0,
+    );
+    println!(
+        "run-up topics advertised: {:?}",
+        client.topics.values().collect::<Vec<_>>()
+    );
+    let speed = spinrig::proto::Speed::decode(got["/spinrig/speed"].as_slice()).unwrap();
+    println!(
+        "first /spinrig/speed: {:.0} rpm from {}",
+        speed.speed_rpm, speed.source
+    );
+    assert!(
+        speed.speed_rpm > 100.0 && speed.speed_rpm < 61_000.0,
+        "{speed:?}"
+    );
+    assert_eq!(speed.source, "tacho");
+    let raw = spinrig::proto::SampleBlock::decode(got["/live/accel"].as_slice()).unwrap();
+    println!(
+        "first /live/accel: {} samples at {} Hz",
+        raw.samples.len(),
+        raw.sample_rate_hz
+    );
+    assert_eq!(raw.sample_rate_hz, 51_200.0 / 25.0);
+    assert_eq!(raw.samples.len(), 205); // 0.1 s at 2048 Hz
+    let row = spinrig::proto::WaterfallRow::decode(got["/spinrig/waterfall"].as_slice()).unwrap();
+    println!(
+        "first /spinrig/waterfall: {} bins at {:.2} Hz, {:.0} rpm",
+        row.amplitude.len(),
+        row.freq_step_hz,
+        row.speed_rpm
+    );
+    assert!(row.amplitude.len() > 1000);
+    signal(child.id(), "TERM");
+    assert_eq!(child.wait().unwrap().code(), Some(0));
+    let files = mcap_files(&sessions);
+    assert_eq!(files.len(), 1);
+    let r = common::replay_json(&files[0]);
+    assert_eq!(r["complete"], true);
+    for topic in ["/spinrig/speed", "/spinrig/orders", "/spinrig/waterfall"] {
+        assert!(r["results"][topic].as_u64().unwrap_or(0) > 0, "{topic}");
+    }
+
+    // a hammer test: the FRF with its coherence and the model's prediction
+    let sessions = dir.path().join("hammer");
+    let config = common::config_path("free-free.toml");
+    let (mut child, port, _log) = start_live(&["--config", config.to_str().unwrap()], &sessions);
+    let mut client = LiveClient::connect(port);
+    let got = client.receive(
+        &["/spinrig/frf", "/spinrig/hits", "/spinrig/comparison"],
+        30.0,
+    );
+    let frf = spinrig::proto::Frf::decode(got["/spinrig/frf"].as_slice()).unwrap();
+    println!(
+        "first /spinrig/frf: {} hits averaged, {} lines to {:.0} Hz",
+        frf.hits_averaged,
+        frf.freq_hz.len(),
+        frf.freq_hz.last().unwrap()
+    );
+    assert!(frf.hits_averaged >= 1);
+    let n = frf.freq_hz.len();
+    assert!(n > 100);
+    for (name, len) in [
+        ("coherence", frf.coherence.len()),
+        ("h1_magnitude", frf.h1_magnitude.len()),
+        ("predicted_magnitude", frf.predicted_magnitude.len()),
+    ] {
+        assert_eq!(len, n, "{name}");
+    }
+    let hit = spinrig::proto::HitVerdict::decode(got["/spinrig/hits"].as_slice()).unwrap();
+    assert!(hit.peak_force_n > 5.0, "{hit:?}");
+    assert_eq!(
+        child.wait().unwrap().code(),
+        Some(0),
+        "the 8 hits end the session"
+    );
+    let files = mcap_files(&sessions);
+    assert_eq!(files.len(), 1);
+    let r = common::replay_json(&files[0]);
+    assert_eq!(r["complete"], true);
+    for topic in ["/spinrig/frf", "/spinrig/hits", "/spinrig/comparison"] {
+        assert!(r["results"][topic].as_u64().unwrap_or(0) > 0, "{topic}");
     }
 }

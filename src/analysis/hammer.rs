@@ -212,7 +212,7 @@ impl HammerResults {
             let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
             out.push((
                 "/spinrig/frf",
-                ResultMessage::Frf(pb::Frf {
+                ResultMessage::Frf(Box::new(pb::Frf {
                     t_ns,
                     form: f.form.to_string(),
                     hits_averaged: f.hits_averaged as u32,
@@ -226,7 +226,19 @@ impl HammerResults {
                     coherence: f32s(&f.coherence),
                     predicted_re: f32s(&f.predicted_re),
                     predicted_im: f32s(&f.predicted_im),
-                }),
+                    h1_magnitude: f
+                        .h1_re
+                        .iter()
+                        .zip(&f.h1_im)
+                        .map(|(r, i)| r.hypot(*i) as f32)
+                        .collect(),
+                    predicted_magnitude: f
+                        .predicted_re
+                        .iter()
+                        .zip(&f.predicted_im)
+                        .map(|(r, i)| r.hypot(*i) as f32)
+                        .collect(),
+                })),
             ));
         }
         out.push((

@@ -354,6 +354,64 @@ impl Default for AcceptanceSection {
     }
 }
 
+/// Where `spinrig run` takes its samples from.
+#[derive(Clone, Copy, Debug, Default, Deserialize, serde::Serialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum DaemonSource {
+    /// The config's simulated rig (`[simulator]`, `[test]`), paced at real time.
+    #[default]
+    Simulator,
+    /// The `[can]` interface, decoded with the channels' CAN layouts.
+    Can,
+}
+
+/// How `spinrig run` acquires and what it shows live.
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaemonSection {
+    pub source: DaemonSource,
+    /// Seconds between attempts to open the CAN interface when it is down or fails.
+    pub can_retry_s: f64,
+    pub live: LiveSection,
+}
+
+impl Default for DaemonSection {
+    fn default() -> Self {
+        Self {
+            source: DaemonSource::Simulator,
+            can_retry_s: 1.0,
+            live: LiveSection::default(),
+        }
+    }
+}
+
+/// The Foxglove WebSocket live view of `spinrig run`.
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LiveSection {
+    pub enabled: bool,
+    /// Address to listen on; 127.0.0.1 keeps it on this machine (an SSH tunnel reaches it).
+    pub host: String,
+    /// TCP port; 0 lets the system choose (it is logged).
+    pub port: u16,
+    /// Raw channels are decimated (peak-preserving) to about this rate for display.
+    pub display_rate_hz: f64,
+    /// Seconds of raw signal in one displayed message.
+    pub display_block_s: f64,
+}
+
+impl Default for LiveSection {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            host: "127.0.0.1".into(),
+            port: 8765,
+            display_rate_hz: 2000.0,
+            display_block_s: 0.1,
+        }
+    }
+}
+
 /// Validation of the acquisition sections, called from `RigConfig::check`.
 pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
     let daq = &config.daq;
@@ -424,6 +482,33 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
             if !can.offset.is_finite() {
                 v.add(&format!("{f}.can.offset"), "must be finite");
             }
+        }
+    }
+    let d = &config.daemon;
+    v.positive("daemon.can_retry_s", d.can_retry_s);
+    v.positive("daemon.live.display_rate_hz", d.live.display_rate_hz);
+    v.positive("daemon.live.display_block_s", d.live.display_block_s);
+    if d.live.host.trim().is_empty() {
+        v.add("daemon.live.host", "must not be empty");
+    }
+    if d.source == DaemonSource::Can {
+        if config.can.is_none() {
+            v.add(
+                "daemon.source",
+                "'can' needs a [can] section naming the interface",
+            );
+        }
+        if !config.channels.iter().any(|c| c.can.is_some()) {
+            v.add(
+                "daemon.source",
+                "'can' needs at least one channel with a CAN layout (channels[].can)",
+            );
+        }
+        if config.test.is_none() {
+            v.add(
+                "daemon.source",
+                "'can' needs a [test] section saying which test runs",
+            );
         }
     }
     if let Some(can) = &config.can

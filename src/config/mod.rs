@@ -9,9 +9,9 @@
 mod acquisition;
 
 pub use acquisition::{
-    AcceptanceSection, CanLayout, CanSection, ChannelSpec, DaqSection, HammerProcessing,
-    ProcessingSection, ProfileStep, RunupProcessing, SampleFormat, SimHammer, SimRunup,
-    SimulatorSection, TestSpec,
+    AcceptanceSection, CanLayout, CanSection, ChannelSpec, DaemonSection, DaemonSource, DaqSection,
+    HammerProcessing, LiveSection, ProcessingSection, ProfileStep, RunupProcessing, SampleFormat,
+    SimHammer, SimRunup, SimulatorSection, TestSpec,
 };
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -328,6 +328,8 @@ pub struct RigConfig {
     pub processing: ProcessingSection,
     #[serde(default)]
     pub acceptance: AcceptanceSection,
+    #[serde(default)]
+    pub daemon: DaemonSection,
 }
 
 impl RigConfig {

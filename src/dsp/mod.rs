@@ -2,6 +2,7 @@
 //! estimators, impact hits, modal fitting, speed, waterfall, orders and critical speeds.
 
 pub mod critical;
+pub mod decimate;
 pub mod hammer;
 pub mod impact;
 pub mod modal;

@@ -1,0 +1,203 @@
+//! The live view of `spinrig run`: a Foxglove WebSocket server (the `foxglove` crate) that
+//! publishes the raw channels, decimated for display on `/live/<channel>`, and every results
+//! message on the same `/spinrig/...` topic and schema as the recording, so one Foxglove
+//! layout serves the live rig and recorded sessions' results alike. Messages are encoded only
+//! for topics someone subscribed to; a slow client loses its oldest messages, never the
+//! daemon's time.
+
+use crate::analysis::ResultMessage;
+use crate::config::LiveSection;
+use crate::dsp::decimate::PeakDecimator;
+use crate::proto::{FILE_DESCRIPTOR_SET, SampleBlock};
+use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// Topic prefix of the decimated raw channels.
+pub const LIVE_PREFIX: &str = "/live/";
+
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    #[error("live view: cannot listen on {host}:{port} (daemon.live.host/port): {message}")]
+    Listen {
+        host: String,
+        port: u16,
+        message: String,
+    },
+    #[error("live view: cannot make the channel for {topic}: {message}")]
+    Channel { topic: String, message: String },
+}
+
+struct RawDisplay {
+    decimator: PeakDecimator,
+    pending: SampleBlock,
+    samples_per_message: usize,
+}
+
+/// The running server and its channels.
+pub struct LiveView {
+    context: Arc<Context>,
+    server: Option<foxglove::WebSocketServerHandle>,
+    channels: HashMap<String, Arc<RawChannel>>,
+    raw: HashMap<String, RawDisplay>,
+    display_rate_hz: f64,
+    display_block_s: f64,
+    buf: Vec<u8>,
+    scratch: Vec<f32>,
+    published: u64,
+}
+
+impl LiveView {
+    /// Starts the server (on the current tokio runtime).
+    pub async fn start(config: &LiveSection, rig: &str) -> Result<Self, LiveError> {
+        let context = Context::new();
+        let server = WebSocketServer::new()
+            .name(format!("spinrig {rig}"))
+            .context(&context)
+            .bind(config.host.clone(), config.port)
+            .start()
+            .await
+            .map_err(|e| LiveError::Listen {
+                host: config.host.clone(),
+                port: config.port,
+                message: e.to_string(),
+            })?;
+        Ok(Self {
+            context,
+            server: Some(server),
+            channels: HashMap::new(),
+            raw: HashMap::new(),
+            display_rate_hz: config.display_rate_hz,
+            display_block_s: config.display_block_s,
+            buf: Vec::new(),
+            scratch: Vec::new(),
+            published: 0,
+        })
+    }
+
+    /// The port listened on (the configured one, or the system's choice for 0).
+    pub fn port(&self) -> u16 {
+        self.server.as_ref().map_or(0, |s| s.port())
+    }
+
+    /// Clients connected now.
+    pub fn clients(&self) -> usize {
+        self.server.as_ref().map_or(0, |s| s.client_count())
+    }
+
+    /// Messages sent to at least one subscriber.
+    pub fn published(&self) -> u64 {
+        self.published
+    }
+
+    fn channel(&mut self, topic: &str, schema: &str) -> Result<Arc<RawChannel>, LiveError> {
+        if let Some(c) = self.channels.get(topic) {
+            return Ok(c.clone());
+        }
+        let channel = self
+            .context
+            .channel_builder(topic)
+            .message_encoding("protobuf")
+            .schema(Schema::new(schema, "protobuf", FILE_DESCRIPTOR_SET))
+            .build_raw()
+            .map_err(|e| LiveError::Channel {
+                topic: topic.into(),
+                message: e.to_string(),
+            })?;
+        self.channels.insert(topic.into(), channel.clone());
+        Ok(channel)
+    }
+
+    fn send(&mut self, channel: &RawChannel, log_time_ns: u64) {
+        channel.log_with_meta(
+            &self.buf,
+            PartialMetadata {
+                log_time: Some(log_time_ns),
+            },
+        );
+        self.published += 1;
+    }
+
+    /// Takes a raw block: decimated, and published once `display_block_s` of it has gathered.
+    pub fn block(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
+        let topic = format!("{LIVE_PREFIX}{}", block.channel);
+        let channel = self.channel(&topic, "spinrig.v1.SampleBlock")?;
+        let (rate, span) = (self.display_rate_hz, self.display_block_s);
+        let display = self.raw.entry(block.channel.clone()).or_insert_with(|| {
+            let factor = PeakDecimator::factor_for(block.sample_rate_hz, rate);
+            let out_rate = block.sample_rate_hz / factor as f64;
+            let samples_per_message = ((span * out_rate).round() as usize).max(1);
+            RawDisplay {
+                decimator: PeakDecimator::new(factor),
+                pending: SampleBlock {
+                    channel: block.channel.clone(),
+                    unit: block.unit.clone(),
+                    sample_rate_hz: out_rate,
+                    samples: Vec::with_capacity(samples_per_message),
+                    ..Default::default()
+                },
+                samples_per_message,
+            }
+        });
+        let factor = display.decimator.factor() as u64;
+        // decimated index of the next output sample, and the time of a decimated index
+        // (the group completed first in this block began at or before its first sample)
+        let mut next = block.first_sample / factor;
+        let time_of = |j: u64| {
+            let offset = (j * factor) as f64 - block.first_sample as f64;
+            (block.t0_ns as f64 + offset * 1e9 / block.sample_rate_hz).max(0.0) as u64
+        };
+        self.scratch.clear();
+        display.decimator.push(&block.samples, &mut self.scratch);
+        let mut rest = self.scratch.as_slice();
+        while !rest.is_empty() {
+            if display.pending.samples.is_empty() {
+                display.pending.first_sample = next;
+                display.pending.t0_ns = time_of(next);
+            }
+            let take =
+                (display.samples_per_message - display.pending.samples.len()).min(rest.len());
+            display.pending.samples.extend_from_slice(&rest[..take]);
+            rest = &rest[take..];
+            next += take as u64;
+            if display.pending.samples.len() == display.samples_per_message {
+                if channel.has_sinks() {
+                    self.buf.clear();
+                    prost::Message::encode_raw(&display.pending, &mut self.buf);
+                    channel.log_with_meta(
+                        &self.buf,
+                        PartialMetadata {
+                            log_time: Some(display.pending.t0_ns),
+                        },
+                    );
+                    self.published += 1;
+                }
+                display.pending.samples.clear();
+            }
+        }
+        Ok(())
+    }
+
+    /// Publishes a results message on its topic.
+    pub fn result(
+        &mut self,
+        topic: &str,
+        message: &ResultMessage,
+        log_time_ns: u64,
+    ) -> Result<(), LiveError> {
+        let channel = self.channel(topic, &message.schema_name())?;
+        if channel.has_sinks() {
+            self.buf.clear();
+            message.encode_into(&mut self.buf);
+            self.send(&channel, log_time_ns);
+        }
+        Ok(())
+    }
+
+    /// Stops the server, closing the clients' connections.
+    pub async fn stop(mut self) {
+        if let Some(s) = self.server.take() {
+            s.stop().wait().await;
+        }
+    }
+}
