@@ -25,6 +25,8 @@ use tokio::sync::mpsc::Sender;
 
 /// Blocks waiting in the channel beyond which the analysis of a block is skipped.
 const MAX_BACKLOG: usize = 64;
+/// How often the open chunk goes to the file: what SIGKILL or a power cut can lose.
+const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
 /// Capacity of the source's channel, in feed items (blocks): about 7 s of three 51.2 kHz
 /// channels in 1024-sample blocks.
 const CHANNEL_CAPACITY: usize = 1024;
@@ -159,14 +161,17 @@ fn wall_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// The simulated rig in a thread, paced at real time.
+/// The simulated rig in a thread, paced at real time and stamped with the wall clock from the
+/// moment its first block goes out (not from when it was made).
 fn start_simulator(
     sim: Simulation,
     limit_s: Option<f64>,
     tx: Sender<Feed>,
 ) -> Result<std::thread::JoinHandle<()>, DaemonError> {
-    let session = sim.session();
+    let mut session = sim.session();
     Ok(std::thread::spawn(move || {
+        let shift_ns = wall_ns().saturating_sub(session.start_ns);
+        session.start_ns += shift_ns;
         if tx
             .blocking_send(Feed::Opened("simulated rig".into()))
             .is_err()
@@ -176,12 +181,13 @@ fn start_simulator(
         }
         let mut pacer = Pacer::new();
         let mut first: Option<u64> = None;
-        for b in sim {
+        for mut b in sim {
             pacer.wait_until(b.t0_ns);
             let t0 = *first.get_or_insert(b.t0_ns);
             if limit_s.is_some_and(|l| (b.t0_ns - t0) as f64 * 1e-9 >= l) {
                 break;
             }
+            b.t0_ns += shift_ns;
             if tx.blocking_send(Feed::Block(b)).is_err() {
                 break; // the daemon is stopping
             }
@@ -471,6 +477,8 @@ pub async fn run_with_source(
     let watchdog = sd_notify::watchdog_enabled().map(|d| d / 2);
     let mut watchdog_tick = tokio::time::interval(watchdog.unwrap_or(Duration::from_secs(3600)));
     let mut status_tick = tokio::time::interval(Duration::from_secs(1));
+    // a killed process loses its open chunk: close it twice a second
+    let mut flush_tick = tokio::time::interval(FLUSH_INTERVAL);
     let systemd = under_systemd();
     let shutdown = options.shutdown.clone().unwrap_or_default();
     let mut messages: Vec<(&'static str, ResultMessage)> = Vec::new();
@@ -603,6 +611,11 @@ pub async fn run_with_source(
                     c.files.push(c.path.display().to_string());
                     c.file_index += 1;
                     c.path = next;
+                }
+            }
+            _ = flush_tick.tick() => {
+                if let Some(c) = current.as_mut() {
+                    c.recorder.flush()?;
                 }
             }
             _ = watchdog_tick.tick(), if watchdog.is_some() => notify(sd_notify::NotifyState::Watchdog),

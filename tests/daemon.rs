@@ -353,3 +353,199 @@ fn live_view_serves_speed_and_raw_channels_of_a_run_up_and_the_frf_of_a_hammer_t
         assert!(r["results"][topic].as_u64().unwrap_or(0) > 0, "{topic}");
     }
 }
+
+/// CAN frames of `n_blocks` blocks of the simulated hammer test, in time order.
+/// Also the number of samples they hold.
+fn can_frames(
+    cfg: &spinrig::config::RigConfig,
+    text: &str,
+    n_blocks: usize,
+) -> (Vec<Vec<u8>>, u64) {
+    use spinrig::source::can::{Decoded, FrameDecoder, FrameEncoder};
+    use spinrig::source::sim::{SimOptions, Simulation};
+    let mut enc = FrameEncoder::new(cfg);
+    let mut frames = Vec::new();
+    for b in Simulation::new(cfg, text, &SimOptions::default())
+        .unwrap()
+        .take(n_blocks)
+    {
+        enc.encode(&b, &mut frames);
+    }
+    frames.sort_by_key(|f| f.t_ns);
+    let mut decoder = FrameDecoder::new(cfg);
+    let mut out = Vec::new();
+    for f in &frames {
+        decoder.push(f, &mut out);
+    }
+    decoder.finish(&mut out);
+    let samples = out
+        .iter()
+        .map(|d| match d {
+            Decoded::Block(b) => b.samples.len() as u64,
+            Decoded::Event(_) => 0,
+        })
+        .sum();
+    // the kernel's canfd_frame: id, length, flags and padding, 64 data bytes
+    let raw = frames
+        .iter()
+        .map(|f| {
+            let mut v = f.id.to_ne_bytes().to_vec();
+            v.push(f.data.len() as u8);
+            v.extend_from_slice(&[0, 0, 0]);
+            v.extend_from_slice(&f.data);
+            v.resize(8 + 64, 0);
+            v
+        })
+        .collect();
+    (raw, samples)
+}
+
+#[test]
+fn a_failing_can_interface_is_reported_retried_and_leaves_valid_recordings() {
+    use spinrig::daemon::{RunOptions, SourceSpec};
+    use spinrig::source::can::socket::{CanReader, SocketError};
+    use std::os::fd::OwnedFd;
+    use std::os::unix::net::UnixDatagram;
+    use std::sync::Arc;
+    let path = common::config_path("free-free.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let cfg = spinrig::config::RigConfig::parse(&text, &path).unwrap();
+    // two stretches of the bus, each ended by a read error (a malformed frame stands for
+    // the interface going down), then the interface does not come back
+    let (frames, sent_samples) = can_frames(&cfg, &text, 120);
+    let half = frames.len() / 2;
+    let stretches = [frames[..half].to_vec(), frames[half..].to_vec()];
+    let shutdown = Arc::new(tokio::sync::Notify::new());
+    let mut opened = 0;
+    let stop = shutdown.clone();
+    let opener = Box::new(move || -> Result<CanReader, SocketError> {
+        let Some(stretch) = stretches.get(opened).cloned() else {
+            // stop the daemon a little later, once it has reported this failure
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(300));
+                stop.notify_one();
+            });
+            return Err(SocketError::NoCan {
+                interface: "fake0".into(),
+                source: std::io::Error::from_raw_os_error(19),
+            });
+        };
+        opened += 1;
+        let (tx, rx) = UnixDatagram::pair().unwrap();
+        std::thread::spawn(move || {
+            for f in &stretch {
+                tx.send(f).unwrap();
+            }
+            tx.send(&[1, 2, 3]).unwrap();
+            // keep the peer open: a datagram socket has no end of file
+            std::thread::sleep(Duration::from_secs(5));
+        });
+        CanReader::from_socket(socketcan::CanFdSocket::from(OwnedFd::from(rx)), "fake0")
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let options = RunOptions {
+        record_dir: dir.path().to_path_buf(),
+        duration_s: None,
+        status_line: false,
+        live: false,
+        shutdown: Some(shutdown),
+    };
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let source = SourceSpec::Can {
+        opener,
+        retry: Duration::from_millis(100),
+    };
+    let report = rt
+        .block_on(spinrig::daemon::run_with_source(
+            &cfg, &text, &options, source,
+        ))
+        .unwrap();
+    println!(
+        "{} source failures, {} files, {} samples, stopped by {}",
+        report.source_failures,
+        report.files.len(),
+        report.samples,
+        report.stopped_by
+    );
+    assert_eq!(
+        report.source_failures, 3,
+        "two read errors and one failed reopening"
+    );
+    assert_eq!(report.files.len(), 2);
+    assert_eq!(report.reports.len(), 2);
+    assert_eq!(report.stopped_by, "shutdown");
+    let mut total = 0;
+    for f in &report.files {
+        let r = common::replay_json(std::path::Path::new(f));
+        assert_eq!(r["complete"], true, "{f}");
+        assert_eq!(r["session"]["source"], "can");
+        for ch in ["hammer", "accel"] {
+            let c = &r["channels"][ch];
+            assert_eq!(c["first_sample"], 0, "{f} {ch}: a new acquisition");
+            assert!(c["gaps"].as_array().unwrap().is_empty(), "{f} {ch}");
+            total += c["samples"].as_u64().unwrap();
+        }
+    }
+    // every sample sent reached a file (the decoder flushes its partial blocks at a failure)
+    assert_eq!(total, report.samples);
+    assert_eq!(total, sent_samples);
+}
+
+#[test]
+fn sigkill_loses_at_most_one_second() {
+    let dir = tempfile::tempdir().unwrap();
+    let sessions = dir.path().join("sessions");
+    let mut child = common::spinrig()
+        .args(["run", "--quiet", "--no-live", "--record-dir"])
+        .arg(&sessions)
+        .args([
+            "--set",
+            "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=3000.0},{hold_s=60.0}]",
+        ])
+        .spawn()
+        .unwrap();
+    // wait for the file, then some seconds of recording
+    let start = Instant::now();
+    while mcap_files_if_any(&sessions).is_empty() && start.elapsed() < Duration::from_secs(30) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(4300));
+    let killed_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as f64;
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let files = mcap_files(&sessions);
+    assert_eq!(files.len(), 1);
+    let repaired = dir.path().join("repaired.mcap");
+    common::run_ok(&[
+        "recover".as_ref(),
+        files[0].as_os_str(),
+        repaired.as_os_str(),
+    ]);
+    let r = common::replay_json(&repaired);
+    let start_ns: f64 = r["session"]["start_ns"].as_str().unwrap().parse().unwrap();
+    let mut worst_lost_s: f64 = 0.0;
+    for ch in ["tacho", "accel"] {
+        let c = &r["channels"][ch];
+        let recorded_s = c["end_sample"].as_f64().unwrap() / 51_200.0;
+        let lost_s = (killed_ns - start_ns) * 1e-9 - recorded_s;
+        println!("{ch}: {recorded_s:.3} s recorded, {lost_s:.3} s lost to SIGKILL");
+        assert!(c["gaps"].as_array().unwrap().is_empty());
+        worst_lost_s = worst_lost_s.max(lost_s);
+    }
+    assert!(worst_lost_s <= 1.0, "lost {worst_lost_s:.3} s");
+}
+
+fn mcap_files_if_any(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    if dir.exists() {
+        mcap_files(dir)
+    } else {
+        Vec::new()
+    }
+}
