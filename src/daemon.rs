@@ -112,6 +112,12 @@ pub struct RunReport {
     pub live_messages: u64,
     pub stopped_by: String,
     pub wall_time_s: f64,
+    /// CPU time of the whole process (with the simulator's thread when it is the source).
+    pub cpu_s: f64,
+    /// CPU time of the daemon's loop thread: recording, analysis, live view.
+    pub loop_cpu_s: f64,
+    /// Peak resident memory of the process.
+    pub peak_rss_mb: f64,
 }
 
 /// What a source sends the daemon's loop.
@@ -286,20 +292,57 @@ async fn can_source(
     }
 }
 
-/// The acquisition being recorded: its file and its analysis.
-struct Current {
+/// One acquisition's processing: every block recorded, shown live and analysed, its results
+/// recorded and shown. The daemon's loop drives one; benchmarks drive one directly.
+pub struct Pipeline {
     session: Session,
     analysis: Analysis,
     recorder: Recorder<BufWriter<File>>,
+    dir: PathBuf,
     path: PathBuf,
     file_index: usize,
     files: Vec<String>,
     last_t0_ns: u64,
     blocks: u64,
     skipped: u64,
+    messages: Vec<(&'static str, ResultMessage)>,
+    status: String,
+    /// The last critical-speed check, for the status line.
+    verdict: String,
 }
 
-impl Current {
+impl Pipeline {
+    /// Starts the session's first file in `dir` and its analysis (set up from `config`).
+    pub fn new(config: &RigConfig, session: Session, dir: &Path) -> Result<Self, DaemonError> {
+        let analysis = analysis_for(config, &session)?;
+        Self::with_analysis(session, analysis, dir)
+    }
+
+    fn with_analysis(
+        session: Session,
+        analysis: Analysis,
+        dir: &Path,
+    ) -> Result<Self, DaemonError> {
+        let path = file_for(dir, &session, 1);
+        let recorder = Recorder::create(&path, &session)?;
+        tracing::info!(file = %path.display(), test = ?session.test, "recording");
+        Ok(Self {
+            session,
+            analysis,
+            recorder,
+            dir: dir.to_path_buf(),
+            path,
+            file_index: 1,
+            files: Vec::new(),
+            last_t0_ns: 0,
+            blocks: 0,
+            skipped: 0,
+            messages: Vec::new(),
+            status: String::new(),
+            verdict: String::new(),
+        })
+    }
+
     /// Records a block (every block reaches the file, analysed or not).
     fn record(&mut self, b: &SampleBlock, report: &mut RunReport) -> Result<(), DaemonError> {
         self.last_t0_ns = b.t0_ns;
@@ -309,75 +352,193 @@ impl Current {
         report.samples += b.samples.len() as u64;
         Ok(())
     }
-}
 
-/// Results messages to the recorder and the live view.
-fn emit(
-    current: &mut Current,
-    live: &mut Option<LiveView>,
-    messages: &mut Vec<(&'static str, ResultMessage)>,
-    report: &mut RunReport,
-    t_ns: u64,
-) -> Result<(), DaemonError> {
-    for (topic, m) in messages.drain(..) {
-        if let ResultMessage::Critical(c) = &m {
-            tracing::info!(
-                measured_rpm = c.measured_rpm,
-                predicted_rpm = c.predicted_rpm,
-                passed = c.passed,
-                "critical speed"
-            );
-        }
-        current.recorder.write_result(topic, &m, t_ns)?;
+    /// One block: recorded, shown, and analysed unless `analyse` is false (the loop is
+    /// behind), the results recorded and shown.
+    pub fn block(
+        &mut self,
+        b: &SampleBlock,
+        analyse: bool,
+        live: &mut Option<LiveView>,
+        report: &mut RunReport,
+    ) -> Result<(), DaemonError> {
+        self.record(b, report)?;
         if let Some(l) = live.as_mut() {
-            l.result(topic, &m, t_ns)?;
+            l.block(b)?;
         }
-        report.results_messages += 1;
+        if !analyse {
+            self.skipped += 1;
+            report.skipped_analysis += 1;
+            return Ok(());
+        }
+        match &mut self.analysis {
+            Analysis::Hammer(a) => {
+                let hits = a.push(b);
+                if !hits.is_empty() {
+                    let r = a.results();
+                    self.status = format!(
+                        "hits {} accepted, {} rejected; {}",
+                        r.hits.iter().filter(|h| h.accepted).count(),
+                        r.hits.iter().filter(|h| !h.accepted).count(),
+                        r.verdict
+                            .as_ref()
+                            .map_or("no verdict yet", |v| v.reason.as_str())
+                    );
+                    self.messages.extend(r.messages(&hits, b.t0_ns));
+                }
+            }
+            Analysis::Runup(a) => {
+                a.push(b, &mut self.messages);
+                if let Some((_, ResultMessage::Speed(s))) = self
+                    .messages
+                    .iter()
+                    .rev()
+                    .find(|(_, m)| matches!(m, ResultMessage::Speed(_)))
+                {
+                    self.status = format!("speed {:.0} rpm ({})", s.speed_rpm, s.source);
+                    if !self.verdict.is_empty() {
+                        self.status += "; ";
+                        self.status += &self.verdict;
+                    }
+                }
+                if let Some((_, ResultMessage::Critical(c))) = self
+                    .messages
+                    .iter()
+                    .rev()
+                    .find(|(_, m)| matches!(m, ResultMessage::Critical(_)))
+                {
+                    self.verdict = if c.found {
+                        format!(
+                            "{} critical {:.0} rpm against {:.0} predicted ({:+.2} %): {}",
+                            c.sweep,
+                            c.measured_rpm,
+                            c.predicted_rpm,
+                            c.error_pct,
+                            if c.passed { "passed" } else { "FAILED" }
+                        )
+                    } else {
+                        format!(
+                            "{} critical near {:.0} rpm not found: FAILED",
+                            c.sweep, c.predicted_rpm
+                        )
+                    };
+                }
+            }
+        }
+        self.emit(live, report, b.t0_ns)
     }
-    Ok(())
-}
 
-/// Finishes an acquisition: the analysis' last results, the file's summary and index, and
-/// the session report (`<first file>.report.json`).
-fn finish(
-    mut current: Current,
-    live: &mut Option<LiveView>,
-    report: &mut RunReport,
-) -> Result<(), DaemonError> {
-    let mut messages = Vec::new();
-    let results = match &current.analysis {
-        Analysis::Runup(a) => serde_json::to_value(a.finish(&mut messages)),
-        Analysis::Hammer(a) => serde_json::to_value(a.results()),
+    /// The operator's line: speed, or hits and the comparison's verdict.
+    pub fn status(&self) -> &str {
+        &self.status
     }
-    .unwrap_or(serde_json::Value::Null);
-    let t = current.last_t0_ns;
-    emit(&mut current, live, &mut messages, report, t)?;
-    let stats = current.recorder.finish()?;
-    tracing::info!(file = %current.path.display(), blocks = stats.blocks, "session file finished");
-    current.files.push(current.path.display().to_string());
-    let report_path = current
-        .files
-        .first()
-        .map_or_else(|| current.path.clone(), PathBuf::from)
-        .with_extension("report.json");
-    let doc = serde_json::json!({
-        "rig": current.session.rig,
-        "test": current.session.test.as_str(),
-        "source": current.session.source,
-        "start_ns": current.session.start_ns,
-        "files": current.files,
-        "blocks": current.blocks,
-        "skipped_analysis": current.skipped,
-        "results": results,
-    });
-    let text = serde_json::to_string_pretty(&doc).unwrap_or_default();
-    std::fs::write(&report_path, text).map_err(|e| DaemonError::Report {
-        file: report_path.clone(),
-        message: e.to_string(),
-    })?;
-    report.files.extend(current.files);
-    report.reports.push(report_path.display().to_string());
-    Ok(())
+
+    /// Closes the current file and continues in the next (SIGHUP).
+    fn next_file(&mut self) -> Result<(), DaemonError> {
+        let next = file_for(&self.dir, &self.session, self.file_index + 1);
+        let recorder = Recorder::create(&next, &self.session)?;
+        let stats = std::mem::replace(&mut self.recorder, recorder).finish()?;
+        tracing::info!(file = %self.path.display(), blocks = stats.blocks, "session file closed (SIGHUP)");
+        self.files.push(self.path.display().to_string());
+        self.file_index += 1;
+        self.path = next;
+        Ok(())
+    }
+
+    /// Results messages to the recorder and the live view.
+    fn emit(
+        &mut self,
+        live: &mut Option<LiveView>,
+        report: &mut RunReport,
+        t_ns: u64,
+    ) -> Result<(), DaemonError> {
+        for (topic, m) in self.messages.drain(..) {
+            if let ResultMessage::Critical(c) = &m {
+                tracing::info!(
+                    measured_rpm = c.measured_rpm,
+                    predicted_rpm = c.predicted_rpm,
+                    passed = c.passed,
+                    "critical speed"
+                );
+            }
+            self.recorder.write_result(topic, &m, t_ns)?;
+            if let Some(l) = live.as_mut() {
+                l.result(topic, &m, t_ns)?;
+            }
+            report.results_messages += 1;
+        }
+        Ok(())
+    }
+
+    /// Finishes the acquisition: the analysis' last results, the file's summary and index,
+    /// and the session report (`<first file>.report.json`).
+    pub fn finish(
+        mut self,
+        live: &mut Option<LiveView>,
+        report: &mut RunReport,
+    ) -> Result<(), DaemonError> {
+        // the results are written straight from their structs: a JSON tree of an hour's cuts
+        // would take hundreds of MB
+        let (runup, hammer) = match &self.analysis {
+            Analysis::Runup(a) => (Some(a.finish(&mut self.messages)), None),
+            Analysis::Hammer(a) => (None, Some(a.results())),
+        };
+        let t = self.last_t0_ns;
+        self.emit(live, report, t)?;
+        let stats = self.recorder.finish()?;
+        tracing::info!(file = %self.path.display(), blocks = stats.blocks, "session file finished");
+        self.files.push(self.path.display().to_string());
+        let report_path = self
+            .files
+            .first()
+            .map_or_else(|| self.path.clone(), PathBuf::from)
+            .with_extension("report.json");
+        #[derive(serde::Serialize)]
+        struct SessionReport<'a> {
+            rig: &'a str,
+            test: &'a str,
+            source: &'a str,
+            start_ns: u64,
+            files: &'a [String],
+            blocks: u64,
+            skipped_analysis: u64,
+            results: Option<AnyResults<'a>>,
+        }
+        #[derive(serde::Serialize)]
+        #[serde(untagged)]
+        enum AnyResults<'a> {
+            Runup(&'a crate::analysis::RunupResults),
+            Hammer(&'a crate::analysis::HammerResults),
+        }
+        let results = match (&runup, &hammer) {
+            (Some(r), _) => Some(AnyResults::Runup(r)),
+            (_, Some(h)) => Some(AnyResults::Hammer(h)),
+            _ => None,
+        };
+        let doc = SessionReport {
+            rig: &self.session.rig,
+            test: self.session.test.as_str(),
+            source: &self.session.source,
+            start_ns: self.session.start_ns,
+            files: &self.files,
+            blocks: self.blocks,
+            skipped_analysis: self.skipped,
+            results,
+        };
+        let write = || -> Result<(), String> {
+            let f = File::create(&report_path).map_err(|e| e.to_string())?;
+            let mut w = BufWriter::new(f);
+            serde_json::to_writer_pretty(&mut w, &doc).map_err(|e| e.to_string())?;
+            std::io::Write::flush(&mut w).map_err(|e| e.to_string())
+        };
+        write().map_err(|message| DaemonError::Report {
+            file: report_path.clone(),
+            message,
+        })?;
+        report.files.extend(self.files);
+        report.reports.push(report_path.display().to_string());
+        Ok(())
+    }
 }
 
 fn file_for(dir: &Path, session: &Session, n: usize) -> PathBuf {
@@ -481,8 +642,7 @@ pub async fn run_with_source(
     let mut flush_tick = tokio::time::interval(FLUSH_INTERVAL);
     let systemd = under_systemd();
     let shutdown = options.shutdown.clone().unwrap_or_default();
-    let mut messages: Vec<(&'static str, ResultMessage)> = Vec::new();
-    let mut current: Option<Current> = None;
+    let mut current: Option<Pipeline> = None;
     let mut ready = false;
     let mut status = String::from("waiting for the source");
     let mut first_t0_ns: Option<u64> = None;
@@ -503,33 +663,16 @@ pub async fn run_with_source(
                     }
                     Feed::Session(session) => {
                         if let Some(c) = current.take() {
-                            finish(c, &mut live, &mut report)?;
+                            c.finish(&mut live, &mut report)?;
                         }
-                        let path = file_for(&options.record_dir, &session, 1);
-                        let recorder = Recorder::create(&path, &session)?;
-                        tracing::info!(file = %path.display(), test = ?session.test, "recording");
                         let analysis = match prepared.take() {
                             Some((test, a)) if test == session.test => a,
                             _ => analysis_for(config, &session)?,
                         };
-                        current = Some(Current {
-                            analysis,
-                            session: *session,
-                            recorder,
-                            path,
-                            file_index: 1,
-                            files: Vec::new(),
-                            last_t0_ns: 0,
-                            blocks: 0,
-                            skipped: 0,
-                        });
+                        current = Some(Pipeline::with_analysis(*session, analysis, &options.record_dir)?);
                     }
                     Feed::Block(b) => {
                         let Some(c) = current.as_mut() else { continue };
-                        c.record(&b, &mut report)?;
-                        if let Some(l) = live.as_mut() {
-                            l.block(&b)?;
-                        }
                         let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
                         if report.source == "can"
                             && options.duration_s.is_some_and(|l| (b.t0_ns - t0) as f64 * 1e-9 >= l)
@@ -537,45 +680,19 @@ pub async fn run_with_source(
                             report.stopped_by = "duration".into();
                             break;
                         }
-                        if rx.len() > MAX_BACKLOG {
-                            if behind == 0 {
-                                tracing::warn!(backlog = rx.len(), "analysis behind: blocks are recorded but not analysed until it catches up");
-                            }
-                            behind += 1;
-                            report.skipped_analysis += 1;
-                            c.skipped += 1;
-                            continue;
+                        let analyse = rx.len() <= MAX_BACKLOG;
+                        if !analyse && behind == 0 {
+                            tracing::warn!(backlog = rx.len(), "analysis behind: blocks are recorded but not analysed until it catches up");
                         }
-                        if behind > 0 {
+                        if analyse && behind > 0 {
                             tracing::warn!(skipped_blocks = behind, "analysis caught up");
                             behind = 0;
                         }
-                        match &mut c.analysis {
-                            Analysis::Hammer(a) => {
-                                let hits = a.push(&b);
-                                if !hits.is_empty() {
-                                    let r = a.results();
-                                    status = format!(
-                                        "hits {} accepted, {} rejected; {}",
-                                        r.hits.iter().filter(|h| h.accepted).count(),
-                                        r.hits.iter().filter(|h| !h.accepted).count(),
-                                        r.verdict.as_ref().map_or("no verdict yet", |v| v.reason.as_str())
-                                    );
-                                    messages.extend(r.messages(&hits, b.t0_ns));
-                                }
-                            }
-                            Analysis::Runup(a) => {
-                                a.push(&b, &mut messages);
-                                if let Some((_, ResultMessage::Speed(s))) = messages
-                                    .iter()
-                                    .rev()
-                                    .find(|(_, m)| matches!(m, ResultMessage::Speed(_)))
-                                {
-                                    status = format!("speed {:.0} rpm ({})", s.speed_rpm, s.source);
-                                }
-                            }
+                        behind += u64::from(!analyse);
+                        c.block(&b, analyse, &mut live, &mut report)?;
+                        if !c.status().is_empty() {
+                            status = c.status().to_string();
                         }
-                        emit(c, &mut live, &mut messages, &mut report, b.t0_ns)?;
                     }
                     Feed::Event(e) => {
                         if let Some(c) = current.as_mut() {
@@ -593,7 +710,7 @@ pub async fn run_with_source(
                         notify(sd_notify::NotifyState::Status(&status));
                         // what was recorded stays a whole, valid file
                         if let Some(c) = current.take() {
-                            finish(c, &mut live, &mut report)?;
+                            c.finish(&mut live, &mut report)?;
                         }
                     }
                 }
@@ -604,13 +721,7 @@ pub async fn run_with_source(
             _ = sighup.recv() => {
                 // a new file: the blocks still in the channel go to it, so none is lost
                 if let Some(c) = current.as_mut() {
-                    let next = file_for(&options.record_dir, &c.session, c.file_index + 1);
-                    let recorder = Recorder::create(&next, &c.session)?;
-                    let stats = std::mem::replace(&mut c.recorder, recorder).finish()?;
-                    tracing::info!(file = %c.path.display(), blocks = stats.blocks, "session file closed (SIGHUP)");
-                    c.files.push(c.path.display().to_string());
-                    c.file_index += 1;
-                    c.path = next;
+                    c.next_file()?;
                 }
             }
             _ = flush_tick.tick() => {
@@ -644,7 +755,7 @@ pub async fn run_with_source(
         }
     }
     if let Some(c) = current.take() {
-        finish(c, &mut live, &mut report)?;
+        c.finish(&mut live, &mut report)?;
     }
     if let Some(t) = can_task {
         t.abort();
@@ -657,7 +768,57 @@ pub async fn run_with_source(
         l.stop().await;
     }
     report.wall_time_s = started.elapsed().as_secs_f64();
+    let usage = ProcessUsage::now();
+    report.cpu_s = usage.cpu_s;
+    report.loop_cpu_s = usage.this_thread_cpu_s;
+    report.peak_rss_mb = usage.peak_rss_mb;
     Ok(report)
+}
+
+/// CPU and memory of this process, from /proc (zeros where it cannot be read).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ProcessUsage {
+    pub cpu_s: f64,
+    pub this_thread_cpu_s: f64,
+    pub rss_mb: f64,
+    pub peak_rss_mb: f64,
+}
+
+impl ProcessUsage {
+    pub fn now() -> Self {
+        // schedstat's first field: ns on the CPU
+        let on_cpu_s = |path: &Path| {
+            std::fs::read_to_string(path)
+                .ok()
+                .and_then(|t| t.split_whitespace().next()?.parse::<f64>().ok())
+                .map_or(0.0, |ns| ns * 1e-9)
+        };
+        // utime and stime (fields 14 and 15, after the parenthesised name) count the threads
+        // that have ended too; in USER_HZ, 100 on Linux
+        let cpu_s = std::fs::read_to_string("/proc/self/stat")
+            .ok()
+            .and_then(|t| {
+                let rest = t.rsplit_once(')')?.1;
+                let f: Vec<&str> = rest.split_whitespace().collect();
+                let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+                Some(ticks / 100.0)
+            })
+            .unwrap_or(0.0);
+        let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+        let kb = |key: &str| {
+            status
+                .lines()
+                .find_map(|l| l.strip_prefix(key))
+                .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
+                .unwrap_or(0.0)
+        };
+        Self {
+            cpu_s,
+            this_thread_cpu_s: on_cpu_s(Path::new("/proc/thread-self/schedstat")),
+            rss_mb: kb("VmRSS:") / 1024.0,
+            peak_rss_mb: kb("VmHWM:") / 1024.0,
+        }
+    }
 }
 
 /// True when systemd (or journald) supervises the process: no status line then.

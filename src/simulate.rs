@@ -122,7 +122,7 @@ pub fn simulate(
                 enc.encode(&block, &mut out);
                 produced += 1;
                 // the simulator gives one block per channel per round: write a round in time order
-                if produced % per_round != 0 && stream.peek().is_some() {
+                if !produced.is_multiple_of(per_round) && stream.peek().is_some() {
                     continue;
                 }
                 out.sort_by_key(|f| f.t_ns);

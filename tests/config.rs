@@ -269,3 +269,25 @@ fn run_up_processing_and_acceptance_mistakes_are_named() {
         assert!(e.contains(field), "{field} in {e}");
     }
 }
+
+#[test]
+fn daemon_section_errors_name_the_field() {
+    for (set, field) in [
+        ("daemon.can_retry_s=0.0", "daemon.can_retry_s"),
+        ("daemon.live.host=\" \"", "daemon.live.host"),
+        (
+            "daemon.live.display_rate_hz=-1.0",
+            "daemon.live.display_rate_hz",
+        ),
+        // serde's own message: the line `source = "serial"` and the variants it takes
+        ("daemon.source=\"serial\"", "expected `simulator` or `can`"),
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_spinrig"))
+            .args(["run", "--duration", "1", "--set", set])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{set}: {err}");
+        assert!(err.contains(field), "{set}: {err}");
+    }
+}

@@ -549,3 +549,114 @@ fn mcap_files_if_any(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
         Vec::new()
     }
 }
+
+/// The results topics and their messages (the README's table).
+const TOPICS: &[(&str, &str)] = &[
+    ("/spinrig/hits", "HitVerdict"),
+    ("/spinrig/frf", "Frf"),
+    ("/spinrig/modes", "Modes"),
+    ("/spinrig/comparison", "Comparison"),
+    ("/spinrig/speed", "Speed"),
+    ("/spinrig/orders", "OrderPoint"),
+    ("/spinrig/waterfall", "WaterfallRow"),
+    ("/spinrig/critical_speeds", "CriticalSpeedCheck"),
+    ("/spinrig/balance", "BalanceEstimate"),
+    ("/spinrig/alarms", "Alarm"),
+];
+
+#[test]
+fn foxglove_layouts_name_only_published_topics_and_existing_fields() {
+    use prost_types as pd;
+    let set = pd::FileDescriptorSet::decode(spinrig::proto::FILE_DESCRIPTOR_SET).unwrap();
+    let messages: std::collections::HashMap<&str, &pd::DescriptorProto> = set
+        .file
+        .iter()
+        .flat_map(|f| f.message_type.iter())
+        .map(|m| (m.name(), m))
+        .collect();
+    let fields_of = |message: &str| -> Vec<String> {
+        messages[message]
+            .field
+            .iter()
+            .map(|f| f.name().to_string())
+            .collect()
+    };
+    for (layout, channels) in [
+        ("hammer.json", ["hammer", "accel"]),
+        ("runup.json", ["tacho", "accel"]),
+    ] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("foxglove")
+            .join(layout);
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        // every panel in the layout tree has a config
+        fn panels(node: &serde_json::Value, out: &mut Vec<String>) {
+            match node {
+                serde_json::Value::String(s) => out.push(s.clone()),
+                serde_json::Value::Object(o) => {
+                    panels(&o["first"], out);
+                    panels(&o["second"], out);
+                }
+                _ => panic!("layout node {node}"),
+            }
+        }
+        let mut ids = Vec::new();
+        panels(&doc["layout"], &mut ids);
+        let mut paths = Vec::new();
+        for id in &ids {
+            let c = &doc["configById"][id];
+            assert!(c.is_object(), "{layout}: panel {id} has no config");
+            for p in c["paths"].as_array().into_iter().flatten() {
+                paths.push(p["value"].as_str().unwrap().to_string());
+            }
+            for key in ["xAxisPath"] {
+                if let Some(v) = c[key]["value"].as_str() {
+                    paths.push(v.to_string());
+                }
+            }
+            if let Some(t) = c["topicPath"].as_str() {
+                paths.push(t.to_string());
+            }
+        }
+        assert!(paths.len() >= 8, "{layout}: {paths:?}");
+        for p in &paths {
+            // /topic{field==value}...(.field([:])?)?
+            let topic_end = p[1..].find(['.', '{']).map_or(p.len(), |i| i + 1);
+            let topic = &p[..topic_end];
+            let message = if let Some(ch) = topic.strip_prefix("/live/") {
+                assert!(channels.contains(&ch), "{layout}: {topic} is not a channel");
+                "SampleBlock"
+            } else {
+                TOPICS
+                    .iter()
+                    .find(|(t, _)| *t == topic)
+                    .unwrap_or_else(|| panic!("{layout}: {topic} is not published"))
+                    .1
+            };
+            let fields = fields_of(message);
+            let mut rest = &p[topic_end..];
+            while let Some(r) = rest.strip_prefix('{') {
+                let (filter, after) = r.split_once('}').unwrap();
+                let field = filter.split("==").next().unwrap();
+                assert!(
+                    fields.iter().any(|f| f == field),
+                    "{layout}: {p}: no field {field} in {message}"
+                );
+                rest = after;
+            }
+            if let Some(f) = rest.strip_prefix('.') {
+                let field = f.trim_end_matches("[:]");
+                assert!(
+                    fields.iter().any(|x| x == field),
+                    "{layout}: {p}: no field {field} in {message}"
+                );
+            }
+        }
+        println!(
+            "{layout}: {} panels, {} message paths checked",
+            ids.len(),
+            paths.len()
+        );
+    }
+}

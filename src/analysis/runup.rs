@@ -36,6 +36,58 @@ const SPEED_PUBLISH_S: f64 = 0.01;
 const TRACE_STEP_S: f64 = 0.1;
 /// Waterfall rows kept for the report and the plots (the oldest are dropped beyond).
 const MAX_ROWS: usize = 4000;
+/// Order points kept per order and channel; past it every other point is dropped, so a
+/// daemon left at speed for hours stays bounded (65 536 points are 18 min at 60 krpm in
+/// 16-revolution blocks; the cut keeps its whole speed range at half the density).
+const MAX_ORDER_POINTS: usize = 1 << 16;
+
+/// Keeps every other element of `v` once it holds more than `cap`.
+fn thin<T>(v: &mut Vec<T>, cap: usize) -> bool {
+    if v.len() <= cap {
+        return false;
+    }
+    let mut i = 0;
+    v.retain(|_| {
+        i += 1;
+        i % 2 == 1
+    });
+    true
+}
+
+/// Which new points a bounded series keeps: all at first, every other one after the series
+/// was thinned once, every fourth after twice..., so the kept points stay evenly spaced.
+#[derive(Clone, Copy, Debug)]
+struct Stride {
+    every: u64,
+    seen: u64,
+}
+
+impl Default for Stride {
+    fn default() -> Self {
+        Self { every: 1, seen: 0 }
+    }
+}
+
+impl Stride {
+    fn keep(&mut self) -> bool {
+        let keep = self.seen.is_multiple_of(self.every);
+        self.seen += 1;
+        keep
+    }
+
+    /// Pushes `x` to `v` if it is kept, and thins `v` past `cap`; true when it thinned.
+    fn push<T>(&mut self, v: &mut Vec<T>, x: T, cap: usize) -> bool {
+        if !self.keep() {
+            return false;
+        }
+        v.push(x);
+        let thinned = thin(v, cap);
+        if thinned {
+            self.every *= 2;
+        }
+        thinned
+    }
+}
 /// A measured critical is matched to a predicted one within this share of its speed.
 const MATCH_SHARE: f64 = 0.15;
 /// The two planes are told apart when the sum of their unbalances' standard deviations is at
@@ -308,6 +360,8 @@ struct SecondaryChannel {
     waterfall: Waterfall,
     one_x: Vec<OrderPoint>,
     two_x: Vec<OrderPoint>,
+    one_x_stride: Stride,
+    two_x_stride: Stride,
     rows: usize,
 }
 
@@ -351,6 +405,9 @@ pub struct RunupAnalysis {
     vibration_cut: bool,
     /// The model's unit unbalance responses at each point of `one_x`.
     one_x_units: Vec<Vec<C64>>,
+    one_x_stride: Stride,
+    two_x_stride: Stride,
+    trace_stride: Stride,
     scratch_speeds: Vec<SpeedEstimate>,
     scratch_events: Vec<TachoEvent>,
     scratch_edges: Vec<TachoEdge>,
@@ -425,6 +482,8 @@ impl RunupAnalysis {
                 waterfall: waterfall(),
                 one_x: Vec::new(),
                 two_x: Vec::new(),
+                one_x_stride: Stride::default(),
+                two_x_stride: Stride::default(),
                 rows: 0,
             })
             .collect();
@@ -460,6 +519,9 @@ impl RunupAnalysis {
             max_one_x: 0.0,
             vibration_cut: false,
             one_x_units: Vec::new(),
+            one_x_stride: Stride::default(),
+            two_x_stride: Stride::default(),
+            trace_stride: Stride::default(),
             scratch_speeds: Vec::new(),
             scratch_events: Vec::new(),
             scratch_edges: Vec::new(),
@@ -574,9 +636,10 @@ impl RunupAnalysis {
                 self.order_message(&self.secondary[i].name, &p),
             ));
             let c = &mut self.secondary[i];
-            match p.order {
-                1 => c.one_x.push(p),
-                _ => c.two_x.push(p),
+            if p.order == 1 {
+                c.one_x_stride.push(&mut c.one_x, p, MAX_ORDER_POINTS);
+            } else {
+                c.two_x_stride.push(&mut c.two_x, p, MAX_ORDER_POINTS);
             }
         }
     }
@@ -622,7 +685,8 @@ impl RunupAnalysis {
         }
         if s.time_s - self.last_trace_s >= TRACE_STEP_S {
             self.last_trace_s = s.time_s;
-            self.summary.trace.push(s);
+            self.trace_stride
+                .push(&mut self.summary.trace, s, MAX_ORDER_POINTS);
         }
         if s.time_s - self.last_speed_pub_s >= SPEED_PUBLISH_S {
             self.last_speed_pub_s = s.time_s;
@@ -728,7 +792,7 @@ impl RunupAnalysis {
             self.order_message(&self.response_channel, &p),
         ));
         if p.order == 2 {
-            self.two_x.push(p);
+            self.two_x_stride.push(&mut self.two_x, p, MAX_ORDER_POINTS);
             return;
         }
         if self.vibration_cut {
@@ -744,8 +808,19 @@ impl RunupAnalysis {
 
     /// A 1X point from the tacho's order tracking or, without a tacho, from the 1X line.
     fn on_one_x(&mut self, p: OrderPoint, out: &mut Vec<(&'static str, ResultMessage)>) {
-        self.one_x.push(p);
-        self.one_x_units.push(self.model.unit_at(p.speed_rpm));
+        if self.one_x_stride.keep() {
+            self.one_x.push(p);
+            self.one_x_units.push(self.model.unit_at(p.speed_rpm));
+            if thin(&mut self.one_x, MAX_ORDER_POINTS) {
+                thin(&mut self.one_x_units, MAX_ORDER_POINTS);
+                self.one_x_stride.every *= 2;
+                tracing::info!(
+                    kept = self.one_x.len(),
+                    every = self.one_x_stride.every,
+                    "1X cut thinned to keep memory bounded"
+                );
+            }
+        }
         if self.max_point.is_none_or(|(_, v)| p.speed_rpm > v) {
             self.max_point = Some((p.time_s, p.speed_rpm));
         }
@@ -1198,5 +1273,21 @@ impl RunupAnalysis {
                 .map(|&(r, c)| (r, c.norm()))
                 .collect(),
         }
+    }
+}
+
+#[cfg(test)]
+mod thin_tests {
+    #[test]
+    fn a_bounded_series_stays_under_its_cap_evenly_spaced() {
+        let (mut v, mut stride) = (Vec::new(), super::Stride::default());
+        for x in 0..1000u32 {
+            stride.push(&mut v, x, 64);
+        }
+        assert!(v.len() <= 64 + 1, "{}", v.len());
+        // points 0, 16, 32... (the stride doubled four times: 1000 points into 64)
+        let steps: Vec<u32> = v.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(steps.iter().all(|&d| d == steps[0]), "{steps:?}");
+        assert_eq!(steps[0], 16);
     }
 }
