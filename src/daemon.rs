@@ -54,6 +54,8 @@ pub enum SourceSpec {
     Simulator,
     /// CAN frames from the opener, reopened every `retry` after a failure.
     Can { opener: CanOpener, retry: Duration },
+    /// An MCAP recording played at `speed` times real time, with its own time stamps.
+    Replay { file: PathBuf, speed: f64 },
 }
 
 impl SourceSpec {
@@ -71,6 +73,10 @@ impl SourceSpec {
                     retry: Duration::from_secs_f64(config.daemon.can_retry_s),
                 }
             }
+            DaemonSource::Replay => SourceSpec::Replay {
+                file: config.daemon.replay_file.clone().unwrap_or_default(),
+                speed: config.daemon.replay_speed,
+            },
         }
     }
 }
@@ -106,6 +112,8 @@ pub struct RunReport {
     pub ingest_events: u64,
     /// Times the source failed while running (each one logged and reported to systemd).
     pub source_failures: u64,
+    /// A failure that ended the source for good (a damaged replay file); the run exits 2.
+    pub source_error: Option<String>,
     /// The live view's port (0: not started).
     pub live_port: u16,
     /// Messages sent to live-view subscribers.
@@ -199,6 +207,69 @@ fn start_simulator(
             }
         }
     }))
+}
+
+/// The replay source: the recording's blocks, paced at `speed` times real time by their own
+/// time stamps. A damaged file ends it with a `Failed` (not retried) after its last whole
+/// chunk.
+fn start_replay(
+    reader: crate::source::mcap::McapReader<std::io::BufReader<File>>,
+    file: PathBuf,
+    speed: f64,
+    tx: Sender<Feed>,
+) -> std::thread::JoinHandle<()> {
+    use crate::source::mcap::Item;
+    std::thread::spawn(move || {
+        let mut meta = std::collections::BTreeMap::new();
+        let mut config = Vec::new();
+        let mut started = false;
+        let start_wall = Instant::now();
+        let mut start_data_ns = None;
+        for item in reader {
+            let item = match item {
+                Ok(i) => i,
+                Err(e) => {
+                    // the error names the file
+                    let failed = Feed::Failed {
+                        message: e.to_string(),
+                        retrying: false,
+                    };
+                    let _ = tx.blocking_send(failed);
+                    return;
+                }
+            };
+            match item {
+                Item::Metadata { name, metadata } if name == crate::record::SESSION_METADATA => {
+                    meta = metadata;
+                }
+                Item::Attachment { name, data, .. } if name == crate::record::CONFIG_ATTACHMENT => {
+                    config = data;
+                }
+                Item::Block(b) => {
+                    if !started {
+                        started = true;
+                        let session = crate::replay::session_from(&meta, &config, "mcap");
+                        let opened = Feed::Opened(file.display().to_string());
+                        if tx.blocking_send(opened).is_err()
+                            || tx.blocking_send(Feed::Session(Box::new(session))).is_err()
+                        {
+                            return;
+                        }
+                    }
+                    let t0 = *start_data_ns.get_or_insert(b.t0_ns);
+                    let due =
+                        Duration::from_secs_f64(b.t0_ns.saturating_sub(t0) as f64 * 1e-9 / speed);
+                    if let Some(wait) = due.checked_sub(start_wall.elapsed()) {
+                        std::thread::sleep(wait);
+                    }
+                    if tx.blocking_send(Feed::Block(b)).is_err() {
+                        return;
+                    }
+                }
+                _ => {}
+            }
+        }
+    })
 }
 
 /// The CAN source: opens the interface, decodes frames into blocks, and on a failure reports
@@ -605,12 +676,19 @@ pub async fn run_with_source(
                 ..Default::default()
             },
         )?),
-        SourceSpec::Can { .. } => None,
+        _ => None,
     };
     let expected = sim.as_ref().map_or_else(
         || Session::from_config(config, config_toml, "can", 0),
         Simulation::session,
     );
+    let replay_reader = match &source {
+        SourceSpec::Replay { file, .. } => Some(
+            crate::source::mcap::McapReader::open(file)
+                .map_err(|e| DaemonError::Setup(format!("daemon.replay_file: {e}")))?,
+        ),
+        _ => None,
+    };
     let mut prepared = Some((expected.test, analysis_for(config, &expected)?));
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Feed>(CHANNEL_CAPACITY);
     let mut sim_thread = None;
@@ -621,6 +699,13 @@ pub async fn run_with_source(
             report.stopped_by = "end of the simulated session".into();
             if let Some(sim) = sim {
                 sim_thread = Some(start_simulator(sim, options.duration_s, tx)?);
+            }
+        }
+        SourceSpec::Replay { file, speed } => {
+            report.source = "replay".into();
+            report.stopped_by = "end of the recording".into();
+            if let Some(reader) = replay_reader {
+                sim_thread = Some(start_replay(reader, file, speed, tx));
             }
         }
         SourceSpec::Can { opener, retry } => {
@@ -702,6 +787,9 @@ pub async fn run_with_source(
                     }
                     Feed::Failed { message, retrying } => {
                         report.source_failures += 1;
+                        if !retrying {
+                            report.source_error = Some(message.clone());
+                        }
                         tracing::error!(retrying, "source failed: {message}");
                         status = format!(
                             "source failed: {message}{}",

@@ -619,8 +619,15 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
     let report = runtime
         .block_on(spinrig::daemon::run(&config, &text, &options))
         .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let ended = report.source_error.clone().map(|e| {
+        Failure::BadInput(format!(
+            "the source failed: {e}; what it gave until then is recorded in {}",
+            report.files.join(", ")
+        ))
+    });
     if args.json {
-        return print_json(&report);
+        print_json(&report)?;
+        return ended.map_or(Ok(()), Err);
     }
     outln!(
         "{} blocks ({} samples) recorded in {} (reports {}); {} results messages; {} blocks not analysed; {} source failures; stopped by {} after {:.1} s",
@@ -634,7 +641,7 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
         report.stopped_by,
         report.wall_time_s
     );
-    Ok(())
+    ended.map_or(Ok(()), Err)
 }
 
 fn run_accept(args: &AcceptArgs) -> Result<(), Failure> {

@@ -311,7 +311,11 @@ fn session_analysis(
     .map(|a| Some(SessionAnalysis::Hammer(Box::new(a))))
 }
 
-fn session_from(meta: &BTreeMap<String, String>, config: &[u8], source: &str) -> Session {
+pub(crate) fn session_from(
+    meta: &BTreeMap<String, String>,
+    config: &[u8],
+    source: &str,
+) -> Session {
     let test = match meta.get("test").map(String::as_str) {
         Some("runup") => crate::record::TestKind::Runup,
         _ => crate::record::TestKind::Hammer,

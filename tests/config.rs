@@ -280,7 +280,11 @@ fn daemon_section_errors_name_the_field() {
             "daemon.live.display_rate_hz",
         ),
         // serde's own message: the line `source = "serial"` and the variants it takes
-        ("daemon.source=\"serial\"", "expected `simulator` or `can`"),
+        (
+            "daemon.source=\"serial\"",
+            "expected one of `simulator`, `can`, `replay`",
+        ),
+        ("daemon.source=\"replay\"", "daemon.replay_file"),
     ] {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_spinrig"))
             .args(["run", "--duration", "1", "--set", set])

@@ -660,3 +660,59 @@ fn foxglove_layouts_name_only_published_topics_and_existing_fields() {
         );
     }
 }
+
+#[test]
+fn a_damaged_replay_file_ends_the_run_with_exit_2_and_everything_it_held_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let original =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/runup-60krpm.mcap");
+    let bytes = std::fs::read(&original).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    // what the damaged file holds, as replay reads it (exit 2, with its report)
+    let out = common::spinrig()
+        .args(["replay", "--json"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let held: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(held["complete"], false);
+    let sessions = dir.path().join("sessions");
+    let out = common::spinrig()
+        .args(["run", "--quiet", "--no-live", "--json", "--record-dir"])
+        .arg(&sessions)
+        .args([
+            "--set",
+            "daemon.source=\"replay\"",
+            "--set",
+            "daemon.replay_speed=50",
+        ])
+        .arg("--set")
+        .arg(format!("daemon.replay_file=\"{}\"", cut.display()))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("cut.mcap") && stderr.contains("damaged"),
+        "{stderr}"
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["source_failures"], 1);
+    let files = mcap_files(&sessions);
+    assert_eq!(files.len(), 1);
+    let r = common::replay_json(&files[0]);
+    assert_eq!(r["complete"], true, "the daemon's own recording is whole");
+    for ch in ["tacho", "accel"] {
+        println!(
+            "{ch}: the damaged file holds {} samples, the daemon recorded {}",
+            held["channels"][ch]["samples"], r["channels"][ch]["samples"]
+        );
+        assert_eq!(
+            r["channels"][ch]["samples"],
+            held["channels"][ch]["samples"]
+        );
+    }
+    assert!(r["results"]["/spinrig/speed"].as_u64().unwrap_or(0) > 0);
+}

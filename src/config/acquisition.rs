@@ -363,6 +363,8 @@ pub enum DaemonSource {
     Simulator,
     /// The `[can]` interface, decoded with the channels' CAN layouts.
     Can,
+    /// An MCAP recording (`daemon.replay_file`), paced at `daemon.replay_speed` times real time.
+    Replay,
 }
 
 /// How `spinrig run` acquires and what it shows live.
@@ -372,6 +374,10 @@ pub struct DaemonSection {
     pub source: DaemonSource,
     /// Seconds between attempts to open the CAN interface when it is down or fails.
     pub can_retry_s: f64,
+    /// The recording a `replay` source plays.
+    pub replay_file: Option<std::path::PathBuf>,
+    /// Pace of a `replay` source: 1 is real time.
+    pub replay_speed: f64,
     pub live: LiveSection,
 }
 
@@ -380,6 +386,8 @@ impl Default for DaemonSection {
         Self {
             source: DaemonSource::Simulator,
             can_retry_s: 1.0,
+            replay_file: None,
+            replay_speed: 1.0,
             live: LiveSection::default(),
         }
     }
@@ -490,6 +498,13 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
     v.positive("daemon.live.display_block_s", d.live.display_block_s);
     if d.live.host.trim().is_empty() {
         v.add("daemon.live.host", "must not be empty");
+    }
+    v.positive("daemon.replay_speed", d.replay_speed);
+    if d.source == DaemonSource::Replay && d.replay_file.is_none() {
+        v.add(
+            "daemon.replay_file",
+            "required when daemon.source = \"replay\"",
+        );
     }
     if d.source == DaemonSource::Can {
         if config.can.is_none() {
