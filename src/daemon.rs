@@ -290,7 +290,9 @@ async fn can_source(
             Err(e) => {
                 let message = e.to_string();
                 // the same failure again and again is reported once
-                if message != last_error {
+                if message == last_error {
+                    tracing::debug!("CAN interface still not available; retrying in {retry:?}");
+                } else {
                     last_error = message.clone();
                     let failed = Feed::Failed {
                         message,

@@ -206,8 +206,10 @@ impl LiveClient {
 fn start_live(
     args: &[&str],
     sessions: &std::path::Path,
+    notify_socket: Option<&std::path::Path>,
 ) -> (std::process::Child, u16, mpsc::Receiver<String>) {
-    let mut child = common::spinrig()
+    let mut command = common::spinrig();
+    command
         .args([
             "run",
             "--quiet",
@@ -217,9 +219,13 @@ fn start_live(
         ])
         .arg(sessions)
         .args(args)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+        .stderr(Stdio::piped());
+    if let Some(path) = notify_socket {
+        command
+            .env("NOTIFY_SOCKET", path)
+            .env("WATCHDOG_USEC", "400000");
+    }
+    let mut child = command.spawn().unwrap();
     let stderr = child.stderr.take().unwrap();
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -260,12 +266,17 @@ fn live_view_serves_speed_and_raw_channels_of_a_run_up_and_the_frf_of_a_hammer_t
     let dir = tempfile::tempdir().unwrap();
     // a spin-up: speed and the decimated raw channels
     let sessions = dir.path().join("runup");
+    // systemd's side too: a notify socket owned by the test
+    let sock_path = dir.path().join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    sock.set_nonblocking(true).unwrap();
     let (mut child, port, _log) = start_live(
         &[
             "--set",
             "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=3000.0},{hold_s=30.0}]",
         ],
         &sessions,
+        Some(&sock_path),
     );
     let mut client = LiveClient::connect(port);
     let got = client.receive(
@@ -294,6 +305,17 @@ fn live_view_serves_speed_and_raw_channels_of_a_run_up_and_the_frf_of_a_hammer_t
     );
     assert_eq!(raw.sample_rate_hz, 51_200.0 / 25.0);
     assert_eq!(raw.samples.len(), 205); // 0.1 s at 2048 Hz
+    let mut notes = Vec::new();
+    let mut buf = [0u8; 512];
+    while let Ok(n) = sock.recv(&mut buf) {
+        notes.push(String::from_utf8_lossy(&buf[..n]).to_string());
+    }
+    assert!(notes.iter().any(|m| m.contains("READY=1")), "{notes:?}");
+    assert!(notes.iter().any(|m| m.contains("WATCHDOG=1")), "{notes:?}");
+    println!(
+        "notify socket: READY=1 and {} WATCHDOG=1 while the client listened",
+        notes.iter().filter(|m| m.contains("WATCHDOG=1")).count()
+    );
     let row = spinrig::proto::WaterfallRow::decode(got["/spinrig/waterfall"].as_slice()).unwrap();
     println!(
         "first /spinrig/waterfall: {} bins at {:.2} Hz, {:.0} rpm",
@@ -315,7 +337,8 @@ fn live_view_serves_speed_and_raw_channels_of_a_run_up_and_the_frf_of_a_hammer_t
     // a hammer test: the FRF with its coherence and the model's prediction
     let sessions = dir.path().join("hammer");
     let config = common::config_path("free-free.toml");
-    let (mut child, port, _log) = start_live(&["--config", config.to_str().unwrap()], &sessions);
+    let (mut child, port, _log) =
+        start_live(&["--config", config.to_str().unwrap()], &sessions, None);
     let mut client = LiveClient::connect(port);
     let got = client.receive(
         &["/spinrig/frf", "/spinrig/hits", "/spinrig/comparison"],
@@ -715,4 +738,108 @@ fn a_damaged_replay_file_ends_the_run_with_exit_2_and_everything_it_held_recorde
         );
     }
     assert!(r["results"]["/spinrig/speed"].as_u64().unwrap_or(0) > 0);
+}
+
+#[test]
+fn behind_the_source_the_analysis_skips_blocks_and_the_recording_keeps_them_all() {
+    // a replay with no pacing outruns the analysis: blocks wait, analysis is skipped
+    let dir = tempfile::tempdir().unwrap();
+    let original =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/runup-60krpm.mcap");
+    let out = common::spinrig()
+        .args(["run", "--quiet", "--no-live", "--json", "--record-dir"])
+        .arg(dir.path())
+        .args([
+            "--set",
+            "daemon.source=\"replay\"",
+            "--set",
+            "daemon.replay_speed=1e9",
+        ])
+        .arg("--set")
+        .arg(format!("daemon.replay_file=\"{}\"", original.display()))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("analysis behind"), "{stderr}");
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (blocks, skipped) = (
+        report["blocks"].as_u64().unwrap(),
+        report["skipped_analysis"].as_u64().unwrap(),
+    );
+    println!("{blocks} blocks recorded, {skipped} not analysed");
+    assert!(skipped > 0);
+    let (a, b) = (
+        common::replay_json(&original),
+        common::replay_json(&mcap_files(dir.path())[0]),
+    );
+    assert_eq!(b["complete"], true);
+    for ch in ["tacho", "accel"] {
+        assert_eq!(
+            a["channels"][ch]["samples"], b["channels"][ch]["samples"],
+            "{ch}"
+        );
+        assert!(b["channels"][ch]["gaps"].as_array().unwrap().is_empty());
+    }
+}
+
+#[test]
+fn a_can_interface_missing_at_start_is_reported_to_systemd_and_retried() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock_path = dir.path().join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let child = common::spinrig()
+        .args(["run", "--quiet", "--no-live", "--record-dir"])
+        .arg(dir.path().join("sessions"))
+        .args([
+            "--set",
+            "daemon.source=\"can\"",
+            "--set",
+            "can.interface=\"spinrig-test0\"",
+            "--set",
+            "daemon.can_retry_s=0.2",
+        ])
+        .env("NOTIFY_SOCKET", &sock_path)
+        .env("SPINRIG_LOG", "debug")
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut seen = Vec::new();
+    let mut buf = [0u8; 512];
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(3) {
+        if let Ok(n) = sock.recv(&mut buf) {
+            seen.push(String::from_utf8_lossy(&buf[..n]).to_string());
+        }
+    }
+    signal(child.id(), "TERM");
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0));
+    while let Ok(n) = sock.recv(&mut buf) {
+        seen.push(String::from_utf8_lossy(&buf[..n]).to_string());
+    }
+    println!("notifications: {seen:?}");
+    let attempts = String::from_utf8_lossy(&out.stderr)
+        .matches("still not available")
+        .count();
+    println!("{attempts} further attempts to open it in 3 s");
+    assert!(attempts >= 5, "retried every 0.2 s: {attempts}");
+    assert!(
+        seen.iter()
+            .any(|m| m.starts_with("STATUS=source failed: CAN interface 'spinrig-test0'")),
+        "{seen:?}"
+    );
+    assert!(
+        !seen.iter().any(|m| m.contains("READY=1")),
+        "not ready without its source"
+    );
+    assert!(seen.iter().any(|m| m.contains("STOPPING=1")));
+    // nothing was acquired, so nothing was recorded
+    assert!(mcap_files_if_any(&dir.path().join("sessions")).is_empty());
 }
