@@ -257,17 +257,6 @@ fn replay_of_a_candump_log_decodes_records_and_names_a_bad_line() {
 }
 
 /// Raw `struct canfd_frame` (72 bytes) or `struct can_frame` (16 bytes) as the kernel gives it.
-fn raw_frame(f: &CanFrame) -> Vec<u8> {
-    let id = f.id | if f.extended { 0x8000_0000 } else { 0 };
-    let mut v = id.to_ne_bytes().to_vec();
-    v.push(f.data.len() as u8);
-    v.extend_from_slice(&[0, 0, 0]);
-    let size = if f.fd { 64 } else { 8 };
-    v.extend_from_slice(&f.data);
-    v.resize(8 + size, 0);
-    v
-}
-
 #[test]
 fn the_socket_path_decodes_like_the_log_path() {
     use std::os::fd::OwnedFd;
@@ -285,7 +274,7 @@ fn the_socket_path_decodes_like_the_log_path() {
             let frames = frames.clone();
             move || {
                 for f in &frames {
-                    tx.send(&raw_frame(f)).unwrap();
+                    tx.send(&common::raw_can_frame(f)).unwrap();
                 }
                 // one classic frame with an unknown ID, to cover the 16-byte path
                 let classic = CanFrame {
@@ -295,7 +284,7 @@ fn the_socket_path_decodes_like_the_log_path() {
                     fd: false,
                     data: vec![1, 2],
                 };
-                tx.send(&raw_frame(&classic)).unwrap();
+                tx.send(&common::raw_can_frame(&classic)).unwrap();
             }
         });
         let mut got = Vec::new();

@@ -8,7 +8,6 @@ mod common;
 
 use prost::Message;
 use std::io::{BufRead, BufReader};
-use std::os::unix::net::UnixDatagram;
 use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -26,10 +25,7 @@ fn signal(pid: u32, name: &str) {
 #[test]
 fn run_notifies_systemd_rotates_on_sighup_and_finishes_on_sigterm() {
     let dir = tempfile::tempdir().unwrap();
-    let sock_path = dir.path().join("notify.sock");
-    let sock = UnixDatagram::bind(&sock_path).unwrap();
-    sock.set_read_timeout(Some(Duration::from_millis(200)))
-        .unwrap();
+    let (sock, sock_path) = common::notify_socket(dir.path());
     let sessions = dir.path().join("sessions");
     let mut child = common::spinrig()
         .args(["run", "--quiet", "--no-live", "--record-dir"])
@@ -267,8 +263,7 @@ fn live_view_serves_speed_and_raw_channels_of_a_run_up_and_the_frf_of_a_hammer_t
     // a spin-up: speed and the decimated raw channels
     let sessions = dir.path().join("runup");
     // systemd's side too: a notify socket owned by the test
-    let sock_path = dir.path().join("notify.sock");
-    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    let (sock, sock_path) = common::notify_socket(dir.path());
     sock.set_nonblocking(true).unwrap();
     let (mut child, port, _log) = start_live(
         &[
@@ -408,18 +403,7 @@ fn can_frames(
             Decoded::Event(_) => 0,
         })
         .sum();
-    // the kernel's canfd_frame: id, length, flags and padding, 64 data bytes
-    let raw = frames
-        .iter()
-        .map(|f| {
-            let mut v = f.id.to_ne_bytes().to_vec();
-            v.push(f.data.len() as u8);
-            v.extend_from_slice(&[0, 0, 0]);
-            v.extend_from_slice(&f.data);
-            v.resize(8 + 64, 0);
-            v
-        })
-        .collect();
+    let raw = frames.iter().map(common::raw_can_frame).collect();
     (raw, samples)
 }
 
@@ -790,10 +774,7 @@ fn behind_the_source_the_analysis_skips_blocks_and_the_recording_keeps_them_all(
 #[test]
 fn a_can_interface_missing_at_start_is_reported_to_systemd_and_retried() {
     let dir = tempfile::tempdir().unwrap();
-    let sock_path = dir.path().join("notify.sock");
-    let sock = UnixDatagram::bind(&sock_path).unwrap();
-    sock.set_read_timeout(Some(Duration::from_millis(200)))
-        .unwrap();
+    let (sock, sock_path) = common::notify_socket(dir.path());
     let child = common::spinrig()
         .args(["run", "--quiet", "--no-live", "--record-dir"])
         .arg(dir.path().join("sessions"))
