@@ -153,14 +153,19 @@ fn analysis_for(config: &RigConfig, session: &Session) -> Result<Analysis, Daemo
         TestKind::Runup => Analysis::Runup(Box::new(
             RunupAnalysis::new(config).map_err(DaemonError::Setup)?,
         )),
-        TestKind::Hammer => Analysis::Hammer(Box::new(
-            HammerAnalysis::new(
-                config,
-                session.excitation_point_mm.unwrap_or(0.0),
-                session.response_point_mm.unwrap_or(0.0),
-            )
-            .map_err(DaemonError::Setup)?,
-        )),
+        TestKind::Hammer => {
+            let (Some(excitation_mm), Some(response_mm)) =
+                (session.excitation_point_mm, session.response_point_mm)
+            else {
+                return Err(DaemonError::Setup(
+                    "a hammer session needs its excitation and response points (test.excitation_point and test.response_point, or the recording's spinrig.session)".into(),
+                ));
+            };
+            Analysis::Hammer(Box::new(
+                HammerAnalysis::new(config, excitation_mm, response_mm)
+                    .map_err(DaemonError::Setup)?,
+            ))
+        }
     })
 }
 
@@ -198,7 +203,7 @@ fn start_simulator(
         for mut b in sim {
             pacer.wait_until(b.t0_ns);
             let t0 = *first.get_or_insert(b.t0_ns);
-            if limit_s.is_some_and(|l| (b.t0_ns - t0) as f64 * 1e-9 >= l) {
+            if limit_s.is_some_and(|l| b.t0_ns.saturating_sub(t0) as f64 * 1e-9 >= l) {
                 break;
             }
             b.t0_ns += shift_ns;
@@ -762,7 +767,7 @@ pub async fn run_with_source(
                         let Some(c) = current.as_mut() else { continue };
                         let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
                         if report.source == "can"
-                            && options.duration_s.is_some_and(|l| (b.t0_ns - t0) as f64 * 1e-9 >= l)
+                            && options.duration_s.is_some_and(|l| b.t0_ns.saturating_sub(t0) as f64 * 1e-9 >= l)
                         {
                             report.stopped_by = "duration".into();
                             break;
