@@ -13,6 +13,7 @@ pub mod analysis;
 pub mod compare;
 pub mod config;
 pub mod daemon;
+pub mod diagnose;
 pub mod dsp;
 pub mod effects;
 pub mod export;

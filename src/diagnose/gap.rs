@@ -1,0 +1,426 @@
+//! Where the measurements leave the model: every observable a session's results hold, measured
+//! against predicted with the measurement's uncertainty, and the gap located (which modes,
+//! which band, which speed range; at standstill or only in rotation). Pure numerics on the
+//! results structs: no I/O.
+//!
+//! Observables and their uncertainty (one standard deviation of the measurement):
+//! - `free_free.mode<n>.freq_hz`: a free-free mode's frequency (hammer tests), from the modal
+//!   fit's standard deviation;
+//! - `frf.<lo>-<hi>_hz.level_db`: the median |H1| level over an octave band against the
+//!   model's, with the random error of |H1| from the coherence, `sqrt(1 - g^2) / (g sqrt(2 n))`
+//!   for `n` hits averaged, carried to the median;
+//! - `critical.<sweep>.<n>.speed_rpm` and `.amplification_factor` (run-ups): the 1X peak
+//!   against the peak of the model's response to the fitted unbalance, with the cut's speed
+//!   step at the peak over sqrt(12) (a resolution, not a statistical error) and, for the
+//!   amplification factor, the step's effect on the half-power width (held to 5 %: its two
+//!   estimators differ by about 3 % on the model itself);
+//! - `one_x.<lo>-<hi>_rpm.rms`: the 1X amplitude's rms over a speed range against the model's
+//!   with the fitted unbalance, with the scatter of the measured points about a local fit.
+
+use crate::analysis::{HammerResults, RunupResults};
+use serde::Serialize;
+
+/// Where an observable is measured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Regime {
+    /// The free-free rotor, not spinning (hammer tests).
+    Standstill,
+    /// The machine in rotation, energised (spin-up tests).
+    Rotation,
+}
+
+/// One observable, measured against predicted.
+#[derive(Clone, Debug, Serialize)]
+pub struct GapItem {
+    pub observable: String,
+    pub measured: f64,
+    pub predicted: f64,
+    /// One standard deviation of the measurement (the same unit).
+    pub std: f64,
+    pub unit: &'static str,
+    /// `(measured - predicted) / predicted * 100`.
+    pub error_pct: f64,
+    /// `|measured - predicted| / std`.
+    pub sigmas: f64,
+    pub regime: Regime,
+    /// Beyond both the measurement's uncertainty (3 sigma) and the model's own accuracy.
+    pub significant: bool,
+}
+
+/// Relative error below which a model is taken to hold an observable whatever the sigmas say:
+/// the meshed model itself is not better (0.5 %).
+pub const MODEL_ACCURACY_PCT: f64 = 0.5;
+/// Sigmas beyond which a difference is not the measurement's scatter.
+pub const SIGNIFICANT_SIGMAS: f64 = 3.0;
+
+fn item(
+    observable: String,
+    measured: f64,
+    predicted: f64,
+    std: f64,
+    unit: &'static str,
+    regime: Regime,
+    accuracy_pct: f64,
+) -> GapItem {
+    let error_pct = (measured - predicted) / predicted * 100.0;
+    let sigmas = (measured - predicted).abs() / std.max(f64::MIN_POSITIVE);
+    GapItem {
+        observable,
+        measured,
+        predicted,
+        std,
+        unit,
+        error_pct,
+        sigmas,
+        regime,
+        significant: sigmas > SIGNIFICANT_SIGMAS && error_pct.abs() > accuracy_pct,
+    }
+}
+
+/// Bands of the FRF comparison: octaves from the lower band edge, the last one to the upper.
+fn frf_bands(lo_hz: f64, hi_hz: f64) -> Vec<(f64, f64)> {
+    let mut bands = Vec::new();
+    let mut a = lo_hz;
+    while a < hi_hz {
+        let b = (2.0 * a).min(hi_hz);
+        // a remnant narrower than half an octave joins the band before it
+        if b < hi_hz && 2.0 * b > hi_hz && hi_hz / b < 1.41 {
+            bands.push((a, hi_hz));
+            break;
+        }
+        bands.push((a, b));
+        a = b;
+    }
+    bands
+}
+
+/// The observables of a hammer session.
+pub fn hammer_gap(r: &HammerResults, band_hz: [f64; 2]) -> Vec<GapItem> {
+    let mut out = Vec::new();
+    for c in &r.comparison {
+        let Some(measured) = c.measured_hz else {
+            continue;
+        };
+        let std = r
+            .modes
+            .iter()
+            .find(|m| (m.freq_hz - measured).abs() < 1e-9 * measured.max(1.0))
+            .map_or(f64::NAN, |m| m.freq_std_hz);
+        out.push(item(
+            format!("free_free.mode{}.freq_hz", c.mode),
+            measured,
+            c.predicted_hz,
+            std,
+            "Hz",
+            Regime::Standstill,
+            MODEL_ACCURACY_PCT,
+        ));
+    }
+    if let Some(f) = &r.frf {
+        let n_avg = f.hits_averaged.max(1) as f64;
+        for (lo, hi) in frf_bands(band_hz[0], band_hz[1]) {
+            // medians of the lines' levels: neither the resonance peaks (whose height is the
+            // window's and the resolution's as much as the model's) nor the antiresonance dips
+            // (where noise and leakage dominate |H1|) decide a band's level
+            let (mut m_db, mut p_db, mut sd) = (Vec::new(), Vec::new(), Vec::new());
+            for k in 0..f.freq_hz.len() {
+                if !(f.freq_hz[k] >= lo && f.freq_hz[k] < hi) {
+                    continue;
+                }
+                let h = f.h1_re[k].hypot(f.h1_im[k]);
+                let p = f.predicted_re[k].hypot(f.predicted_im[k]);
+                if !(h > 0.0 && p > 0.0) {
+                    continue;
+                }
+                let g = f.coherence[k].clamp(1e-6, 1.0).sqrt();
+                let rel = (1.0 - g * g).max(0.0).sqrt() / (g * (2.0 * n_avg).sqrt());
+                m_db.push(20.0 * h.log10());
+                p_db.push(20.0 * p.log10());
+                sd.push(20.0 / std::f64::consts::LN_10 * rel);
+            }
+            let n = m_db.len();
+            if n < 4 {
+                continue;
+            }
+            let median = |v: &mut Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            let (m, p) = (median(&mut m_db), median(&mut p_db));
+            // a median's standard error is about 1.25 times the mean's
+            let sd_db = 1.25 * median(&mut sd) / (n as f64).sqrt();
+            // the error of the level in % of the linear magnitude, the uncertainty in dB
+            let mut it = item(
+                format!("frf.{lo:.0}-{hi:.0}_hz.level_db"),
+                m,
+                p,
+                sd_db,
+                "dB",
+                Regime::Standstill,
+                0.0,
+            );
+            it.error_pct = (10f64.powf((m - p) / 20.0) - 1.0) * 100.0;
+            // 0.5 dB is about what a meshed beam model gives off resonance
+            it.significant = it.sigmas > SIGNIFICANT_SIGMAS && (m - p).abs() > 0.5;
+            out.push(it);
+        }
+    }
+    out
+}
+
+/// The speed step of the cut around `speed_rpm` (median spacing of the nearest points).
+fn cut_step_rpm(r: &RunupResults, speed_rpm: f64) -> f64 {
+    let mut speeds: Vec<f64> = r
+        .order_1x
+        .iter()
+        .map(|p| p.speed_rpm)
+        .filter(|s| (s - speed_rpm).abs() < 0.05 * speed_rpm)
+        .collect();
+    speeds.sort_by(f64::total_cmp);
+    let mut steps: Vec<f64> = speeds
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
+    if steps.is_empty() {
+        return f64::NAN;
+    }
+    steps.sort_by(f64::total_cmp);
+    steps[steps.len() / 2]
+}
+
+/// Amplification factor of an amplitude curve's peak near `near_rpm`: `N_c / (N_2 - N_1)`
+/// from the half-power speeds, or from the lower side alone when the curve ends first.
+pub fn amplification_factor(curve: &[(f64, f64)], near_rpm: f64) -> Option<f64> {
+    let (i, &(nc, a)) = curve
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| (p.0 - near_rpm).abs() < 0.1 * near_rpm)
+        .max_by(|x, y| x.1.1.total_cmp(&y.1.1))?;
+    let half = a / std::f64::consts::SQRT_2;
+    let cross = |j: usize, k: usize| {
+        let ((s0, a0), (s1, a1)) = (curve[j], curve[k]);
+        s0 + (half - a0) / (a1 - a0) * (s1 - s0)
+    };
+    let lower = (1..=i)
+        .rev()
+        .find(|&j| curve[j - 1].1 < half)
+        .map(|j| cross(j - 1, j));
+    let upper = (i + 1..curve.len())
+        .find(|&j| curve[j].1 < half)
+        .map(|j| cross(j - 1, j));
+    match (lower, upper) {
+        (Some(n1), Some(n2)) if n2 > n1 => Some(nc / (n2 - n1)),
+        (Some(n1), None) if nc > n1 => Some(nc / (2.0 * (nc - n1))),
+        _ => None,
+    }
+}
+
+/// Speed ranges of the 1X comparison, rpm.
+const ONE_X_RANGE_RPM: f64 = 10_000.0;
+
+/// The observables of a spin-up session.
+pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
+    let mut out = Vec::new();
+    let mut n_by_sweep = std::collections::BTreeMap::<&str, usize>::new();
+    for c in &r.critical_speeds {
+        let n = n_by_sweep.entry(c.sweep).or_insert(0);
+        *n += 1;
+        let Some(m) = &c.measured else { continue };
+        let step = cut_step_rpm(r, m.speed_rpm);
+        let name = format!("critical.{}.{}", c.sweep, n);
+        out.push(item(
+            format!("{name}.speed_rpm"),
+            m.speed_rpm,
+            c.predicted_rpm,
+            step / 12f64.sqrt(),
+            "rpm",
+            Regime::Rotation,
+            MODEL_ACCURACY_PCT,
+        ));
+        let predicted_af = amplification_factor(&r.predicted_curve, c.predicted_rpm);
+        if let (Some(af), Some(paf), [Some(n1), upper]) =
+            (m.amplification_factor, predicted_af, m.half_power_rpm)
+        {
+            // the half-power width is known to about one step on each side
+            let width = upper.map_or(2.0 * (m.speed_rpm - n1), |n2| n2 - n1);
+            let std = af * (2f64.sqrt() * step / 12f64.sqrt()) / width.max(step);
+            out.push(item(
+                format!("{name}.amplification_factor"),
+                af,
+                paf,
+                std,
+                "",
+                Regime::Rotation,
+                // the two estimators (smoothed measured points, the model's curve) differ by
+                // about 3 % on the model itself
+                5.0,
+            ));
+        }
+    }
+    // the 1X curve, range by range
+    if r.predicted_1x.len() == r.order_1x.len() && !r.order_1x.is_empty() {
+        let top = r.order_1x.iter().map(|p| p.speed_rpm).fold(0.0, f64::max);
+        let mut lo = 0.0;
+        while lo < top {
+            let hi = lo + ONE_X_RANGE_RPM;
+            let pts: Vec<(f64, f64)> = r
+                .order_1x
+                .iter()
+                .zip(&r.predicted_1x)
+                .filter(|(p, _)| p.speed_rpm >= lo && p.speed_rpm < hi)
+                .map(|(p, q)| (p.amplitude, *q))
+                .collect();
+            lo = hi;
+            if pts.len() < 8 {
+                continue;
+            }
+            let nf = pts.len() as f64;
+            let rms = |f: fn(&(f64, f64)) -> f64| {
+                (pts.iter().map(|p| f(p).powi(2)).sum::<f64>() / nf).sqrt()
+            };
+            let (m, p) = (rms(|p| p.0), rms(|p| p.1));
+            // scatter: successive differences of the measured points (a smooth curve cancels)
+            let scatter = (pts
+                .windows(2)
+                .map(|w| (w[1].0 - w[0].0).powi(2))
+                .sum::<f64>()
+                / (2.0 * (nf - 1.0)))
+                .sqrt();
+            if p.is_nan() || p <= 0.0 {
+                continue;
+            }
+            out.push(item(
+                format!("one_x.{:.0}-{:.0}_rpm.rms", hi - ONE_X_RANGE_RPM, hi),
+                m,
+                p,
+                scatter / nf.sqrt(),
+                "m/s^2",
+                Regime::Rotation,
+                5.0,
+            ));
+        }
+    }
+    out
+}
+
+/// Where the gap lies.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct GapLocation {
+    /// The significant observables.
+    pub observables: Vec<String>,
+    /// Seen at standstill (hammer tests), in rotation (spin-ups), or both.
+    pub at_standstill: bool,
+    pub in_rotation: bool,
+    /// The free-free modes concerned (1-based).
+    pub modes: Vec<usize>,
+    /// FRF bands concerned, Hz.
+    pub bands_hz: Vec<(f64, f64)>,
+    /// Speed ranges concerned, rpm.
+    pub speed_ranges_rpm: Vec<(f64, f64)>,
+    /// One sentence for people.
+    pub summary: String,
+}
+
+fn parse_range(s: &str, suffix: &str) -> Option<(f64, f64)> {
+    let (a, b) = s.strip_suffix(suffix)?.split_once('-')?;
+    Some((a.parse().ok()?, b.parse().ok()?))
+}
+
+/// Locates the gap among `items`.
+pub fn locate(items: &[GapItem]) -> GapLocation {
+    let mut loc = GapLocation::default();
+    for it in items.iter().filter(|i| i.significant) {
+        loc.observables.push(it.observable.clone());
+        match it.regime {
+            Regime::Standstill => loc.at_standstill = true,
+            Regime::Rotation => loc.in_rotation = true,
+        }
+        let parts: Vec<&str> = it.observable.split('.').collect();
+        match parts.as_slice() {
+            ["free_free", mode, _] => {
+                if let Some(n) = mode.strip_prefix("mode").and_then(|n| n.parse().ok()) {
+                    loc.modes.push(n);
+                }
+            }
+            ["frf", band, _] => loc.bands_hz.extend(parse_range(band, "_hz")),
+            ["one_x", range, _] => loc.speed_ranges_rpm.extend(parse_range(range, "_rpm")),
+            ["critical", _, _, _] => {
+                // a critical speed places the gap at its speed, measured and predicted
+                let lo = it.measured.min(it.predicted);
+                let hi = it.measured.max(it.predicted);
+                if it.unit == "rpm" {
+                    loc.speed_ranges_rpm.push((lo, hi));
+                }
+            }
+            _ => {}
+        }
+    }
+    loc.summary = match (loc.at_standstill, loc.in_rotation) {
+        (false, false) => "no observable leaves the model beyond its uncertainty".into(),
+        (true, false) => format!("at standstill only: {}", loc.observables.join(", ")),
+        (false, true) => format!("in rotation only: {}", loc.observables.join(", ")),
+        (true, true) => format!(
+            "at standstill and in rotation: {}",
+            loc.observables.join(", ")
+        ),
+    };
+    loc
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn octave_bands_cover_the_band_once() {
+        let b = frf_bands(200.0, 6500.0);
+        assert_eq!(b.first().unwrap().0, 200.0);
+        assert_eq!(b.last().unwrap().1, 6500.0);
+        for w in b.windows(2) {
+            assert_eq!(w[0].1, w[1].0);
+        }
+        // 200-400-800-1600-3200-6500 (the 6400-6500 remnant joins the last octave)
+        assert_eq!(b.len(), 5, "{b:?}");
+    }
+
+    #[test]
+    fn amplification_factor_of_an_sdof_curve_is_one_over_two_zeta() {
+        let (zeta, nc) = (0.1, 40_000.0);
+        let curve: Vec<(f64, f64)> = (1..2000)
+            .map(|i| {
+                let s = i as f64 * 40.0;
+                let r = s / nc;
+                // unbalance-like response r^2 / |1 - r^2 + 2 j zeta r|
+                (
+                    s,
+                    r * r / ((1.0 - r * r).powi(2) + (2.0 * zeta * r).powi(2)).sqrt(),
+                )
+            })
+            .collect();
+        let af = amplification_factor(&curve, nc).unwrap();
+        assert!(
+            (af - 1.0 / (2.0 * zeta)).abs() / (1.0 / (2.0 * zeta)) < 0.05,
+            "{af}"
+        );
+    }
+
+    #[test]
+    fn a_difference_is_significant_only_beyond_the_scatter_and_the_model_accuracy() {
+        let a = item("x".into(), 101.0, 100.0, 0.1, "Hz", Regime::Standstill, 0.5);
+        assert!(a.significant && (a.sigmas - 10.0).abs() < 1e-9);
+        let b = item(
+            "x".into(),
+            100.3,
+            100.0,
+            0.01,
+            "Hz",
+            Regime::Standstill,
+            0.5,
+        );
+        assert!(!b.significant, "within the model's accuracy");
+        let c = item("x".into(), 102.0, 100.0, 1.0, "Hz", Regime::Standstill, 0.5);
+        assert!(!c.significant, "within 3 sigma");
+    }
+}
