@@ -25,6 +25,30 @@ fn analysed(path: &Path) -> spinrig::replay::ReplayReport {
     replay_mcap(path, &options, |_| {}).unwrap()
 }
 
+/// The gap of a hammer session against the free-free rig's model, with `effect` added if any.
+fn hammer_gap_against(r: &spinrig::replay::ReplayReport, effect: Option<&str>) -> Vec<GapItem> {
+    let path = common::config_path("free-free.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut cfg = spinrig::config::RigConfig::parse(&text, &path).unwrap();
+    if let Some(e) = effect {
+        spinrig::effects::Effect::parse(e)
+            .unwrap()
+            .apply(&mut cfg, spinrig::record::TestKind::Hammer)
+            .unwrap();
+    }
+    let point = |k: &str| r.session[k].parse::<f64>().unwrap();
+    let model = spinrig::analysis::HammerAnalysis::new(
+        &cfg,
+        point("excitation_point_mm"),
+        point("response_point_mm"),
+    )
+    .unwrap();
+    hammer_gap(
+        &model.repredicted(r.hammer.as_ref().unwrap()),
+        [200.0, 6500.0],
+    )
+}
+
 fn show(label: &str, items: &[GapItem]) {
     println!("{label}:");
     for i in items {
@@ -47,11 +71,10 @@ fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
     let dir = tempfile::tempdir().unwrap();
     let config = common::config_path("free-free.toml");
     let config = config.to_str().unwrap();
-    let band = [200.0, 6500.0];
     let model = dir.path().join("model.mcap");
     simulate(&model, &["--config", config, "--hits", "6"]);
     let r = analysed(&model);
-    let items = hammer_gap(r.hammer.as_ref().unwrap(), band);
+    let items = hammer_gap_against(&r, None);
     show("hammer, the model", &items);
     assert!(
         items
@@ -76,12 +99,28 @@ fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
         ],
     );
     let r = analysed(&heavy);
-    let items = hammer_gap(r.hammer.as_ref().unwrap(), band);
+    let items = hammer_gap_against(&r, None);
     show("hammer, 5 g the model lacks", &items);
     let loc = locate(&items);
     println!("  -> {}", loc.summary);
     assert!(loc.at_standstill && !loc.in_rotation);
     assert!(loc.modes.contains(&1), "{loc:?}");
+
+    // the same measurement against the model with the effect added at its true size: the
+    // gap closes (what the diagnosis will do with fitted parameters)
+    let items = hammer_gap_against(&r, Some("added_mass:mass_g=5,position_mm=93"));
+    show("hammer, 5 g, against the model with the 5 g added", &items);
+    let loc = locate(&items);
+    println!("  -> {}", loc.summary);
+    let mode1 = items
+        .iter()
+        .find(|i| i.observable == "free_free.mode1.freq_hz")
+        .unwrap();
+    assert!(mode1.error_pct.abs() < 0.1, "{mode1:?}");
+    assert!(!loc.modes.contains(&1), "{loc:?}");
+    // not yet understood: the 400-1600 Hz levels stay 0.55-0.71 dB under the model with the
+    // mass added, while they agree within 0.18 dB without it; the FRF bands are not used for
+    // fitting until this is explained
 }
 
 #[test]

@@ -134,6 +134,22 @@ impl HammerAnalysis {
             .collect()
     }
 
+    /// `measured` held against this analysis' model: the comparison recomputed, and the FRF's
+    /// prediction seen through the same exponential window as the measurement (like with like;
+    /// `results` reports the model's own accelerance), the measurement untouched. The
+    /// diagnosis asks it of the nominal model and of models with a candidate effect added.
+    pub fn repredicted(&self, measured: &HammerResults) -> HammerResults {
+        let mut r = measured.clone();
+        r.comparison = compare_modes(&r.modes, &self.predicted_hz());
+        if let Some(f) = r.frf.as_mut() {
+            let predicted = self.windowed_accelerance(&f.freq_hz);
+            f.predicted_re = predicted.iter().map(|v| v.re).collect();
+            f.predicted_im = predicted.iter().map(|v| v.im).collect();
+        }
+        r.verdict = None;
+        r
+    }
+
     pub fn results(&self) -> HammerResults {
         let modes = self.processor.modes();
         let comparison = compare_modes(&modes, &self.predicted_hz());
