@@ -46,6 +46,7 @@ fn hammer_gap_against(r: &spinrig::replay::ReplayReport, effect: Option<&str>) -
     hammer_gap(
         &model.repredicted(r.hammer.as_ref().unwrap()),
         [200.0, 6500.0],
+        &model.predicted_damping_ratios(),
     )
 }
 
@@ -82,6 +83,12 @@ fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
             .any(|i| i.observable.starts_with("free_free.mode1"))
     );
     assert!(items.iter().any(|i| i.observable.starts_with("frf.")));
+    // the window-corrected damping against half the modal loss factor
+    let zeta1 = items
+        .iter()
+        .find(|i| i.observable == "free_free.mode1.damping_ratio")
+        .unwrap();
+    assert!(zeta1.error_pct.abs() < 2.0, "{zeta1:?}");
     let loc = locate(&items);
     println!("  -> {}", loc.summary);
     assert!(loc.observables.is_empty(), "{loc:?}");

@@ -108,6 +108,16 @@ impl HammerAnalysis {
             .collect()
     }
 
+    /// Predicted damping ratios of the modes of `predicted_hz`, in the same order: half the
+    /// modal loss factor (hysteretic damping of the materials).
+    pub fn predicted_damping_ratios(&self) -> Vec<f64> {
+        let m = &self.modes;
+        (m.rigid_count..m.freqs_hz.len())
+            .filter(|&r| m.freqs_hz[r] >= self.band_hz[0] && m.freqs_hz[r] <= self.band_hz[1])
+            .map(|r| 0.5 * m.modal_loss_factors[r])
+            .collect()
+    }
+
     /// The model's accelerance as an exponentially windowed measurement sees it: every pole
     /// moved left by `1/tau` (modes with viscous `zeta = eta/2`; rigid modes unchanged).
     pub fn windowed_accelerance(&self, freqs_hz: &[f64]) -> Vec<crate::fem::eigen::C64> {

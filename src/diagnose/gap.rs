@@ -4,8 +4,8 @@
 //! results structs: no I/O.
 //!
 //! Observables and their uncertainty (one standard deviation of the measurement):
-//! - `free_free.mode<n>.freq_hz`: a free-free mode's frequency (hammer tests), from the modal
-//!   fit's standard deviation;
+//! - `free_free.mode<n>.freq_hz` and `.damping_ratio`: a free-free mode (hammer tests), with
+//!   the modal fit's standard deviations; the predicted damping is half the modal loss factor;
 //! - `frf.<lo>-<hi>_hz.level_db`: the median |H1| level over an octave band against the
 //!   model's, with the random error of |H1| from the coherence, `sqrt(1 - g^2) / (g sqrt(2 n))`
 //!   for `n` hits averaged, carried to the median;
@@ -51,6 +51,9 @@ pub struct GapItem {
 /// Relative error below which a model is taken to hold an observable whatever the sigmas say:
 /// the meshed model itself is not better (0.5 %).
 pub const MODEL_ACCURACY_PCT: f64 = 0.5;
+/// Relative error below which a damping ratio is taken as held: materials' loss factors are
+/// not known better.
+pub const DAMPING_ACCURACY_PCT: f64 = 20.0;
 /// Sigmas beyond which a difference is not the measurement's scatter.
 pub const SIGNIFICANT_SIGMAS: f64 = 3.0;
 
@@ -95,27 +98,39 @@ fn frf_bands(lo_hz: f64, hi_hz: f64) -> Vec<(f64, f64)> {
     bands
 }
 
-/// The observables of a hammer session.
-pub fn hammer_gap(r: &HammerResults, band_hz: [f64; 2]) -> Vec<GapItem> {
+/// The observables of a hammer session; `predicted_damping` holds the model's damping ratio
+/// of each compared mode, in the comparison's order (empty: damping not compared).
+pub fn hammer_gap(r: &HammerResults, band_hz: [f64; 2], predicted_damping: &[f64]) -> Vec<GapItem> {
     let mut out = Vec::new();
-    for c in &r.comparison {
+    for (i, c) in r.comparison.iter().enumerate() {
         let Some(measured) = c.measured_hz else {
             continue;
         };
-        let std = r
+        let estimate = r
             .modes
             .iter()
-            .find(|m| (m.freq_hz - measured).abs() < 1e-9 * measured.max(1.0))
-            .map_or(f64::NAN, |m| m.freq_std_hz);
+            .find(|m| (m.freq_hz - measured).abs() < 1e-9 * measured.max(1.0));
         out.push(item(
             format!("free_free.mode{}.freq_hz", c.mode),
             measured,
             c.predicted_hz,
-            std,
+            estimate.map_or(f64::NAN, |m| m.freq_std_hz),
             "Hz",
             Regime::Standstill,
             MODEL_ACCURACY_PCT,
         ));
+        if let (Some(m), Some(&p)) = (estimate, predicted_damping.get(i)) {
+            out.push(item(
+                format!("free_free.mode{}.damping_ratio", c.mode),
+                m.damping_ratio,
+                p,
+                m.damping_ratio_std,
+                "",
+                Regime::Standstill,
+                // loss factors are known to a few tens of percent at best
+                DAMPING_ACCURACY_PCT,
+            ));
+        }
     }
     if let Some(f) = &r.frf {
         let n_avg = f.hits_averaged.max(1) as f64;
