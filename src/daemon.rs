@@ -186,9 +186,9 @@ fn start_simulator(
     sim: Simulation,
     limit_s: Option<f64>,
     tx: Sender<Feed>,
-) -> Result<std::thread::JoinHandle<()>, DaemonError> {
+) -> std::thread::JoinHandle<()> {
     let mut session = sim.session();
-    Ok(std::thread::spawn(move || {
+    std::thread::spawn(move || {
         let shift_ns = wall_ns().saturating_sub(session.start_ns);
         session.start_ns += shift_ns;
         if tx
@@ -211,7 +211,7 @@ fn start_simulator(
                 break; // the daemon is stopping
             }
         }
-    }))
+    })
 }
 
 /// The replay source: the recording's blocks, paced at `speed` times real time by their own
@@ -705,7 +705,7 @@ pub async fn run_with_source(
             report.source = "simulator".into();
             report.stopped_by = "end of the simulated session".into();
             if let Some(sim) = sim {
-                sim_thread = Some(start_simulator(sim, options.duration_s, tx)?);
+                sim_thread = Some(start_simulator(sim, options.duration_s, tx));
             }
         }
         SourceSpec::Replay { file, speed } => {

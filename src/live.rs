@@ -29,6 +29,7 @@ pub enum LiveError {
 }
 
 struct RawDisplay {
+    channel: Arc<RawChannel>,
     decimator: PeakDecimator,
     pending: SampleBlock,
     samples_per_message: usize,
@@ -108,26 +109,19 @@ impl LiveView {
         Ok(channel)
     }
 
-    fn send(&mut self, channel: &RawChannel, log_time_ns: u64) {
-        channel.log_with_meta(
-            &self.buf,
-            PartialMetadata {
-                log_time: Some(log_time_ns),
-            },
-        );
-        self.published += 1;
-    }
-
     /// Takes a raw block: decimated, and published once `display_block_s` of it has gathered.
     pub fn block(&mut self, block: &SampleBlock) -> Result<(), LiveError> {
-        let topic = format!("{LIVE_PREFIX}{}", block.channel);
-        let channel = self.channel(&topic, "spinrig.v1.SampleBlock")?;
-        let (rate, span) = (self.display_rate_hz, self.display_block_s);
-        let display = self.raw.entry(block.channel.clone()).or_insert_with(|| {
-            let factor = PeakDecimator::factor_for(block.sample_rate_hz, rate);
+        // the channel's display state is made once; later blocks find it without allocating
+        if !self.raw.contains_key(&block.channel) {
+            let channel = self.channel(
+                &format!("{LIVE_PREFIX}{}", block.channel),
+                "spinrig.v1.SampleBlock",
+            )?;
+            let factor = PeakDecimator::factor_for(block.sample_rate_hz, self.display_rate_hz);
             let out_rate = block.sample_rate_hz / factor as f64;
-            let samples_per_message = ((span * out_rate).round() as usize).max(1);
-            RawDisplay {
+            let samples_per_message = ((self.display_block_s * out_rate).round() as usize).max(1);
+            let display = RawDisplay {
+                channel,
                 decimator: PeakDecimator::new(factor),
                 pending: SampleBlock {
                     channel: block.channel.clone(),
@@ -137,8 +131,12 @@ impl LiveView {
                     ..Default::default()
                 },
                 samples_per_message,
-            }
-        });
+            };
+            self.raw.insert(block.channel.clone(), display);
+        }
+        let Some(display) = self.raw.get_mut(&block.channel) else {
+            return Ok(());
+        };
         let factor = display.decimator.factor() as u64;
         // decimated index of the next output sample, and the time of a decimated index
         // (the group completed first in this block began at or before its first sample)
@@ -161,15 +159,10 @@ impl LiveView {
             rest = &rest[take..];
             next += take as u64;
             if display.pending.samples.len() == display.samples_per_message {
-                if channel.has_sinks() {
+                if display.channel.has_sinks() {
                     self.buf.clear();
                     prost::Message::encode_raw(&display.pending, &mut self.buf);
-                    channel.log_with_meta(
-                        &self.buf,
-                        PartialMetadata {
-                            log_time: Some(display.pending.t0_ns),
-                        },
-                    );
+                    send(&display.channel, &self.buf, display.pending.t0_ns);
                     self.published += 1;
                 }
                 display.pending.samples.clear();
@@ -189,7 +182,8 @@ impl LiveView {
         if channel.has_sinks() {
             self.buf.clear();
             message.encode_into(&mut self.buf);
-            self.send(&channel, log_time_ns);
+            send(&channel, &self.buf, log_time_ns);
+            self.published += 1;
         }
         Ok(())
     }
@@ -200,4 +194,13 @@ impl LiveView {
             s.stop().wait().await;
         }
     }
+}
+
+fn send(channel: &RawChannel, message: &[u8], log_time_ns: u64) {
+    channel.log_with_meta(
+        message,
+        PartialMetadata {
+            log_time: Some(log_time_ns),
+        },
+    );
 }

@@ -22,18 +22,25 @@ fn signal(pid: u32, name: &str) {
     assert!(ok, "kill -{name} {pid}");
 }
 
+/// `spinrig run` (no live view) of a 3000 rad/s^2 run-up to 60 krpm held `hold_s`, recording
+/// to `sessions`.
+fn fast_runup(sessions: &std::path::Path, hold_s: f64) -> Command {
+    let mut c = common::spinrig();
+    c.args(["run", "--quiet", "--no-live", "--record-dir"])
+        .arg(sessions)
+        .arg("--set")
+        .arg(format!(
+            "simulator.runup.profile=[{{ramp_to_rpm=60000.0,rate_rad_s2=3000.0}},{{hold_s={hold_s:.1}}}]"
+        ));
+    c
+}
+
 #[test]
 fn run_notifies_systemd_rotates_on_sighup_and_finishes_on_sigterm() {
     let dir = tempfile::tempdir().unwrap();
     let (sock, sock_path) = common::notify_socket(dir.path());
     let sessions = dir.path().join("sessions");
-    let mut child = common::spinrig()
-        .args(["run", "--quiet", "--no-live", "--record-dir"])
-        .arg(&sessions)
-        .args([
-            "--set",
-            "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=3000.0},{hold_s=10.0}]",
-        ])
+    let mut child = fast_runup(&sessions, 10.0)
         .env("NOTIFY_SOCKET", &sock_path)
         .env("WATCHDOG_USEC", "400000")
         .spawn()
@@ -506,15 +513,7 @@ fn a_failing_can_interface_is_reported_retried_and_leaves_valid_recordings() {
 fn sigkill_loses_at_most_one_second() {
     let dir = tempfile::tempdir().unwrap();
     let sessions = dir.path().join("sessions");
-    let mut child = common::spinrig()
-        .args(["run", "--quiet", "--no-live", "--record-dir"])
-        .arg(&sessions)
-        .args([
-            "--set",
-            "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=3000.0},{hold_s=60.0}]",
-        ])
-        .spawn()
-        .unwrap();
+    let mut child = fast_runup(&sessions, 60.0).spawn().unwrap();
     // wait for the file, then some seconds of recording
     let start = Instant::now();
     while mcap_files_if_any(&sessions).is_empty() && start.elapsed() < Duration::from_secs(30) {
