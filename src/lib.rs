@@ -10,6 +10,7 @@
 
 pub mod accept;
 pub mod analysis;
+pub mod blind;
 pub mod compare;
 pub mod config;
 pub mod daemon;

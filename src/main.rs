@@ -43,6 +43,32 @@ enum Command {
     /// Acceptance checks of recordings against the rig config's limits and the model
     /// (exit 0 all passed, 1 a check failed, 2 bad input).
     Accept(AcceptArgs),
+    /// The sim-to-real gap: where recordings leave the model, which unmodelled effect explains
+    /// it, how far the gap shrinks with it (and on the recordings not fitted); `--blind N`
+    /// checks the diagnosis on simulated sessions whose effect it is not told.
+    Diagnose(DiagnoseArgs),
+}
+
+#[derive(Args)]
+struct DiagnoseArgs {
+    /// Recordings (.mcap) of hammer tests and run-ups of the same rotor.
+    #[arg(required_unless_present = "blind")]
+    files: Vec<PathBuf>,
+    /// Hold them against this rig config instead of the one attached to each recording.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Write gap.svg (each observable's error before and after the verdict's effect) here.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
+    /// Generate N simulated cases with hidden effects, diagnose each without the truth and
+    /// print the confusion matrix and the scores.
+    #[arg(long, value_name = "N", conflicts_with = "files")]
+    blind: Option<usize>,
+    /// Seed of the blind cases.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -644,6 +670,80 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
     ended.map_or(Ok(()), Err)
 }
 
+/// A recording replayed and analysed (its attached config or `config`); damage and analysis
+/// errors are bad input naming the file.
+fn replay_analysed(
+    path: &std::path::Path,
+    config: Option<&RigConfig>,
+) -> Result<spinrig::replay::ReplayReport, Failure> {
+    let options = ReplayOptions {
+        analyse: true,
+        config: config.cloned(),
+        ..Default::default()
+    };
+    let file = path.display().to_string();
+    let r = spinrig::replay::replay_mcap(path, &options, |_| {})
+        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    if let Some(d) = &r.damage {
+        return Err(Failure::BadInput(format!(
+            "{file}: {}\n  {}",
+            d.error, d.explanation
+        )));
+    }
+    if let Some(e) = &r.analysis_error {
+        return Err(Failure::BadInput(format!(
+            "{file}: cannot be analysed: {e}"
+        )));
+    }
+    Ok(r)
+}
+
+fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
+    if let Some(n) = args.blind {
+        let report = spinrig::blind::run(n, args.seed).map_err(Failure::BadInput)?;
+        if args.json {
+            return print_json(&report);
+        }
+        out!("{}", report.table());
+        return Ok(());
+    }
+    let config = args
+        .config
+        .as_ref()
+        .map(|p| RigConfig::load(p))
+        .transpose()
+        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let started = std::time::Instant::now();
+    let mut sessions = Vec::new();
+    for path in &args.files {
+        let file = path.display().to_string();
+        let r = replay_analysed(path, config.as_ref())?;
+        let label = path
+            .file_name()
+            .map_or(file.clone(), |n| n.to_string_lossy().into_owned());
+        sessions.push(
+            spinrig::diagnose::Session::from_replay(&r, &label)
+                .map_err(|e| Failure::BadInput(format!("{file}: {e}")))?,
+        );
+    }
+    let analysed_s = started.elapsed().as_secs_f64();
+    let d = spinrig::diagnose::diagnose(&sessions).map_err(Failure::BadInput)?;
+    tracing::info!(
+        analysed_s,
+        diagnosed_s = started.elapsed().as_secs_f64() - analysed_s,
+        evaluations = d.evaluations,
+        "diagnosis done"
+    );
+    if let Some(dir) = &args.plots {
+        spinrig::plots::gap_plot(dir, &d).map_err(|e| Failure::BadInput(e.to_string()))?;
+    }
+    if args.json {
+        return print_json(&d);
+    }
+    out!("{}", spinrig::diagnose::fit::table(&d));
+    Ok(())
+}
+
 fn run_accept(args: &AcceptArgs) -> Result<(), Failure> {
     let config = args
         .config
@@ -653,25 +753,8 @@ fn run_accept(args: &AcceptArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::BadInput(e.to_string()))?;
     let mut report = spinrig::accept::AcceptReport::default();
     for path in &args.files {
-        let options = ReplayOptions {
-            analyse: true,
-            config: config.clone(),
-            ..Default::default()
-        };
         let file = path.display().to_string();
-        let r = spinrig::replay::replay_mcap(path, &options, |_| {})
-            .map_err(|e| Failure::BadInput(e.to_string()))?;
-        if let Some(d) = &r.damage {
-            return Err(Failure::BadInput(format!(
-                "{file}: {}\n  {}",
-                d.error, d.explanation
-            )));
-        }
-        if let Some(e) = &r.analysis_error {
-            return Err(Failure::BadInput(format!(
-                "{file}: cannot be analysed: {e}"
-            )));
-        }
+        let r = replay_analysed(path, config.as_ref())?;
         let test = r.session.get("test").cloned().unwrap_or_default();
         let checks = match (&r.hammer, &r.runup) {
             (Some(h), _) => spinrig::accept::hammer_checks(&file, h),
@@ -795,6 +878,7 @@ fn main() -> ExitCode {
         Command::Recover(args) => run_recover(args),
         Command::Export(args) => run_export(args),
         Command::Accept(args) => run_accept(args),
+        Command::Diagnose(args) => run_diagnose(args),
         Command::Run(args) => run_daemon(args),
     };
     match result {

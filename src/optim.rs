@@ -61,12 +61,20 @@ fn jacobian(
     r0: &DVector<f64>,
     limits: &[(f64, f64)],
     map: &dyn Fn(&[f64]) -> Vec<f64>,
+    forward: bool,
+    step_share: Option<f64>,
 ) -> Option<DMatrix<f64>> {
     let mut j = DMatrix::zeros(r0.len(), x.len());
     for k in 0..x.len() {
         let (lo, hi) = limits[k];
-        let h = 1e-6 * x[k].abs().max(1e-3).min((hi - lo).max(f64::MIN_POSITIVE));
-        let (up, down) = (x[k] + h <= hi, x[k] - h >= lo);
+        let h = match step_share {
+            Some(s) if hi > lo => s * (hi - lo),
+            _ => 1e-6 * x[k].abs().max(1e-3).min((hi - lo).max(f64::MIN_POSITIVE)),
+        };
+        let (up, down) = (
+            x[k] + h <= hi,
+            x[k] - h >= lo && !(forward && x[k] + h <= hi),
+        );
         let mut xp = x.to_vec();
         let mut xm = x.to_vec();
         let col = match (up, down) {
@@ -99,6 +107,53 @@ pub fn least_squares(
     bounds: &[Bound],
     max_iterations: usize,
 ) -> Option<Fit> {
+    least_squares_with(
+        residuals,
+        start,
+        bounds,
+        &Settings {
+            max_iterations,
+            ..Settings::default()
+        },
+    )
+}
+
+/// Stopping rules of `least_squares_with`.
+#[derive(Clone, Copy, Debug)]
+pub struct Settings {
+    pub max_iterations: usize,
+    /// Stop once an accepted step lowers the cost by less than this share of it.
+    pub rel_tolerance: f64,
+    /// Trial steps (each an evaluation) an iteration may spend raising the damping.
+    pub max_trials: usize,
+    /// Forward differences in the Jacobian (one evaluation a parameter instead of two).
+    pub forward_differences: bool,
+    /// Difference step as a share of the (internal) box width, for residuals that are not
+    /// smooth at the default 1e-6 relative step (peaks picked on a grid); `None`: default.
+    pub step_share: Option<f64>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 100,
+            rel_tolerance: 1e-12,
+            max_trials: 40,
+            forward_differences: false,
+            step_share: None,
+        }
+    }
+}
+
+/// `least_squares` with its stopping rules given (costly residuals: stop when the cost no
+/// longer moves at the precision that matters).
+pub fn least_squares_with(
+    residuals: &mut Residuals<'_>,
+    start: &[f64],
+    bounds: &[Bound],
+    settings: &Settings,
+) -> Option<Fit> {
+    let max_iterations = settings.max_iterations;
     let map =
         |x: &[f64]| -> Vec<f64> { x.iter().zip(bounds).map(|(&x, b)| b.to_param(x)).collect() };
     let limits: Vec<(f64, f64)> = bounds.iter().map(|b| b.internal()).collect();
@@ -113,7 +168,15 @@ pub fn least_squares(
     let mut iterations = 0;
     for it in 0..max_iterations {
         iterations = it + 1;
-        let j = jacobian(residuals, &x, &r, &limits, &map)?;
+        let j = jacobian(
+            residuals,
+            &x,
+            &r,
+            &limits,
+            &map,
+            settings.forward_differences,
+            settings.step_share,
+        )?;
         let g = j.transpose() * &r;
         // active set: on a bound with the descent direction (-g) pointing outside
         let free: Vec<usize> = (0..x.len())
@@ -132,7 +195,7 @@ pub fn least_squares(
         let floor = 1e-9 * jtj.diagonal().max().max(f64::MIN_POSITIVE);
         let mut improved = false;
         let mut converged = false;
-        for _ in 0..40 {
+        for _ in 0..settings.max_trials {
             let mut a = jtj.clone();
             for d in 0..a.nrows() {
                 a[(d, d)] += lambda * jtj[(d, d)].max(floor);
@@ -159,7 +222,7 @@ pub fn least_squares(
                     cost = ct;
                     lambda = (lambda / 3.0).max(1e-12);
                     improved = true;
-                    converged = decrease < 1e-12 || moved < 1e-12;
+                    converged = decrease < settings.rel_tolerance || moved < 1e-12;
                     break;
                 }
             }
@@ -169,7 +232,15 @@ pub fn least_squares(
             break;
         }
     }
-    Some(finish(residuals, &map(&x), r, cost, bounds, iterations))
+    Some(finish(
+        residuals,
+        &map(&x),
+        r,
+        cost,
+        bounds,
+        iterations,
+        settings.step_share,
+    ))
 }
 
 fn finish(
@@ -179,12 +250,13 @@ fn finish(
     cost: f64,
     bounds: &[Bound],
     iterations: usize,
+    step_share: Option<f64>,
 ) -> Fit {
     let n = params.len();
     let limits: Vec<(f64, f64)> = bounds.iter().map(|b| (b.lo, b.hi)).collect();
     let identity = |p: &[f64]| p.to_vec();
     let dof = r.len().saturating_sub(n).max(1) as f64;
-    let std_dev = jacobian(residuals, params, &r, &limits, &identity)
+    let std_dev = jacobian(residuals, params, &r, &limits, &identity, false, step_share)
         .and_then(|j| (j.transpose() * &j).try_inverse())
         .map(|cov| {
             (0..n)

@@ -509,3 +509,86 @@ where
     root.present().map_err(e)?;
     Ok(())
 }
+
+/// `gap.svg` in `dir`: each fitted observable's difference from the model in its standard
+/// deviations, against the nominal model and with the verdict's best candidate added.
+pub fn gap_plot(dir: &Path, d: &crate::diagnose::Diagnosis) -> Result<PathBuf, PlotError> {
+    register_font();
+    let file = dir.join("gap.svg");
+    let err = |message: String| PlotError {
+        file: file.clone(),
+        message,
+    };
+    std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+    let signed = |g: &crate::diagnose::fit::GapEntry| {
+        (g.measured - g.predicted) / g.std.max(f64::MIN_POSITIVE)
+    };
+    let rows: Vec<(String, f64, Option<f64>)> = d
+        .gap
+        .iter()
+        .filter(|g| g.fitted)
+        .map(|g| {
+            let after = d
+                .gap_after
+                .iter()
+                .find(|a| a.session == g.session && a.observable == g.observable)
+                .map(signed);
+            (format!("{}: {}", g.session, g.observable), signed(g), after)
+        })
+        .collect();
+    let top = rows
+        .iter()
+        .flat_map(|r| [r.1.abs(), r.2.map_or(0.0, f64::abs)])
+        .fold(3.5, f64::max)
+        .min(1e6);
+    let height = 120 + 22 * rows.len() as u32;
+    {
+        let root = SVGBackend::new(&file, (1100, height)).into_drawing_area();
+        let draw = || -> Result<(), Box<dyn std::error::Error + '_>> {
+            root.fill(&WHITE)?;
+            let caption = format!(
+                "gap in standard deviations: nominal (grey), with {} (blue)",
+                d.verdict.best.as_deref().unwrap_or("no candidate")
+            );
+            let mut chart = ChartBuilder::on(&root)
+                .caption(caption, ("sans-serif", 16))
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(430)
+                .build_cartesian_2d(-top * 1.05..top * 1.05, 0f64..rows.len().max(1) as f64)?;
+            let labels: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+            chart
+                .configure_mesh()
+                .y_labels(rows.len().max(1))
+                .y_label_formatter(&|y| {
+                    let i = y.floor() as usize;
+                    labels.get(i).cloned().unwrap_or_default()
+                })
+                .x_desc("(measured - predicted) / sigma")
+                .draw()?;
+            for (i, (_, before, after)) in rows.iter().enumerate() {
+                let y = i as f64;
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(0.0, y + 0.5), (*before, y + 0.9)],
+                    RGBColor(150, 150, 150).filled(),
+                )))?;
+                if let Some(a) = after {
+                    chart.draw_series(std::iter::once(Rectangle::new(
+                        [(0.0, y + 0.1), (*a, y + 0.5)],
+                        BLUE.filled(),
+                    )))?;
+                }
+            }
+            for x in [-3.0, 3.0] {
+                chart.draw_series(LineSeries::new(
+                    [(x, 0.0), (x, rows.len() as f64)],
+                    RED.stroke_width(1),
+                ))?;
+            }
+            root.present()?;
+            Ok(())
+        };
+        draw().map_err(|e| err(e.to_string()))?;
+    }
+    Ok(file)
+}

@@ -41,7 +41,7 @@ pub struct BranchReport {
     pub damping_ratio: Vec<f64>,
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub struct CampbellReport {
     pub speeds_rpm: Vec<f64>,
     pub branches: Vec<BranchReport>,

@@ -54,6 +54,9 @@ pub struct ReplayReport {
     pub runup: Option<crate::analysis::RunupResults>,
     /// Why the session could not be analysed, when it could not.
     pub analysis_error: Option<String>,
+    /// The rig config the session was analysed with (the attached one or `--config`).
+    #[serde(skip)]
+    pub analysis_config: Option<Box<RigConfig>>,
 }
 
 /// Where a file was damaged and what is known to be lost.
@@ -159,7 +162,11 @@ pub fn replay_mcap(
                         config_text.as_deref(),
                         options.config.as_ref(),
                     ) {
-                        Ok(a) => analysis = a,
+                        Ok(Some((a, config))) => {
+                            analysis = Some(a);
+                            report.analysis_config = Some(Box::new(config));
+                        }
+                        Ok(None) => {}
                         Err(e) => {
                             tracing::warn!(file = %path.display(), "not analysed: {e}");
                             report.analysis_error = Some(e);
@@ -266,14 +273,14 @@ pub fn replay_mcap(
     Ok(report)
 }
 
-/// The analysis a recording asks for, with its attached config or `config`: `None` for a test
-/// kind that has none.
+/// The analysis a recording asks for, with its attached config or `config`, and the config it
+/// used: `None` for a test kind that has none.
 fn session_analysis(
     path: &Path,
     session: &BTreeMap<String, String>,
     config_text: Option<&str>,
     config: Option<&RigConfig>,
-) -> Result<Option<SessionAnalysis>, String> {
+) -> Result<Option<(SessionAnalysis, RigConfig)>, String> {
     let test = session.get("test").map(String::as_str);
     if !matches!(test, Some("hammer" | "runup")) {
         return Ok(None);
@@ -295,7 +302,7 @@ fn session_analysis(
     };
     if test == Some("runup") {
         return crate::analysis::RunupAnalysis::new(config)
-            .map(|a| Some(SessionAnalysis::Runup(Box::new(a))));
+            .map(|a| Some((SessionAnalysis::Runup(Box::new(a)), config.clone())));
     }
     let point = |key: &str| -> Result<f64, String> {
         session
@@ -308,7 +315,7 @@ fn session_analysis(
         point("excitation_point_mm")?,
         point("response_point_mm")?,
     )
-    .map(|a| Some(SessionAnalysis::Hammer(Box::new(a))))
+    .map(|a| Some((SessionAnalysis::Hammer(Box::new(a)), config.clone())))
 }
 
 pub(crate) fn session_from(

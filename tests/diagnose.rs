@@ -183,3 +183,117 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
         "{loc:?}"
     );
 }
+
+/// `spinrig diagnose` on a hammer test and a run-up of one rotor.
+fn diagnose_json(files: &[&Path]) -> serde_json::Value {
+    let mut args: Vec<&OsStr> = vec![OsStr::new("diagnose"), OsStr::new("--json")];
+    args.extend(files.iter().map(|p| p.as_os_str()));
+    common::json_ok(&args)
+}
+
+#[test]
+fn diagnose_names_stiffer_o_rings_fits_their_scale_and_finds_no_gap_on_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = common::config_path("free-free.toml");
+    let config = config.to_str().unwrap();
+    let ramp = "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16},{hold_s=0.5}]";
+    let (hammer, model, stiff) = (
+        dir.path().join("hammer.mcap"),
+        dir.path().join("runup.mcap"),
+        dir.path().join("stiff.mcap"),
+    );
+    simulate(&hammer, &["--config", config, "--hits", "6"]);
+    simulate(&model, &["--seed", "21", "--set", ramp]);
+    simulate(
+        &stiff,
+        &[
+            "--seed",
+            "21",
+            "--set",
+            ramp,
+            "--effect",
+            "support_stiffness:scale=1.21",
+        ],
+    );
+
+    let d = diagnose_json(&[&hammer, &model]);
+    println!("model: {}", d["verdict"]);
+    assert_eq!(d["verdict"]["effect"], "none", "{}", d["verdict"]);
+    assert_eq!(d["gap_present"], false);
+
+    let d = diagnose_json(&[&hammer, &stiff]);
+    println!("stiffer O-rings: {}", d["verdict"]);
+    assert_eq!(
+        d["verdict"]["effect"], "support_stiffness",
+        "{}",
+        d["verdict"]
+    );
+    let best = &d["candidates"][0];
+    let scale = best["parameters"]["scale"]["value"].as_f64().unwrap();
+    println!(
+        "  scale {scale:.4} +/- {:.4}, gap {:.2} -> {:.2} %, held-out (hammer) {:.2} -> {:.2} %",
+        best["parameters"]["scale"]["std"].as_f64().unwrap(),
+        best["gap_before_pct"].as_f64().unwrap(),
+        best["gap_after_pct"].as_f64().unwrap(),
+        best["heldout_gap_before_pct"].as_f64().unwrap(),
+        best["heldout_gap_after_pct"].as_f64().unwrap(),
+    );
+    assert!((scale / 1.21 - 1.0).abs() < 0.05, "{scale}");
+    // the gap is in rotation: the O-rings do nothing to the free-free rotor
+    assert_eq!(d["location"]["in_rotation"], true);
+    assert_eq!(d["location"]["at_standstill"], false);
+    for key in ["observable", "measured", "predicted", "error_pct"] {
+        assert!(d["gap"][0].get(key).is_some(), "gap lacks {key}");
+    }
+    for key in [
+        "effect",
+        "parameters",
+        "gap_before_pct",
+        "gap_after_pct",
+        "heldout_gap_before_pct",
+        "heldout_gap_after_pct",
+        "evidence",
+    ] {
+        assert!(best.get(key).is_some(), "candidate lacks {key}");
+    }
+}
+
+#[test]
+fn diagnose_finds_an_added_mass_and_declares_it_confounded_with_a_disk_at_that_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = common::config_path("free-free.toml");
+    let config = config.to_str().unwrap();
+    let ramp = "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16},{hold_s=0.5}]";
+    let (hammer, runup) = (
+        dir.path().join("hammer.mcap"),
+        dir.path().join("runup.mcap"),
+    );
+    // 5 g at the shaft's end (93 mm): a point mass there and a thin disk there are one thing
+    let effect = "added_mass:mass_g=5,position_mm=93";
+    simulate(
+        &hammer,
+        &["--config", config, "--hits", "6", "--effect", effect],
+    );
+    simulate(&runup, &["--seed", "21", "--set", ramp, "--effect", effect]);
+    let d = diagnose_json(&[&hammer, &runup]);
+    println!("5 g at 93 mm: {}", d["verdict"]);
+    assert_eq!(d["verdict"]["best"], "added_mass", "{}", d["verdict"]);
+    let confounded: Vec<&str> = d["verdict"]["confounded_with"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    assert!(
+        d["verdict"]["effect"] == "added_mass"
+            || (d["verdict"]["effect"] == "ambiguous" && confounded.contains(&"added_mass")),
+        "{}",
+        d["verdict"]
+    );
+    let best = &d["candidates"][0];
+    let mass = best["parameters"]["mass_g"]["value"].as_f64().unwrap();
+    let pos = best["parameters"]["position_mm"]["value"].as_f64().unwrap();
+    println!("  {mass:.3} g at {pos:.1} mm");
+    assert!((mass / 5.0 - 1.0).abs() < 0.05, "{mass}");
+    assert!((pos - 93.0).abs() < 2.0, "{pos}");
+}

@@ -112,6 +112,18 @@ pub struct RunupModel {
 
 impl RunupModel {
     pub fn new(config: &RigConfig) -> Result<Self, String> {
+        Self::build(config, None)
+    }
+
+    /// The model for holding a measured run-up against (`diagnose`): the unbalance response
+    /// only, on a grid to `top_rpm` (a tenth above the measured top speed is enough); no
+    /// Campbell diagram, burst or critical-speed prediction (half a second, and the diagnosis
+    /// evaluates many models).
+    pub fn for_response(config: &RigConfig, top_rpm: f64) -> Result<Self, String> {
+        Self::build(config, Some(top_rpm))
+    }
+
+    fn build(config: &RigConfig, response_only_to_rpm: Option<f64>) -> Result<Self, String> {
         let rig = &config.rig.name;
         let case_mass = config.rig.case_mass_kg.ok_or_else(|| {
             format!("rig '{rig}': rig.case_mass_kg is needed to predict the case response")
@@ -128,7 +140,8 @@ impl RunupModel {
         let (_, design) = model.unbalance(Arrangement::Static).ok_or_else(|| {
             format!("rig '{rig}': [unbalance] (planes and balance grade) is needed for a run-up")
         })?;
-        let n = (rated / GRID_STEP_RPM).ceil() as usize + 2;
+        let grid_top = response_only_to_rpm.map_or(rated, |t| t.clamp(GRID_STEP_RPM, rated));
+        let n = (grid_top / GRID_STEP_RPM).ceil() as usize + 2;
         let grid_rpm: Vec<f64> = (0..n).map(|i| i as f64 * GRID_STEP_RPM).collect();
         let mut unit_response = Vec::new();
         for u in &design {
@@ -146,17 +159,29 @@ impl RunupModel {
             }
             unit_response.push(row);
         }
-        let prediction = crate::predict::predict(config, PredictOptions::default())
-            .map_err(|e| e.to_string())?;
-        let rd = prediction
-            .rotordynamics
-            .ok_or_else(|| format!("rig '{rig}': no rotordynamic prediction"))?;
-        let forward_criticals_rpm = rd
-            .critical_speeds
-            .iter()
-            .filter(|c| c.whirl == crate::fem::campbell::Whirl::Forward)
-            .map(|c| c.rpm)
-            .collect();
+        let (forward_criticals_rpm, first_flexural_rpm, burst_rpm, campbell) =
+            match response_only_to_rpm {
+                Some(_) => (Vec::new(), None, None, CampbellReport::default()),
+                None => {
+                    let prediction = crate::predict::predict(config, PredictOptions::default())
+                        .map_err(|e| e.to_string())?;
+                    let rd = prediction
+                        .rotordynamics
+                        .ok_or_else(|| format!("rig '{rig}': no rotordynamic prediction"))?;
+                    let forward = rd
+                        .critical_speeds
+                        .iter()
+                        .filter(|c| c.whirl == crate::fem::campbell::Whirl::Forward)
+                        .map(|c| c.rpm)
+                        .collect();
+                    (
+                        forward,
+                        rd.first_flexural_critical_rpm,
+                        prediction.burst_speed_rpm,
+                        rd.campbell,
+                    )
+                }
+            };
         let planes_mm = config
             .unbalance
             .as_ref()
@@ -169,9 +194,9 @@ impl RunupModel {
             rotor_mass_kg: model.rotor_mass_kg(),
             rated_speed_rpm: rated,
             forward_criticals_rpm,
-            first_flexural_rpm: rd.first_flexural_critical_rpm,
-            burst_rpm: prediction.burst_speed_rpm,
-            campbell: rd.campbell,
+            first_flexural_rpm,
+            burst_rpm,
+            campbell,
             design_unbalance: design
                 .iter()
                 .map(|u| C64::from_polar(u.amount_kg_m, u.phase_rad))
@@ -181,6 +206,22 @@ impl RunupModel {
                 .as_ref()
                 .map_or(0.0, |u| u.balance_grade_mm_s),
         })
+    }
+
+    /// The critical speeds of the 1X response to the design unbalance on the model's grid:
+    /// what a run-up of this rig would show (`diagnose` compares candidate models by it).
+    pub fn design_criticals(&self) -> Vec<MeasuredPeak> {
+        let top = self.grid_rpm.last().copied().unwrap_or(0.0);
+        find_peaks(
+            &self.curve(&self.design_unbalance, top),
+            &CriticalSettings {
+                smooth: 0,
+                ..Default::default()
+            },
+        )
+        .into_iter()
+        .filter(|k| k.critical)
+        .collect()
     }
 
     /// The unit responses at `rpm` (linear between grid speeds).
@@ -416,12 +457,57 @@ pub struct RunupAnalysis {
 
 impl RunupAnalysis {
     pub fn new(config: &RigConfig) -> Result<Self, String> {
+        Self::with_model(config, RunupModel::new(config)?)
+    }
+
+    /// `measured` held against the unbalance response of the rig `config` describes (the
+    /// diagnosis asks it of models with a candidate effect added): the balance refitted, the
+    /// critical speeds and the predicted 1X recomputed from the measured 1X cut, everything
+    /// measured kept. No Campbell or burst prediction (`RunupModel::for_response`).
+    pub fn repredicted(
+        config: &RigConfig,
+        measured: &RunupResults,
+    ) -> Result<RunupResults, String> {
+        let top = measured
+            .order_1x
+            .iter()
+            .map(|p| p.speed_rpm)
+            .fold(0.0, f64::max);
+        let model = RunupModel::for_response(config, 1.15 * top + 2.0 * GRID_STEP_RPM)?;
+        let mut a = Self::with_model(config, model)?;
+        a.vibration_cut = measured.one_x_source == "vibration";
+        a.one_x = measured.order_1x.clone();
+        a.one_x_units = a
+            .one_x
+            .iter()
+            .map(|p| a.model.unit_at(p.speed_rpm))
+            .collect();
+        a.max_point = a
+            .one_x
+            .iter()
+            .max_by(|x, y| x.speed_rpm.total_cmp(&y.speed_rpm))
+            .map(|p| (p.time_s, p.speed_rpm));
+        a.summary = measured.speed.clone();
+        let mut r = a.results();
+        r.order_2x = measured.order_2x.clone();
+        r.waterfall_rows = measured.waterfall_rows;
+        r.waterfall_peaks = measured.waterfall_peaks.clone();
+        r.waterfall_freq_step_hz = measured.waterfall_freq_step_hz;
+        r.waterfall = measured.waterfall.clone();
+        r.other_channels = measured.other_channels.clone();
+        r.online_critical_speeds = measured.online_critical_speeds.clone();
+        r.max_one_x = measured.max_one_x;
+        r.alarms = measured.alarms.clone();
+        r.response_channel = measured.response_channel.clone();
+        Ok(r)
+    }
+
+    fn with_model(config: &RigConfig, model: RunupModel) -> Result<Self, String> {
         let response = config
             .channel(ChannelRole::Response)
             .ok_or("the rig config has no channel with role = \"response\"")?;
         let tacho = config.channel(ChannelRole::Tacho);
         let ppr = tacho.map_or(1, |c| c.pulses_per_rev);
-        let model = RunupModel::new(config)?;
         let p = &config.processing.runup;
         let fs = config.daq.sample_rate_hz;
         let design = model.curve(&model.design_unbalance, model.rated_speed_rpm);

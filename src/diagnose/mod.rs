@@ -1,5 +1,14 @@
-//! The sim-to-real gap (`spinrig diagnose`, being built): where the measurements leave the
-//! model (`gap`); the candidate effects that would explain it and their fit come next. Pure
-//! numerics on results: no I/O, no async.
+//! The sim-to-real gap (`spinrig diagnose`): where the measurements leave the model (`gap`),
+//! what the model predicts of them with an effect added and what it is unsure of
+//! (`observe`), the candidate effects (`candidates`), their fit, evidence, identifiability and
+//! validation (`fit`), and the test that would separate confounded candidates (`separate`).
+//! Pure numerics on results: no I/O, no async.
 
+pub mod candidates;
+pub mod fit;
 pub mod gap;
+pub mod observe;
+pub mod separate;
+
+pub use fit::{Diagnosis, diagnose};
+pub use observe::{Measurement, Session};

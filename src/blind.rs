@@ -1,0 +1,589 @@
+//! `spinrig diagnose --blind N --seed S`: the diagnosis checked on data whose effect it is not
+//! told. Each case is a rotor drawn at random (nuisance: Young's modulus, density and
+//! diameters each uniform within +/-2 %, sensor noise 0.5 to 2 times the config's) with a
+//! hidden effect (a library effect of random kind and size, none, two of them, or one outside
+//! the library: a shaft segment machined 4-8 % thin). Four sessions are simulated of it: a
+//! hammer test and a spin-up that the diagnosis sees (analysed against the nominal embedded
+//! configs, exactly as recordings would be), and a second hammer test (other hits) and a
+//! second spin-up (other ramp) that it never sees, on which the fitted effect is validated.
+//! Sessions are simulated and analysed in memory (the recording code path is the replay's;
+//! here nothing is written).
+
+use crate::analysis::{HammerAnalysis, RunupAnalysis};
+use crate::config::RigConfig;
+use crate::diagnose::diagnose;
+use crate::diagnose::observe::{Baseline, Measurement, NUISANCES, Session};
+use crate::effects::{Effect, End, NAMES};
+use crate::record::TestKind;
+use crate::rng::Rng;
+use crate::source::sim::{SimOptions, Simulation};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+const HAMMER_TOML: &str = include_str!("../rig-configs/free-free.toml");
+const RUNUP_TOML: &str = include_str!("../rig-configs/etc-prototype.toml");
+/// Spin-ups of the cases: to 60 krpm (past the first critical near 38.5 krpm) at about
+/// 3000 rpm/s, and the withheld one to 55 krpm at 2000 rpm/s.
+const RAMPS: [&str; 2] = [
+    "[{ramp_to_rpm = 60000.0, rate_rad_s2 = 314.16}, {hold_s = 0.5}]",
+    "[{ramp_to_rpm = 55000.0, rate_rad_s2 = 209.44}, {hold_s = 0.5}]",
+];
+/// A case's effect must move the diagnosed observables by this chi-square (5 sigma) to count
+/// as detectable.
+const DETECTABLE_CHI2: f64 = 25.0;
+
+/// What was hidden in a case.
+#[derive(Clone, Debug, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Hidden {
+    None,
+    Single(Effect),
+    Two(Effect, Effect),
+    /// Outside the library: a shaft segment's outer diameter scaled by `1 - thinner`.
+    ThinSegment {
+        segment: usize,
+        thinner: f64,
+    },
+}
+
+impl Hidden {
+    fn class(&self) -> String {
+        match self {
+            Hidden::None => "none".into(),
+            Hidden::Single(e) => e.name().into(),
+            Hidden::Two(..) => "two effects".into(),
+            Hidden::ThinSegment { .. } => "outside library".into(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CaseReport {
+    pub case: usize,
+    pub hidden: Hidden,
+    pub class: String,
+    /// Nuisance drawn: E, density, diameters, relative; noise scale.
+    pub nuisance: [f64; 4],
+    /// Chi-square by which the hidden effect alone moves the diagnosed observables.
+    pub effect_chi2: Option<f64>,
+    pub detectable: bool,
+    pub verdict: String,
+    pub best: Option<String>,
+    pub confounded_with: Vec<String>,
+    /// Relative error of the best candidate's first parameter when it names the truth.
+    pub parameter_error: Option<f64>,
+    /// rms error % of the withheld sessions' gap before and after the best candidate's fit.
+    pub withheld_gap_before_pct: Option<f64>,
+    pub withheld_gap_after_pct: Option<f64>,
+    pub seconds: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct BlindReport {
+    pub seed: u64,
+    pub cases: Vec<CaseReport>,
+    /// Truth class -> verdict -> count.
+    pub confusion: BTreeMap<String, BTreeMap<String, usize>>,
+    pub identifiable_single: usize,
+    /// The best-ranked candidate names the truth, on detectable single-effect cases.
+    pub top1_accuracy: Option<f64>,
+    /// Detectable single-effect cases whose best candidate is wrong and the truth is not in
+    /// the confounded set the verdict declared.
+    pub undeclared_confusions: usize,
+    pub median_parameter_error: Option<f64>,
+    /// Median of `1 - after / before` on the withheld sessions, detectable single-effect
+    /// cases named right.
+    pub median_withheld_shrink: Option<f64>,
+    pub no_effect_cases: usize,
+    pub none_rate: Option<f64>,
+    pub wall_time_s: f64,
+}
+
+fn parse(text: &str, name: &str) -> Result<RigConfig, String> {
+    RigConfig::parse(text, std::path::Path::new(name)).map_err(|e| e.to_string())
+}
+
+fn log_uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
+    (rng.range(lo.ln(), hi.ln())).exp()
+}
+
+/// A library effect of random kind (index `kind`) and size.
+fn draw_effect(rng: &mut Rng, kind: usize, shaft_mm: f64) -> Effect {
+    match kind {
+        0 => Effect::ActivePartStiffness {
+            scale: if rng.chance(0.5) {
+                log_uniform(rng, 0.4, 0.85)
+            } else {
+                log_uniform(rng, 1.2, 2.5)
+            },
+        },
+        1 => Effect::AddedMass {
+            mass_kg: log_uniform(rng, 1.0, 20.0) * 1e-3,
+            position_mm: rng.range(0.05, 0.95) * shaft_mm,
+        },
+        2 => Effect::SupportTemperature {
+            delta_c: if rng.chance(0.3) {
+                rng.range(-15.0, -3.0)
+            } else {
+                rng.range(3.0, 40.0)
+            },
+        },
+        3 => Effect::SupportStiffness {
+            scale: if rng.chance(0.5) {
+                log_uniform(rng, 0.6, 0.92)
+            } else {
+                log_uniform(rng, 1.08, 1.6)
+            },
+        },
+        4 => Effect::MagneticPull {
+            stiffness_n_m: log_uniform(rng, 3e4, 4e5),
+        },
+        5 => Effect::BearingStiffness {
+            stiffness_n_m: log_uniform(rng, 1e6, 3e7),
+        },
+        _ => {
+            let mass_kg = log_uniform(rng, 5.0, 60.0) * 1e-3;
+            let radius_m = rng.range(0.008, 0.02);
+            Effect::OverhungDisk {
+                mass_kg,
+                transverse_inertia_kg_m2: 0.25 * mass_kg * radius_m * radius_m,
+                polar_inertia_kg_m2: 0.5 * mass_kg * radius_m * radius_m,
+                end: if rng.chance(0.5) {
+                    End::Start
+                } else {
+                    End::End
+                },
+            }
+        }
+    }
+}
+
+/// The first parameter of an effect (the one the parameter error is taken on).
+fn first_parameter(e: &Effect) -> f64 {
+    match *e {
+        Effect::ActivePartStiffness { scale } | Effect::SupportStiffness { scale } => scale,
+        Effect::AddedMass { mass_kg, .. } | Effect::OverhungDisk { mass_kg, .. } => mass_kg,
+        Effect::SupportTemperature { delta_c } => delta_c,
+        Effect::MagneticPull { stiffness_n_m } | Effect::BearingStiffness { stiffness_n_m } => {
+            stiffness_n_m
+        }
+    }
+}
+
+/// The true rig of a case for a test: nominal, nuisance, hidden effect.
+fn true_config(
+    nominal: &RigConfig,
+    hidden: &Hidden,
+    nuisance: &[f64; 4],
+    test: TestKind,
+) -> Result<RigConfig, String> {
+    let mut c = nominal.clone();
+    for (n, rel) in NUISANCES.iter().zip(nuisance) {
+        n.apply(&mut c, *rel);
+    }
+    for ch in &mut c.channels {
+        ch.noise_rms *= nuisance[3];
+    }
+    let effects: Vec<&Effect> = match hidden {
+        Hidden::Single(e) => vec![e],
+        Hidden::Two(a, b) => vec![a, b],
+        Hidden::ThinSegment { segment, thinner } => {
+            if let Some(s) = c.shaft.segments.get_mut(*segment) {
+                s.outer_diameter_mm *= 1.0 - thinner;
+                s.inner_diameter_mm = s.inner_diameter_mm.min(0.9 * s.outer_diameter_mm);
+            }
+            vec![]
+        }
+        Hidden::None => vec![],
+    };
+    for e in effects {
+        e.apply(&mut c, test).map_err(|e| e.to_string())?;
+    }
+    Ok(c)
+}
+
+/// Simulates one session of the true rig and analyses it against the nominal config.
+fn session(
+    nominal: &RigConfig,
+    nominal_toml: &str,
+    truth: &RigConfig,
+    seed: u64,
+    label: &str,
+) -> Result<Session, String> {
+    let hammer = truth
+        .test
+        .as_ref()
+        .is_some_and(|t| t.kind == TestKind::Hammer);
+    let options = SimOptions {
+        seed: Some(seed),
+        hits: hammer.then_some(6),
+        ..Default::default()
+    };
+    let sim = Simulation::new(truth, nominal_toml, &options).map_err(|e| e.to_string())?;
+    let meta = sim.session();
+    let measurement = match meta.test {
+        TestKind::Hammer => {
+            let (exc, resp) = (
+                meta.excitation_point_mm.ok_or("no excitation point")?,
+                meta.response_point_mm.ok_or("no response point")?,
+            );
+            let mut a = HammerAnalysis::new(nominal, exc, resp)?;
+            for block in sim {
+                a.push(&block);
+            }
+            Measurement::Hammer {
+                results: Box::new(a.results()),
+                excitation_mm: exc,
+                response_mm: resp,
+            }
+        }
+        _ => {
+            let mut a = RunupAnalysis::new(nominal)?;
+            let mut out = Vec::new();
+            for block in sim {
+                a.push(&block, &mut out);
+                out.clear();
+            }
+            Measurement::Runup(Box::new(a.finish(&mut out)))
+        }
+    };
+    Ok(Session {
+        label: label.into(),
+        config: nominal.clone(),
+        measurement,
+    })
+}
+
+fn with_ramp(toml_text: &str, ramp: &str) -> Result<(RigConfig, String), String> {
+    let origin = std::path::PathBuf::from("etc-prototype.toml");
+    let text = crate::config::apply_overrides(
+        toml_text,
+        &origin,
+        &[format!("simulator.runup.profile={ramp}")],
+    )
+    .map_err(|e| e.to_string())?;
+    Ok((parse(&text, "etc-prototype.toml")?, text))
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+/// One case, diagnosed.
+fn run_case(index: usize, seed: u64) -> Result<CaseReport, String> {
+    let started = std::time::Instant::now();
+    let mut rng = Rng::fork(seed, index as u64);
+    let hammer = parse(HAMMER_TOML, "free-free.toml")?;
+    let (runup, runup_text) = with_ramp(RUNUP_TOML, RAMPS[0])?;
+    let (runup_b, runup_b_text) = with_ramp(RUNUP_TOML, RAMPS[1])?;
+    let shaft_mm = hammer.shaft_length_mm();
+    let roll = rng.uniform();
+    let hidden = if roll < 0.6 {
+        let kind = (rng.uniform() * NAMES.len() as f64) as usize % NAMES.len();
+        Hidden::Single(draw_effect(&mut rng, kind, shaft_mm))
+    } else if roll < 0.75 {
+        Hidden::None
+    } else if roll < 0.875 {
+        let a = (rng.uniform() * 7.0) as usize % 7;
+        let b = (a + 1 + (rng.uniform() * 6.0) as usize % 6) % 7;
+        Hidden::Two(
+            draw_effect(&mut rng, a, shaft_mm),
+            draw_effect(&mut rng, b, shaft_mm),
+        )
+    } else {
+        Hidden::ThinSegment {
+            segment: (rng.uniform() * hammer.shaft.segments.len() as f64) as usize
+                % hammer.shaft.segments.len().max(1),
+            thinner: rng.range(0.04, 0.08),
+        }
+    };
+    let nuisance = [
+        rng.range(-0.02, 0.02),
+        rng.range(-0.02, 0.02),
+        rng.range(-0.02, 0.02),
+        log_uniform(&mut rng, 0.5, 2.0),
+    ];
+    let s0 = seed.wrapping_mul(1000).wrapping_add(10 * index as u64);
+    let th = true_config(&hammer, &hidden, &nuisance, TestKind::Hammer)?;
+    let tr = true_config(&runup, &hidden, &nuisance, TestKind::Runup)?;
+    let tr_b = true_config(&runup_b, &hidden, &nuisance, TestKind::Runup)?;
+    let seen = vec![
+        session(&hammer, HAMMER_TOML, &th, s0 + 1, "hammer")?,
+        session(&runup, &runup_text, &tr, s0 + 2, "run-up")?,
+    ];
+    let withheld = vec![
+        session(&hammer, HAMMER_TOML, &th, s0 + 3, "hammer (withheld)")?,
+        session(&runup_b, &runup_b_text, &tr_b, s0 + 4, "run-up (withheld)")?,
+    ];
+    let d = diagnose(&seen)?;
+    let truth_effect = match &hidden {
+        Hidden::Single(e) => Some(e),
+        _ => None,
+    };
+    // how far the hidden effect alone moves what the diagnosis sees (the truth is used only
+    // here, for scoring)
+    let base = Baseline::new(&seen)?;
+    let effect_chi2 = truth_effect.and_then(|e| shift_chi2(&seen, &base, e));
+    let detectable = effect_chi2.is_some_and(|c| c >= DETECTABLE_CHI2);
+    let best = d
+        .candidates
+        .iter()
+        .find(|c| Some(c.effect) == d.verdict.best.as_deref());
+    let parameter_error = match (truth_effect, best.and_then(|b| b.fitted_effect.as_ref())) {
+        (Some(t), Some(f)) if t.name() == f.name() => {
+            let (a, b) = (first_parameter(t), first_parameter(f));
+            Some((b - a).abs() / a.abs().max(f64::MIN_POSITIVE))
+        }
+        _ => None,
+    };
+    let (wb, wa) = withheld_gap(&withheld, best.and_then(|b| b.fitted_effect.as_ref()))?;
+    Ok(CaseReport {
+        case: index,
+        class: hidden.class(),
+        hidden,
+        nuisance,
+        effect_chi2,
+        detectable,
+        verdict: d.verdict.effect.clone(),
+        best: d.verdict.best.clone(),
+        confounded_with: d.verdict.confounded_with.clone(),
+        parameter_error,
+        withheld_gap_before_pct: wb,
+        withheld_gap_after_pct: wa,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Chi-square of the change an effect makes to the predicted observables.
+fn shift_chi2(sessions: &[Session], base: &Baseline, e: &Effect) -> Option<f64> {
+    let mut items = base.items.clone();
+    for (s, session) in sessions.iter().enumerate() {
+        if let Ok(Some(c)) = session.model_with(std::slice::from_ref(e), &[]) {
+            items[s] = session.observe(&c).ok()?;
+        }
+    }
+    let shifted = crate::diagnose::observe::predicted_of(&base.keys, &items)?;
+    let delta = &shifted - &base.predicted;
+    Some(base.chol_l.solve_lower_triangular(&delta)?.norm_squared())
+}
+
+/// The withheld sessions' gap (rms error % of their significant observables) against the
+/// nominal model and with `effect` added.
+fn withheld_gap(
+    withheld: &[Session],
+    effect: Option<&Effect>,
+) -> Result<(Option<f64>, Option<f64>), String> {
+    let base = Baseline::new(withheld)?;
+    let significant: Vec<usize> = (0..base.keys.len())
+        .filter(|&k| ((base.measured[k] - base.predicted[k]) / base.std[k]).abs() > 3.0)
+        .collect();
+    if significant.is_empty() {
+        return Ok((None, None));
+    }
+    let rms = |pred: &nalgebra::DVector<f64>| {
+        (significant
+            .iter()
+            .map(|&k| (100.0 * (base.measured[k] - pred[k]) / pred[k]).powi(2))
+            .sum::<f64>()
+            / significant.len() as f64)
+            .sqrt()
+    };
+    let before = rms(&base.predicted);
+    let Some(e) = effect else {
+        return Ok((Some(before), Some(before)));
+    };
+    let mut items = base.items.clone();
+    for (s, session) in withheld.iter().enumerate() {
+        if let Ok(Some(c)) = session.model_with(std::slice::from_ref(e), &[]) {
+            items[s] = session.observe(&c)?;
+        }
+    }
+    let after = crate::diagnose::observe::predicted_of(&base.keys, &items).map(|p| rms(&p));
+    Ok((Some(before), after))
+}
+
+/// Runs `n` cases from `seed` (two at a time) and scores them.
+pub fn run(n: usize, seed: u64) -> Result<BlindReport, String> {
+    let started = std::time::Instant::now();
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |p| p.get())
+        .min(n.max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= n {
+                        break;
+                    }
+                    let r = run_case(i, seed);
+                    match &r {
+                        Ok(c) => tracing::info!(
+                            case = i,
+                            hidden = %c.class,
+                            verdict = %c.verdict,
+                            best = ?c.best,
+                            seconds = c.seconds,
+                            "blind case diagnosed"
+                        ),
+                        Err(e) => tracing::warn!(case = i, "blind case failed: {e}"),
+                    }
+                    if let Ok(mut v) = results.lock() {
+                        v.push((i, r));
+                    }
+                }
+            });
+        }
+    });
+    let mut results = results
+        .into_inner()
+        .map_err(|_| "a blind worker panicked")?;
+    results.sort_by_key(|(i, _)| *i);
+    let mut cases = Vec::new();
+    for (i, r) in results {
+        cases.push(r.map_err(|e| format!("blind case {i}: {e}"))?);
+    }
+    Ok(score(seed, cases, started.elapsed().as_secs_f64()))
+}
+
+fn score(seed: u64, cases: Vec<CaseReport>, wall_time_s: f64) -> BlindReport {
+    let mut confusion: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
+    for c in &cases {
+        let shown = if c.verdict == "ambiguous" {
+            format!("ambiguous ({})", c.best.as_deref().unwrap_or("-"))
+        } else {
+            c.verdict.clone()
+        };
+        *confusion
+            .entry(c.class.clone())
+            .or_default()
+            .entry(shown)
+            .or_default() += 1;
+    }
+    let single: Vec<&CaseReport> = cases
+        .iter()
+        .filter(|c| matches!(c.hidden, Hidden::Single(_)) && c.detectable)
+        .collect();
+    let named = |c: &CaseReport| c.best.as_deref() == Some(c.class.as_str()) && c.verdict != "none";
+    let hits = single.iter().filter(|c| named(c)).count();
+    let undeclared = single
+        .iter()
+        .filter(|c| !named(c) && !c.confounded_with.contains(&c.class))
+        .count();
+    let named_right: Vec<&&CaseReport> = single.iter().filter(|c| named(c)).collect();
+    let shrink: Vec<f64> = named_right
+        .iter()
+        .filter_map(
+            |c| match (c.withheld_gap_before_pct, c.withheld_gap_after_pct) {
+                (Some(b), Some(a)) if b > 0.0 => Some(1.0 - a / b),
+                _ => None,
+            },
+        )
+        .collect();
+    let no_effect: Vec<&CaseReport> = cases
+        .iter()
+        .filter(|c| matches!(c.hidden, Hidden::None))
+        .collect();
+    BlindReport {
+        seed,
+        identifiable_single: single.len(),
+        top1_accuracy: (!single.is_empty()).then(|| hits as f64 / single.len() as f64),
+        undeclared_confusions: undeclared,
+        median_parameter_error: median(
+            named_right
+                .iter()
+                .filter_map(|c| c.parameter_error)
+                .collect(),
+        ),
+        median_withheld_shrink: median(shrink),
+        no_effect_cases: no_effect.len(),
+        none_rate: (!no_effect.is_empty()).then(|| {
+            no_effect.iter().filter(|c| c.verdict == "none").count() as f64 / no_effect.len() as f64
+        }),
+        confusion,
+        cases,
+        wall_time_s,
+    }
+}
+
+impl BlindReport {
+    /// The scores and the confusion matrix as text.
+    pub fn table(&self) -> String {
+        use std::fmt::Write;
+        let mut o = String::new();
+        let _ = writeln!(
+            o,
+            "blind diagnosis: {} cases, seed {}, {:.0} s",
+            self.cases.len(),
+            self.seed,
+            self.wall_time_s
+        );
+        for c in &self.cases {
+            let _ = writeln!(
+                o,
+                "  case {:>3} {:<22} chi2 {:>9} -> {:<10} best {:<22} param err {:>7} withheld gap {} -> {} %  {}",
+                c.case,
+                c.class,
+                c.effect_chi2.map_or("-".into(), |x| format!("{x:.0}")),
+                c.verdict,
+                c.best.as_deref().unwrap_or("-"),
+                c.parameter_error
+                    .map_or("-".into(), |x| format!("{:.1}%", 100.0 * x)),
+                c.withheld_gap_before_pct
+                    .map_or("-".into(), |x| format!("{x:.2}")),
+                c.withheld_gap_after_pct
+                    .map_or("-".into(), |x| format!("{x:.2}")),
+                if matches!(c.hidden, Hidden::Single(_)) && !c.detectable {
+                    "(not detectable)"
+                } else {
+                    ""
+                }
+            );
+        }
+        let _ = writeln!(o, "confusion matrix (hidden -> verdict: count):");
+        for (truth, row) in &self.confusion {
+            let cells: Vec<String> = row.iter().map(|(v, n)| format!("{v}: {n}")).collect();
+            let _ = writeln!(o, "  {truth:<22} {}", cells.join(", "));
+        }
+        let pct = |v: Option<f64>| v.map_or("-".into(), |x| format!("{:.1} %", 100.0 * x));
+        let _ = writeln!(
+            o,
+            "top-1 on detectable single-effect cases: {} of {} ({}; target 90 %)",
+            self.top1_accuracy
+                .map_or(0, |a| (a * self.identifiable_single as f64).round()
+                    as usize),
+            self.identifiable_single,
+            pct(self.top1_accuracy)
+        );
+        let _ = writeln!(
+            o,
+            "confusions outside the declared confounded sets: {}",
+            self.undeclared_confusions
+        );
+        let _ = writeln!(
+            o,
+            "median parameter error: {} (target 10 %)",
+            pct(self.median_parameter_error)
+        );
+        let _ = writeln!(
+            o,
+            "median gap shrink on the withheld sessions: {} (target 70 %)",
+            pct(self.median_withheld_shrink)
+        );
+        let _ = writeln!(
+            o,
+            "none on no-effect cases: {} of {} ({}; target 90 %)",
+            self.none_rate
+                .map_or(0, |a| (a * self.no_effect_cases as f64).round() as usize),
+            self.no_effect_cases,
+            pct(self.none_rate)
+        );
+        o
+    }
+}

@@ -1,0 +1,146 @@
+//! The candidate effects the diagnosis fits: each library effect (`effects`) with its free
+//! parameters, their bounds and starting points. Pure data and mapping, no numerics.
+//!
+//! | candidate | fitted parameters | held fixed |
+//! |---|---|---|
+//! | `active_part_stiffness` | `scale` 0.3-3 (log) | |
+//! | `added_mass` | `mass_g` 0.1-50 (log), `position_mm` on the shaft | |
+//! | `support_temperature` | `delta_c` -20-60 | WLF constants (`effects`) |
+//! | `support_stiffness` | `scale` 0.3-3 (log) | |
+//! | `magnetic_pull` | `stiffness_n_m` 0-5e5 | |
+//! | `bearing_stiffness` | `stiffness_n_m` 1e5-1e9 (log) | |
+//! | `overhung_disk` | `mass_g` 0.1-100 (log), `transverse_inertia_kg_m2` 0-1e-4, `end` (both tried, a parameter in the count) | polar inertia twice the transverse (a thin disk) |
+
+use crate::effects::{Effect, End};
+use crate::optim::Bound;
+
+/// One fitted parameter.
+#[derive(Clone, Debug)]
+pub struct Parameter {
+    pub name: &'static str,
+    pub bound: Bound,
+    /// Starting values to try (the best one is refined).
+    pub starts: Vec<f64>,
+}
+
+/// A candidate: an effect of the library with the parameters fitted.
+#[derive(Clone, Debug)]
+pub struct Candidate {
+    pub name: &'static str,
+    pub params: Vec<Parameter>,
+    /// Discrete choices tried in turn (`overhung_disk`'s end).
+    pub variants: Vec<End>,
+    /// Parameters counted in the evidence (a discrete choice counts as one).
+    pub counted_params: usize,
+}
+
+fn p(name: &'static str, lo: f64, hi: f64, log: bool, starts: &[f64]) -> Parameter {
+    Parameter {
+        name,
+        bound: Bound { lo, hi, log },
+        starts: starts.to_vec(),
+    }
+}
+
+impl Candidate {
+    /// The library's candidates for a shaft `shaft_length_mm` long whose bearings' ball
+    /// stiffness is `ball_stiffness_n_m` in the model (the fit starts there).
+    pub fn library(shaft_length_mm: f64, ball_stiffness_n_m: f64) -> Vec<Candidate> {
+        let l = shaft_length_mm;
+        let positions: Vec<f64> = (0..9).map(|i| l * (0.02 + 0.96 * i as f64 / 8.0)).collect();
+        let one = |name, params: Vec<Parameter>| Candidate {
+            name,
+            counted_params: params.len(),
+            params,
+            variants: Vec::new(),
+        };
+        vec![
+            one(
+                "active_part_stiffness",
+                vec![p("scale", 0.3, 3.0, true, &[0.8, 1.0, 1.25])],
+            ),
+            one(
+                "added_mass",
+                vec![
+                    p("mass_g", 0.1, 50.0, true, &[5.0]),
+                    p("position_mm", 0.0, l, false, &positions),
+                ],
+            ),
+            one(
+                "support_temperature",
+                vec![p("delta_c", -20.0, 60.0, false, &[-5.0, 5.0, 20.0])],
+            ),
+            one(
+                "support_stiffness",
+                vec![p("scale", 0.3, 3.0, true, &[0.85, 1.0, 1.15])],
+            ),
+            one(
+                "magnetic_pull",
+                vec![p("stiffness_n_m", 0.0, 5e5, false, &[2e4])],
+            ),
+            one(
+                "bearing_stiffness",
+                vec![p(
+                    "stiffness_n_m",
+                    1e5,
+                    1e9,
+                    true,
+                    &[ball_stiffness_n_m.clamp(1e5, 1e9), 1e7, 1e6],
+                )],
+            ),
+            Candidate {
+                name: "overhung_disk",
+                params: vec![
+                    p("mass_g", 0.1, 100.0, true, &[10.0]),
+                    p("transverse_inertia_kg_m2", 0.0, 1e-4, false, &[1e-6]),
+                ],
+                variants: vec![End::Start, End::End],
+                counted_params: 3,
+            },
+        ]
+    }
+
+    /// The effect at parameters `x` (in `params` order) and variant `variant`.
+    pub fn effect(&self, x: &[f64], variant: Option<End>) -> Effect {
+        let v = |i: usize| x.get(i).copied().unwrap_or(0.0);
+        match self.name {
+            "active_part_stiffness" => Effect::ActivePartStiffness { scale: v(0) },
+            "added_mass" => Effect::AddedMass {
+                mass_kg: v(0) * 1e-3,
+                position_mm: v(1),
+            },
+            "support_temperature" => Effect::SupportTemperature { delta_c: v(0) },
+            "support_stiffness" => Effect::SupportStiffness { scale: v(0) },
+            "magnetic_pull" => Effect::MagneticPull {
+                stiffness_n_m: v(0),
+            },
+            "bearing_stiffness" => Effect::BearingStiffness {
+                stiffness_n_m: v(0),
+            },
+            _ => Effect::OverhungDisk {
+                mass_kg: v(0) * 1e-3,
+                transverse_inertia_kg_m2: v(1),
+                polar_inertia_kg_m2: 2.0 * v(1),
+                end: variant.unwrap_or(End::End),
+            },
+        }
+    }
+
+    /// Every combination of start values (the Cartesian product).
+    pub fn start_points(&self) -> Vec<Vec<f64>> {
+        let mut out = vec![Vec::new()];
+        for p in &self.params {
+            out = out
+                .into_iter()
+                .flat_map(|v: Vec<f64>| {
+                    p.starts.iter().map(move |&s| {
+                        let mut w = v.clone();
+                        w.push(s);
+                        w
+                    })
+                })
+                .collect();
+        }
+        out
+    }
+}

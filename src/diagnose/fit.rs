@@ -1,0 +1,814 @@
+//! Which effect explains the gap, and how far it shrinks: each candidate fitted to the
+//! sessions (bounded least squares on the whitened residuals), ranked by AICc, checked for
+//! being told apart from the others, and validated on the sessions it was not fitted on.
+//! Pure numerics on sessions' results: no I/O.
+//!
+//! - Residuals are `measured - predicted` of the fitted observables, whitened by the
+//!   covariance of `observe::Baseline` (measurement, model accuracy, nuisance), so that the
+//!   cost is a chi-square and the fit is a maximum likelihood.
+//! - Evidence is AICc, `chi2 + 2k + 2k(k+1)/(n-k-1)`, against the nominal model's
+//!   `chi2` (k = 0): `delta_aicc` is what a candidate gains; more than `EXPLAINS_DELTA_AICC`
+//!   with a residual chi-square that the noise allows (`p > MIN_P`) explains the gap.
+//! - Identifiability: explaining candidates within `CONFOUNDED_DELTA_AICC` of the best cannot
+//!   be told apart from these data: the verdict is `ambiguous`, names them, and the test that
+//!   would separate them (`separate::suggest`).
+//! - Validation: with several sessions, each candidate is also fitted on the one session it
+//!   acts on with the largest gap and held against the others (`heldout_*`).
+
+use super::candidates::Candidate;
+use super::gap::{GapItem, GapLocation, Regime, locate};
+use super::observe::{Baseline, Session, predicted_of};
+use crate::effects::{Effect, End};
+use crate::optim::{Bound, Settings, least_squares_with};
+use nalgebra::DVector;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// AICc gain over the nominal model beyond which a candidate explains the gap ("very
+/// strong" support in Burnham and Anderson's reading of AIC differences).
+pub const EXPLAINS_DELTA_AICC: f64 = 10.0;
+/// AICc difference under which two candidates are not told apart.
+pub const CONFOUNDED_DELTA_AICC: f64 = 4.0;
+/// Least p-value of a residual chi-square that the noise is taken to allow.
+pub const MIN_P: f64 = 1e-3;
+/// Stopping rules of a candidate's fit: a chi-square that moves by less than 1e-4 of itself
+/// no longer changes a ranking decided by AICc differences of 2 and more.
+const FIT_SETTINGS: Settings = Settings {
+    max_iterations: 8,
+    rel_tolerance: 1e-4,
+    max_trials: 8,
+    forward_differences: true,
+    step_share: Some(1e-3),
+};
+
+/// One observable of the gap, with the total uncertainty the diagnosis uses.
+#[derive(Clone, Debug, Serialize)]
+pub struct GapEntry {
+    pub session: String,
+    pub observable: String,
+    pub measured: f64,
+    pub predicted: f64,
+    pub unit: &'static str,
+    pub error_pct: f64,
+    /// One standard deviation of `measured - predicted`: the measurement's, the model's
+    /// accuracy and the nuisance (`observe`); FRF levels: the measurement's only.
+    pub std: f64,
+    pub sigmas: f64,
+    pub regime: Regime,
+    /// Beyond 3 sigma.
+    pub significant: bool,
+    /// In the fit and the evidence.
+    pub fitted: bool,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ParameterValue {
+    pub value: f64,
+    /// One standard deviation from the fit's covariance (NaN: not identified).
+    pub std: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Evidence {
+    pub method: &'static str,
+    pub chi2: f64,
+    pub observables: usize,
+    pub parameters: usize,
+    pub aicc: f64,
+    /// Nominal model's AICc minus this candidate's: positive is better than no effect.
+    pub delta_aicc: f64,
+    /// Probability of a chi-square this large or larger from noise alone.
+    pub p_value: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CandidateReport {
+    pub effect: &'static str,
+    pub parameters: BTreeMap<String, ParameterValue>,
+    /// The fitted effect in `spinrig simulate --effect` form.
+    pub effect_spec: String,
+    /// rms `error_pct` of the gap's observables before and after, on the data fitted.
+    pub gap_before_pct: Option<f64>,
+    pub gap_after_pct: Option<f64>,
+    /// The same on the sessions held out of the validation fit (none: one session).
+    pub heldout_gap_before_pct: Option<f64>,
+    pub heldout_gap_after_pct: Option<f64>,
+    /// The sessions of the joint fit (parameters, evidence, `gap_*`).
+    pub fitted_on: Vec<String>,
+    /// The validation fit: on this session alone ...
+    pub validation_fitted_on: Option<String>,
+    /// ... held against these (`heldout_*`).
+    pub heldout: Vec<String>,
+    pub evidence: Evidence,
+    /// Acts on the model of at least one session.
+    pub acts: bool,
+    pub explains: bool,
+    #[serde(skip)]
+    pub fitted_effect: Option<Effect>,
+    #[serde(skip)]
+    pub predicted: Option<DVector<f64>>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Verdict {
+    /// A candidate's name, `none` or `ambiguous`.
+    pub effect: String,
+    /// The best-ranked candidate, also when ambiguous.
+    pub best: Option<String>,
+    pub confounded_with: Vec<String>,
+    pub suggested_test: Option<String>,
+    pub explanation: String,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Diagnosis {
+    pub sessions: Vec<String>,
+    pub gap: Vec<GapEntry>,
+    pub location: GapLocation,
+    /// Chi-square of the nominal model over the fitted observables, and their number.
+    pub nominal_chi2: f64,
+    pub observables: usize,
+    pub gap_present: bool,
+    pub candidates: Vec<CandidateReport>,
+    pub verdict: Verdict,
+    /// The gap again with the best candidate's fitted effect added (empty: no candidate).
+    pub gap_after: Vec<GapEntry>,
+    /// Model evaluations spent.
+    pub evaluations: usize,
+}
+
+/// Upper tail of the chi-square distribution (Wilson-Hilferty, ample for a decision at 1e-3).
+pub fn chi2_p_value(chi2: f64, dof: usize) -> f64 {
+    if dof == 0 {
+        return if chi2 > 0.0 { 0.0 } else { 1.0 };
+    }
+    let k = dof as f64;
+    let z = ((chi2 / k).cbrt() - (1.0 - 2.0 / (9.0 * k))) / (2.0 / (9.0 * k)).sqrt();
+    0.5 * erfc(z / std::f64::consts::SQRT_2)
+}
+
+/// Complementary error function (Numerical Recipes' Chebyshev fit, 1.2e-7 relative).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+fn aicc(chi2: f64, n: usize, k: usize) -> f64 {
+    let (nf, kf) = (n as f64, k as f64);
+    let correction = if n > k + 1 {
+        2.0 * kf * (kf + 1.0) / (nf - kf - 1.0)
+    } else {
+        f64::INFINITY
+    };
+    chi2 + 2.0 * kf + if k == 0 { 0.0 } else { correction }
+}
+
+/// Evaluates models on the sessions, counting evaluations.
+struct Evaluator<'a> {
+    sessions: &'a [Session],
+    base: &'a Baseline,
+    evaluations: usize,
+}
+
+impl Evaluator<'_> {
+    /// Predicted fitted observables with `effects` on the sessions in `which` (the others keep
+    /// the nominal prediction); `None` if the model fails or loses an observable.
+    fn predict(&mut self, effects: &[Effect], which: &[bool]) -> Option<(DVector<f64>, bool)> {
+        let mut items: Vec<Vec<GapItem>> = self.base.items.clone();
+        let mut acts = false;
+        for (s, session) in self.sessions.iter().enumerate() {
+            if !which[s] {
+                continue;
+            }
+            let Ok(Some(config)) = session.model_with(effects, &[]) else {
+                continue;
+            };
+            self.evaluations += 1;
+            items[s] = session.observe(&config).ok()?;
+            acts = true;
+        }
+        Some((predicted_of(&self.base.keys, &items)?, acts))
+    }
+
+    /// Full item lists with `effects` on every session (for the report).
+    fn items(&mut self, effects: &[Effect]) -> Vec<Vec<GapItem>> {
+        let mut items = self.base.items.clone();
+        for (s, session) in self.sessions.iter().enumerate() {
+            if let Ok(Some(config)) = session.model_with(effects, &[]) {
+                self.evaluations += 1;
+                if let Ok(list) = session.observe(&config) {
+                    items[s] = list;
+                }
+            }
+        }
+        items
+    }
+}
+
+/// A candidate fitted on the sessions in `which`.
+struct FitOutcome {
+    effect: Effect,
+    variant: Option<End>,
+    x: Vec<f64>,
+    std: Vec<f64>,
+    chi2: f64,
+    predicted: DVector<f64>,
+    acts: bool,
+}
+
+fn fit_candidate(
+    ev: &mut Evaluator<'_>,
+    c: &Candidate,
+    which: &[bool],
+    mask: &[bool],
+    warm: Option<(&[f64], Option<End>)>,
+) -> Option<FitOutcome> {
+    let variants: Vec<Option<End>> = match warm {
+        Some((_, v)) => vec![v],
+        None if c.variants.is_empty() => vec![None],
+        None => c.variants.iter().copied().map(Some).collect(),
+    };
+    let starts = match warm {
+        Some((x, _)) => vec![x.to_vec()],
+        None => c.start_points(),
+    };
+    let bounds: Vec<Bound> = c.params.iter().map(|p| p.bound).collect();
+    let base = ev.base;
+    let whiten = |pred: &DVector<f64>| -> Option<DVector<f64>> {
+        let w = base.whitened_masked(pred, mask)?;
+        Some(w)
+    };
+    let mut best: Option<FitOutcome> = None;
+    for variant in variants {
+        // the start with the lowest cost is refined
+        let mut start: Option<(f64, Vec<f64>)> = None;
+        let mut acts = false;
+        for x in starts.iter().cloned() {
+            let Some((pred, a)) = ev.predict(&[c.effect(&x, variant)], which) else {
+                continue;
+            };
+            acts |= a;
+            let Some(w) = whiten(&pred) else { continue };
+            let cost = w.norm_squared();
+            if start.as_ref().is_none_or(|(b, _)| cost < *b) {
+                start = Some((cost, x));
+            }
+        }
+        if !acts {
+            continue;
+        }
+        let Some((_, x0)) = start else { continue };
+        let mut residuals = |x: &[f64]| -> Option<DVector<f64>> {
+            let (pred, _) = ev.predict(&[c.effect(x, variant)], which)?;
+            whiten(&pred)
+        };
+        let Some(fit) = least_squares_with(&mut residuals, &x0, &bounds, &FIT_SETTINGS) else {
+            continue;
+        };
+        let effect = c.effect(&fit.params, variant);
+        let Some((predicted, _)) = ev.predict(std::slice::from_ref(&effect), which) else {
+            continue;
+        };
+        if best.as_ref().is_none_or(|b| fit.cost < b.chi2) {
+            best = Some(FitOutcome {
+                effect,
+                variant,
+                x: fit.params,
+                std: fit.std_dev,
+                chi2: fit.cost,
+                predicted,
+                acts,
+            });
+        }
+    }
+    best
+}
+
+/// rms `error_pct` over the keys in `mask` for a prediction.
+fn gap_pct(base: &Baseline, predicted: &DVector<f64>, mask: &[bool]) -> Option<f64> {
+    let errs: Vec<f64> = (0..base.keys.len())
+        .filter(|&k| mask[k])
+        .map(|k| 100.0 * (base.measured[k] - predicted[k]) / predicted[k])
+        .collect();
+    (!errs.is_empty()).then(|| (errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt())
+}
+
+fn effect_spec(e: &Effect) -> String {
+    match *e {
+        Effect::ActivePartStiffness { scale } => format!("active_part_stiffness:scale={scale:.4}"),
+        Effect::AddedMass {
+            mass_kg,
+            position_mm,
+        } => format!(
+            "added_mass:mass_g={:.3},position_mm={position_mm:.1}",
+            mass_kg * 1e3
+        ),
+        Effect::SupportTemperature { delta_c } => {
+            format!("support_temperature:delta_c={delta_c:.2}")
+        }
+        Effect::SupportStiffness { scale } => format!("support_stiffness:scale={scale:.4}"),
+        Effect::MagneticPull { stiffness_n_m } => {
+            format!("magnetic_pull:stiffness_n_m={stiffness_n_m:.4e}")
+        }
+        Effect::BearingStiffness { stiffness_n_m } => {
+            format!("bearing_stiffness:stiffness_n_m={stiffness_n_m:.4e}")
+        }
+        Effect::OverhungDisk {
+            mass_kg,
+            transverse_inertia_kg_m2,
+            polar_inertia_kg_m2,
+            end,
+        } => format!(
+            "overhung_disk:mass_g={:.3},transverse_inertia_kg_m2={transverse_inertia_kg_m2:.4e},polar_inertia_kg_m2={polar_inertia_kg_m2:.4e},end={}",
+            mass_kg * 1e3,
+            match end {
+                End::Start => "start",
+                End::End => "end",
+            }
+        ),
+    }
+}
+
+/// The gap list with the diagnosis' total uncertainty.
+fn gap_entries(sessions: &[Session], base: &Baseline) -> Vec<GapEntry> {
+    let mut out = Vec::new();
+    for (s, list) in base.items.iter().enumerate() {
+        for i in list {
+            let k = base
+                .keys
+                .iter()
+                .position(|(ks, name)| *ks == s && *name == i.observable);
+            let std = k.map_or(i.std, |k| base.std[k]);
+            let sigmas = (i.measured - i.predicted).abs() / std.max(f64::MIN_POSITIVE);
+            out.push(GapEntry {
+                session: sessions[s].label.clone(),
+                observable: i.observable.clone(),
+                measured: i.measured,
+                predicted: i.predicted,
+                unit: i.unit,
+                error_pct: i.error_pct,
+                std,
+                sigmas,
+                regime: i.regime,
+                significant: if k.is_some() {
+                    sigmas > super::gap::SIGNIFICANT_SIGMAS
+                } else {
+                    i.significant
+                },
+                fitted: k.is_some(),
+            });
+        }
+    }
+    out
+}
+
+/// Diagnoses `sessions` against their nominal models.
+pub fn diagnose(sessions: &[Session]) -> Result<Diagnosis, String> {
+    let first = sessions.first().ok_or("no session to diagnose")?;
+    let base = Baseline::new(sessions)?;
+    let n = base.keys.len();
+    let all = vec![true; n];
+    let nominal_chi2 = base
+        .whitened(&base.predicted)
+        .map_or(f64::NAN, |w| w.norm_squared());
+    let gap = gap_entries(sessions, &base);
+    let location = locate(
+        &gap.iter()
+            .map(|g| GapItem {
+                observable: g.observable.clone(),
+                measured: g.measured,
+                predicted: g.predicted,
+                std: g.std,
+                unit: g.unit,
+                error_pct: g.error_pct,
+                sigmas: g.sigmas,
+                regime: g.regime,
+                significant: g.significant && g.fitted,
+            })
+            .collect::<Vec<_>>(),
+    );
+    // the gap's keys: the fitted observables significant against the nominal model
+    let significant: Vec<bool> = base
+        .keys
+        .iter()
+        .map(|(s, name)| {
+            gap.iter().any(|g| {
+                g.fitted
+                    && g.significant
+                    && g.observable == *name
+                    && g.session == sessions[*s].label
+            })
+        })
+        .collect();
+    let gap_present = significant.iter().any(|&b| b) || chi2_p_value(nominal_chi2, n) < MIN_P;
+    let aicc0 = aicc(nominal_chi2, n, 0);
+    let ball = first
+        .config
+        .supports
+        .iter()
+        .chain(sessions.iter().flat_map(|s| s.config.supports.iter()))
+        .map(|s| s.ball_stiffness_n_m)
+        .next()
+        .unwrap_or(3e8);
+    let library = Candidate::library(first.config.shaft_length_mm(), ball);
+    let mut ev = Evaluator {
+        sessions,
+        base: &base,
+        evaluations: 0,
+    };
+    let everyone = vec![true; sessions.len()];
+    let mut candidates = Vec::new();
+    if gap_present {
+        // sessions holding the gap: a candidate acting on none of them cannot close it
+        let gap_sessions: Vec<bool> = (0..sessions.len())
+            .map(|s| {
+                base.keys
+                    .iter()
+                    .zip(&significant)
+                    .any(|((ks, _), &sig)| *ks == s && sig)
+                    || !significant.iter().any(|&b| b)
+            })
+            .collect();
+        for c in &library {
+            let probe = c.effect(
+                &c.start_points().first().cloned().unwrap_or_default(),
+                c.variants.first().copied(),
+            );
+            let acts_on_gap = sessions.iter().zip(&gap_sessions).any(|(s, &g)| {
+                g && matches!(s.model_with(std::slice::from_ref(&probe), &[]), Ok(Some(_)))
+            });
+            if !acts_on_gap {
+                candidates.push(idle_candidate(
+                    c,
+                    sessions,
+                    &base,
+                    &significant,
+                    nominal_chi2,
+                    n,
+                ));
+                continue;
+            }
+            let Some(joint) = fit_candidate(&mut ev, c, &everyone, &all, None) else {
+                continue;
+            };
+            let k = c.counted_params;
+            let a = aicc(joint.chi2, n, k);
+            let p_value = chi2_p_value(joint.chi2, n.saturating_sub(k));
+            let delta_aicc = aicc0 - a;
+            let mut report = CandidateReport {
+                effect: c.name,
+                parameters: c
+                    .params
+                    .iter()
+                    .zip(joint.x.iter().zip(&joint.std))
+                    .map(|(p, (&value, &std))| (p.name.to_string(), ParameterValue { value, std }))
+                    .collect(),
+                effect_spec: effect_spec(&joint.effect),
+                gap_before_pct: gap_pct(&base, &base.predicted, &significant),
+                gap_after_pct: gap_pct(&base, &joint.predicted, &significant),
+                heldout_gap_before_pct: None,
+                heldout_gap_after_pct: None,
+                fitted_on: sessions.iter().map(|s| s.label.clone()).collect(),
+                validation_fitted_on: None,
+                heldout: Vec::new(),
+                evidence: Evidence {
+                    method: "AICc",
+                    chi2: joint.chi2,
+                    observables: n,
+                    parameters: k,
+                    aicc: a,
+                    delta_aicc,
+                    p_value,
+                },
+                acts: joint.acts,
+                explains: delta_aicc > EXPLAINS_DELTA_AICC && p_value > MIN_P,
+                fitted_effect: Some(joint.effect.clone()),
+                predicted: Some(joint.predicted.clone()),
+            };
+            validate(
+                &mut ev,
+                c,
+                &mut report,
+                sessions,
+                &significant,
+                (&joint.x, joint.variant),
+            );
+            candidates.push(report);
+        }
+    }
+    candidates.sort_by(|a, b| a.evidence.aicc.total_cmp(&b.evidence.aicc));
+    let verdict = verdict(sessions, nominal_chi2, &candidates, gap_present, &location);
+    let gap_after = match candidates
+        .iter()
+        .find(|c| verdict.best.as_deref() == Some(c.effect))
+        .and_then(|c| c.fitted_effect.clone())
+    {
+        Some(e) => {
+            let items = ev.items(&[e]);
+            let after = Baseline {
+                items,
+                ..base.clone()
+            };
+            gap_entries(sessions, &after)
+        }
+        None => Vec::new(),
+    };
+    Ok(Diagnosis {
+        sessions: sessions.iter().map(|s| s.label.clone()).collect(),
+        gap,
+        location,
+        nominal_chi2,
+        observables: n,
+        gap_present,
+        candidates,
+        verdict,
+        gap_after,
+        evaluations: ev.evaluations,
+    })
+}
+
+/// A candidate that acts on none of the sessions holding the gap: not fitted (its best is no
+/// effect at all), reported with the nominal chi-square and its parameters' penalty.
+fn idle_candidate(
+    c: &Candidate,
+    sessions: &[Session],
+    base: &Baseline,
+    significant: &[bool],
+    nominal_chi2: f64,
+    n: usize,
+) -> CandidateReport {
+    let k = c.counted_params;
+    let a = aicc(nominal_chi2, n, k);
+    let gap = gap_pct(base, &base.predicted, significant);
+    CandidateReport {
+        effect: c.name,
+        parameters: BTreeMap::new(),
+        effect_spec: format!(
+            "{} (acts on none of the sessions holding the gap: not fitted)",
+            c.name
+        ),
+        gap_before_pct: gap,
+        gap_after_pct: gap,
+        heldout_gap_before_pct: None,
+        heldout_gap_after_pct: None,
+        fitted_on: Vec::new(),
+        validation_fitted_on: None,
+        heldout: sessions.iter().map(|s| s.label.clone()).collect(),
+        evidence: Evidence {
+            method: "AICc",
+            chi2: nominal_chi2,
+            observables: n,
+            parameters: k,
+            aicc: a,
+            delta_aicc: aicc(nominal_chi2, n, 0) - a,
+            p_value: chi2_p_value(nominal_chi2, n.saturating_sub(k)),
+        },
+        acts: false,
+        explains: false,
+        fitted_effect: None,
+        predicted: None,
+    }
+}
+
+/// The validation fit: on the one session the candidate acts on with the largest nominal
+/// chi-square, held against the other sessions (their gap's observables).
+fn validate(
+    ev: &mut Evaluator<'_>,
+    c: &Candidate,
+    report: &mut CandidateReport,
+    sessions: &[Session],
+    significant: &[bool],
+    warm: (&[f64], Option<End>),
+) {
+    if sessions.len() < 2 {
+        return;
+    }
+    let base = ev.base;
+    let probe = c.effect(
+        &c.start_points().first().cloned().unwrap_or_default(),
+        c.variants.first().copied(),
+    );
+    let chi2_of_session = |s: usize| {
+        let mask: Vec<bool> = base.keys.iter().map(|(ks, _)| *ks == s).collect();
+        base.chi2_of(&base.predicted, &mask).unwrap_or(0.0)
+    };
+    let Some(fit_session) = (0..sessions.len())
+        .filter(|&s| {
+            matches!(
+                sessions[s].model_with(std::slice::from_ref(&probe), &[]),
+                Ok(Some(_))
+            )
+        })
+        .max_by(|&a, &b| chi2_of_session(a).total_cmp(&chi2_of_session(b)))
+    else {
+        return;
+    };
+    let which: Vec<bool> = (0..sessions.len()).map(|s| s == fit_session).collect();
+    let mask: Vec<bool> = base.keys.iter().map(|(s, _)| *s == fit_session).collect();
+    let others: Vec<bool> = (0..sessions.len()).map(|s| s != fit_session).collect();
+    let acts_elsewhere = (0..sessions.len()).any(|s| {
+        others[s]
+            && matches!(
+                sessions[s].model_with(std::slice::from_ref(&probe), &[]),
+                Ok(Some(_))
+            )
+    });
+    // a candidate that acts on the fitting session only leaves the others at the nominal
+    // prediction whatever its parameters: its joint fit is the validation fit
+    let held = if acts_elsewhere {
+        let Some(fit) = fit_candidate(ev, c, &which, &mask, Some(warm)) else {
+            return;
+        };
+        let Some((held, _)) = ev.predict(std::slice::from_ref(&fit.effect), &others) else {
+            return;
+        };
+        held
+    } else {
+        base.predicted.clone()
+    };
+    // the held-out sessions' gap; where they hold none, every fitted observable of theirs (the
+    // fit must not open a gap there either)
+    let mut held_mask: Vec<bool> = base
+        .keys
+        .iter()
+        .enumerate()
+        .map(|(k, (s, _))| *s != fit_session && significant[k])
+        .collect();
+    if !held_mask.iter().any(|&b| b) {
+        held_mask = base.keys.iter().map(|(s, _)| *s != fit_session).collect();
+    }
+    report.validation_fitted_on = Some(sessions[fit_session].label.clone());
+    report.heldout = (0..sessions.len())
+        .filter(|&s| s != fit_session)
+        .map(|s| sessions[s].label.clone())
+        .collect();
+    report.heldout_gap_before_pct = gap_pct(base, &base.predicted, &held_mask);
+    report.heldout_gap_after_pct = gap_pct(base, &held, &held_mask);
+}
+
+fn verdict(
+    sessions: &[Session],
+    nominal_chi2: f64,
+    candidates: &[CandidateReport],
+    gap_present: bool,
+    location: &GapLocation,
+) -> Verdict {
+    let none = |best: Option<String>, explanation: String| Verdict {
+        effect: "none".into(),
+        best,
+        confounded_with: Vec::new(),
+        suggested_test: None,
+        explanation,
+    };
+    if !gap_present {
+        return none(
+            None,
+            "no gap: every fitted observable is within 3 sigma of the model (measurement, model accuracy and material and machining tolerances)".into(),
+        );
+    }
+    let explaining: Vec<&CandidateReport> = candidates.iter().filter(|c| c.explains).collect();
+    let Some(best) = explaining.first() else {
+        let best = candidates.first();
+        return none(
+            best.map(|b| b.effect.to_string()),
+            match best {
+                Some(b) => format!(
+                    "no candidate explains the gap ({}): the best, {}, leaves chi2 {:.1} for {} observables (p = {:.1e}), AICc gain {:.1}",
+                    location.summary,
+                    b.effect,
+                    b.evidence.chi2,
+                    b.evidence.observables,
+                    b.evidence.p_value,
+                    b.evidence.delta_aicc
+                ),
+                None => format!("no candidate acts on these sessions ({})", location.summary),
+            },
+        );
+    };
+    let confounded: Vec<&CandidateReport> = explaining
+        .iter()
+        .copied()
+        .filter(|c| c.evidence.aicc - best.evidence.aicc < CONFOUNDED_DELTA_AICC)
+        .collect();
+    if confounded.len() > 1 {
+        let names: Vec<String> = confounded.iter().map(|c| c.effect.to_string()).collect();
+        let suggested = super::separate::suggest(sessions, &confounded);
+        return Verdict {
+            effect: "ambiguous".into(),
+            best: Some(best.effect.to_string()),
+            explanation: format!(
+                "{} explain the gap equally well (AICc within {CONFOUNDED_DELTA_AICC}): these data cannot tell them apart",
+                names.join(", ")
+            ),
+            confounded_with: names,
+            suggested_test: Some(suggested),
+        };
+    }
+    Verdict {
+        effect: best.effect.to_string(),
+        best: Some(best.effect.to_string()),
+        confounded_with: Vec::new(),
+        suggested_test: None,
+        explanation: format!(
+            "{} ({}) explains the gap: chi2 {:.1} -> {:.1} for {} observables, AICc gain {:.1}, the next candidate {:.1} behind",
+            best.effect,
+            best.effect_spec,
+            nominal_chi2,
+            best.evidence.chi2,
+            best.evidence.observables,
+            best.evidence.delta_aicc,
+            candidates
+                .iter()
+                .find(|c| c.effect != best.effect)
+                .map_or(f64::INFINITY, |c| c.evidence.aicc - best.evidence.aicc)
+        ),
+    }
+}
+
+/// The diagnosis as text: the gap, the candidates ranked, the verdict.
+pub fn table(d: &Diagnosis) -> String {
+    use std::fmt::Write;
+    let mut o = String::new();
+    let _ = writeln!(o, "sessions: {}", d.sessions.join(", "));
+    let _ = writeln!(
+        o,
+        "gap: {} (nominal chi2 {:.1} for {} fitted observables)",
+        d.location.summary, d.nominal_chi2, d.observables
+    );
+    let _ = writeln!(
+        o,
+        "  {:<24} {:<38} {:>12} {:>12} {:>8} {:>7}{}",
+        "session",
+        "observable",
+        "measured",
+        "predicted",
+        "error %",
+        "sigma",
+        if d.gap_after.is_empty() {
+            ""
+        } else {
+            "  after %"
+        }
+    );
+    for g in &d.gap {
+        let after = d
+            .gap_after
+            .iter()
+            .find(|a| a.session == g.session && a.observable == g.observable)
+            .map_or(String::new(), |a| format!("  {:>+7.2}", a.error_pct));
+        let _ = writeln!(
+            o,
+            "  {:<24} {:<38} {:>12.5} {:>12.5} {:>+8.2} {:>7.1}{}{}",
+            g.session,
+            g.observable,
+            g.measured,
+            g.predicted,
+            g.error_pct,
+            g.sigmas,
+            after,
+            match (g.significant, g.fitted) {
+                (true, true) => "  GAP",
+                (true, false) => "  (not fitted)",
+                _ => "",
+            }
+        );
+    }
+    if !d.candidates.is_empty() {
+        let _ = writeln!(o, "candidates (ranked by AICc):");
+        for c in &d.candidates {
+            let pct = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
+            let _ = writeln!(
+                o,
+                "  {:<22} dAICc {:>+9.1} chi2 {:>9.1} p {:>8.1e}  gap {} -> {} %  held-out {} -> {} %  {}{}",
+                c.effect,
+                c.evidence.delta_aicc,
+                c.evidence.chi2,
+                c.evidence.p_value,
+                pct(c.gap_before_pct),
+                pct(c.gap_after_pct),
+                pct(c.heldout_gap_before_pct),
+                pct(c.heldout_gap_after_pct),
+                c.effect_spec,
+                if c.explains { "  explains" } else { "" }
+            );
+        }
+    }
+    let v = &d.verdict;
+    let _ = writeln!(o, "verdict: {}: {}", v.effect, v.explanation);
+    if let Some(t) = &v.suggested_test {
+        let _ = writeln!(o, "suggested test: {t}");
+    }
+    o
+}

@@ -1,0 +1,370 @@
+//! What a model predicts of measured sessions: each session's observables (`gap`) held against
+//! a rig config with candidate effects added, and the nuisance the model is not sure of
+//! (material and machining tolerances) as a covariance of those observables. Pure numerics.
+//!
+//! Nuisance (one standard deviation, the same rotor in every session): Young's modulus of
+//! every material (the active part's semi-structural modulus with it) 1 %, every density 1 %,
+//! every diameter of the shaft, the active part and the sleeves 1 % (the 1-2 % that material
+//! certificates and drawings leave). Its effect on the observables is linearised: a column of
+//! sensitivities per nuisance parameter, from one model evaluation each.
+
+use super::gap::{GapItem, Regime, hammer_gap, runup_gap};
+use crate::analysis::{HammerAnalysis, HammerResults, RunupAnalysis, RunupResults};
+use crate::config::RigConfig;
+use crate::effects::Effect;
+use crate::record::TestKind;
+use nalgebra::{DMatrix, DVector};
+
+/// One nuisance parameter's standard deviation, relative.
+pub const NUISANCE_STD: f64 = 0.01;
+
+/// The nuisance parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Nuisance {
+    YoungsModulus,
+    Density,
+    Diameters,
+}
+
+pub const NUISANCES: [Nuisance; 3] = [
+    Nuisance::YoungsModulus,
+    Nuisance::Density,
+    Nuisance::Diameters,
+];
+
+impl Nuisance {
+    /// `config` with this parameter scaled by `1 + rel`.
+    pub fn apply(self, config: &mut RigConfig, rel: f64) {
+        let s = 1.0 + rel;
+        match self {
+            Nuisance::YoungsModulus => {
+                for m in config.materials.values_mut() {
+                    m.youngs_modulus_pa *= s;
+                }
+                if let Some(e) = config
+                    .active_part
+                    .as_mut()
+                    .and_then(|a| a.semi_structural_youngs_modulus_pa.as_mut())
+                {
+                    *e *= s;
+                }
+            }
+            Nuisance::Density => {
+                for m in config.materials.values_mut() {
+                    m.density_kg_m3 *= s;
+                }
+            }
+            Nuisance::Diameters => {
+                for g in &mut config.shaft.segments {
+                    g.outer_diameter_mm *= s;
+                    g.inner_diameter_mm *= s;
+                }
+                if let Some(a) = config.active_part.as_mut() {
+                    a.outer_diameter_mm *= s;
+                    a.inner_diameter_mm *= s;
+                }
+                for v in &mut config.sleeves {
+                    v.outer_diameter_mm *= s;
+                    v.inner_diameter_mm *= s;
+                }
+            }
+        }
+    }
+}
+
+/// What a session measured.
+#[derive(Clone, Debug)]
+pub enum Measurement {
+    Hammer {
+        results: Box<HammerResults>,
+        excitation_mm: f64,
+        response_mm: f64,
+    },
+    Runup(Box<RunupResults>),
+}
+
+/// A measured session and the model it is held against.
+#[derive(Clone, Debug)]
+pub struct Session {
+    /// Where it came from (a file name).
+    pub label: String,
+    /// The nominal rig config (the recording's own, or the one given).
+    pub config: RigConfig,
+    pub measurement: Measurement,
+}
+
+impl Session {
+    pub fn test(&self) -> TestKind {
+        match self.measurement {
+            Measurement::Hammer { .. } => TestKind::Hammer,
+            Measurement::Runup(_) => TestKind::Runup,
+        }
+    }
+
+    pub fn regime(&self) -> Regime {
+        match self.measurement {
+            Measurement::Hammer { .. } => Regime::Standstill,
+            Measurement::Runup(_) => Regime::Rotation,
+        }
+    }
+
+    /// The observables held against `config`.
+    pub fn observe(&self, config: &RigConfig) -> Result<Vec<GapItem>, String> {
+        match &self.measurement {
+            Measurement::Hammer {
+                results,
+                excitation_mm,
+                response_mm,
+            } => {
+                let a = HammerAnalysis::new(config, *excitation_mm, *response_mm)?;
+                let band = config.processing.hammer.band_hz;
+                let mut r = a.repredicted(results);
+                r.comparison = paired_by_order(&r.modes, &a.predicted_hz(), band);
+                Ok(hammer_gap(&r, band, &a.predicted_damping_ratios()))
+            }
+            Measurement::Runup(r) => Ok(runup_gap(&RunupAnalysis::repredicted(config, r)?)),
+        }
+    }
+
+    /// The nominal config with `effects` added (as this session's test sees them) and
+    /// `nuisance` applied; `None` when no effect changes the model of this test (a support
+    /// effect on a free rotor, the magnetic pull at standstill).
+    pub fn model_with(
+        &self,
+        effects: &[Effect],
+        nuisance: &[(Nuisance, f64)],
+    ) -> Result<Option<RigConfig>, String> {
+        let mut c = self.config.clone();
+        let mut changed = false;
+        for e in effects {
+            changed |= e.apply(&mut c, self.test()).map_err(|e| e.to_string())?;
+        }
+        for &(n, rel) in nuisance {
+            n.apply(&mut c, rel);
+            changed = true;
+        }
+        Ok(changed.then_some(c))
+    }
+}
+
+/// Measured modes paired with predicted ones by their order in the band (the n-th measured
+/// with the n-th predicted), not by nearness: an effect that moves a mode by more than the
+/// comparison's 15 % window still pairs it with its own prediction.
+fn paired_by_order(
+    measured: &[crate::dsp::modal::ModeEstimate],
+    predicted_hz: &[f64],
+    band_hz: [f64; 2],
+) -> Vec<crate::compare::ModeComparison> {
+    let mut m: Vec<&crate::dsp::modal::ModeEstimate> = measured
+        .iter()
+        .filter(|e| e.freq_hz >= band_hz[0] && e.freq_hz <= band_hz[1])
+        .collect();
+    m.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
+    predicted_hz
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| crate::compare::ModeComparison {
+            mode: i + 1,
+            measured_hz: m.get(i).map(|e| e.freq_hz),
+            predicted_hz: p,
+            error_pct: m.get(i).map(|e| (e.freq_hz - p) / e.freq_hz * 100.0),
+            measured_damping_ratio: m.get(i).map(|e| e.damping_ratio),
+        })
+        .collect()
+}
+
+/// Whether an observable enters the fit (and the evidence): the FRF band levels do not (the
+/// mode frequencies and damping carry what they hold, and their level depends on the
+/// windowing and the hit's spectrum as much as on the model).
+pub fn fitted(observable: &str) -> bool {
+    !observable.starts_with("frf.")
+}
+
+/// The model's own accuracy on an observable, one standard deviation relative: half the
+/// accuracy `gap` holds it to (the model's mesh for frequencies and speeds, the materials'
+/// loss factors for damping, the estimators for amplification factors and 1X levels).
+pub fn model_std_rel(observable: &str) -> f64 {
+    let pct = if observable.ends_with(".damping_ratio") {
+        super::gap::DAMPING_ACCURACY_PCT
+    } else if observable.ends_with(".freq_hz") || observable.ends_with(".speed_rpm") {
+        super::gap::MODEL_ACCURACY_PCT
+    } else {
+        5.0
+    };
+    0.5e-2 * pct
+}
+
+/// The observables of all sessions against the nominal model, the vector of the fitted ones
+/// and their covariance (measurement, model accuracy and the linearised nuisance).
+#[derive(Clone, Debug)]
+pub struct Baseline {
+    /// Per session, every observable against the nominal model.
+    pub items: Vec<Vec<GapItem>>,
+    /// The fitted observables, in order: (session index, observable name).
+    pub keys: Vec<(usize, String)>,
+    pub measured: DVector<f64>,
+    pub predicted: DVector<f64>,
+    /// Lower Cholesky factor of the covariance of `measured - predicted`.
+    pub chol_l: DMatrix<f64>,
+    /// Per-observable standard deviation (square root of the covariance's diagonal).
+    pub std: DVector<f64>,
+}
+
+/// Picks `keys`' predicted values out of per-session item lists; `None` if one is missing.
+pub fn predicted_of(keys: &[(usize, String)], items: &[Vec<GapItem>]) -> Option<DVector<f64>> {
+    let mut v = DVector::zeros(keys.len());
+    for (k, (s, name)) in keys.iter().enumerate() {
+        v[k] = items
+            .get(*s)?
+            .iter()
+            .find(|i| &i.observable == name)?
+            .predicted;
+    }
+    Some(v)
+}
+
+impl Baseline {
+    /// Observes every session against its nominal model and perturbs each nuisance once.
+    pub fn new(sessions: &[Session]) -> Result<Self, String> {
+        let items: Vec<Vec<GapItem>> = sessions
+            .iter()
+            .map(|s| {
+                s.observe(&s.config)
+                    .map_err(|e| format!("{}: {e}", s.label))
+            })
+            .collect::<Result<_, _>>()?;
+        let keys: Vec<(usize, String)> = items
+            .iter()
+            .enumerate()
+            .flat_map(|(s, list)| {
+                list.iter()
+                    .filter(|i| fitted(&i.observable) && i.std.is_finite() && i.predicted != 0.0)
+                    .map(move |i| (s, i.observable.clone()))
+            })
+            .collect();
+        let find = |s: usize, name: &str| items[s].iter().find(|i| i.observable == name);
+        let measured = DVector::from_iterator(
+            keys.len(),
+            keys.iter()
+                .map(|(s, n)| find(*s, n).map_or(f64::NAN, |i| i.measured)),
+        );
+        let predicted = predicted_of(&keys, &items).ok_or("observables went missing")?;
+        let n = keys.len();
+        let mut cov = DMatrix::<f64>::zeros(n, n);
+        for (k, (s, name)) in keys.iter().enumerate() {
+            let i = find(*s, name).ok_or("observables went missing")?;
+            cov[(k, k)] = i.std.powi(2) + (model_std_rel(name) * i.predicted).powi(2);
+        }
+        for nuisance in NUISANCES {
+            let mut perturbed = Vec::with_capacity(sessions.len());
+            for s in sessions {
+                let mut c = s.config.clone();
+                nuisance.apply(&mut c, NUISANCE_STD);
+                perturbed.push(s.observe(&c).map_err(|e| format!("{}: {e}", s.label))?);
+            }
+            // an observable the perturbed model loses contributes no sensitivity
+            let col = DVector::from_iterator(
+                n,
+                keys.iter().enumerate().map(|(k, (s, name))| {
+                    perturbed[*s]
+                        .iter()
+                        .find(|i| &i.observable == name)
+                        .map_or(0.0, |i| i.predicted - predicted[k])
+                }),
+            );
+            cov += &col * col.transpose();
+        }
+        let chol = nalgebra::Cholesky::new(cov).ok_or("the observables' covariance is singular")?;
+        let chol_l = chol.l();
+        let std = DVector::from_iterator(n, (0..n).map(|k| chol_l.row(k).norm()));
+        Ok(Self {
+            items,
+            keys,
+            measured,
+            predicted,
+            chol_l,
+            std,
+        })
+    }
+
+    /// Whitened residuals `L^-1 (measured - predicted)` of a prediction of the fitted keys.
+    pub fn whitened(&self, predicted: &DVector<f64>) -> Option<DVector<f64>> {
+        let r = &self.measured - predicted;
+        self.chol_l.solve_lower_triangular(&r)
+    }
+
+    /// Whitened residuals over the keys in `mask` only (their own covariance).
+    pub fn whitened_masked(&self, predicted: &DVector<f64>, mask: &[bool]) -> Option<DVector<f64>> {
+        if mask.iter().all(|&m| m) {
+            return self.whitened(predicted);
+        }
+        let idx: Vec<usize> = (0..self.keys.len()).filter(|&k| mask[k]).collect();
+        let n = idx.len();
+        if n == 0 {
+            return Some(DVector::zeros(0));
+        }
+        let cov = &self.chol_l * self.chol_l.transpose();
+        let sub = DMatrix::from_fn(n, n, |a, b| cov[(idx[a], idx[b])]);
+        let r = DVector::from_iterator(n, idx.iter().map(|&k| self.measured[k] - predicted[k]));
+        nalgebra::Cholesky::new(sub)?.l().solve_lower_triangular(&r)
+    }
+
+    /// Chi-square of a prediction of the fitted keys, restricted to `mask` (keys kept).
+    pub fn chi2_of(&self, predicted: &DVector<f64>, mask: &[bool]) -> Option<f64> {
+        Some(self.whitened_masked(predicted, mask)?.norm_squared())
+    }
+}
+
+impl Session {
+    /// The session a replayed and analysed recording holds, against the config it was
+    /// analysed with.
+    pub fn from_replay(report: &crate::replay::ReplayReport, label: &str) -> Result<Self, String> {
+        let config = report
+            .analysis_config
+            .as_deref()
+            .cloned()
+            .ok_or("not analysed (no rig config)")?;
+        let measurement = match (&report.hammer, &report.runup) {
+            (Some(h), _) => {
+                let point = |key: &str| -> Result<f64, String> {
+                    report
+                        .session
+                        .get(key)
+                        .and_then(|v| v.parse().ok())
+                        .ok_or_else(|| format!("spinrig.session has no {key}"))
+                };
+                if h.modes.is_empty() {
+                    return Err("the hammer test identified no mode (no accepted hits?)".into());
+                }
+                Measurement::Hammer {
+                    results: Box::new(h.clone()),
+                    excitation_mm: point("excitation_point_mm")?,
+                    response_mm: point("response_point_mm")?,
+                }
+            }
+            (_, Some(r)) => {
+                if r.order_1x.len() < 8 {
+                    return Err(format!(
+                        "the run-up has no 1X cut to speak of ({} points)",
+                        r.order_1x.len()
+                    ));
+                }
+                Measurement::Runup(Box::new(r.clone()))
+            }
+            (None, None) => {
+                return Err(format!(
+                    "the session's test is '{}'; diagnose reads hammer tests and run-ups",
+                    report
+                        .session
+                        .get("test")
+                        .map_or("not recorded", |s| s.as_str())
+                ));
+            }
+        };
+        Ok(Self {
+            label: label.to_string(),
+            config,
+            measurement,
+        })
+    }
+}
