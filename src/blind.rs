@@ -11,8 +11,8 @@
 
 use crate::analysis::{HammerAnalysis, RunupAnalysis};
 use crate::config::RigConfig;
-use crate::diagnose::diagnose;
-use crate::diagnose::observe::{Baseline, Measurement, NUISANCES, Session};
+use crate::diagnose::fit::{diagnose_with, gap_pct};
+use crate::diagnose::observe::{Baseline, Measurement, NUISANCES, Session, observe_with};
 use crate::effects::{Effect, End, NAMES};
 use crate::record::TestKind;
 use crate::rng::Rng;
@@ -107,33 +107,39 @@ fn log_uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
     (rng.range(lo.ln(), hi.ln())).exp()
 }
 
+/// An index below `n`, uniform.
+fn pick(rng: &mut Rng, n: usize) -> usize {
+    (rng.uniform() * n as f64) as usize % n.max(1)
+}
+
+/// A size from `below` with probability `p_below`, else from `above`, drawn by `draw`: an
+/// effect either way from the model, never next to none.
+fn either_side(
+    rng: &mut Rng,
+    p_below: f64,
+    below: (f64, f64),
+    above: (f64, f64),
+    draw: fn(&mut Rng, f64, f64) -> f64,
+) -> f64 {
+    let (lo, hi) = if rng.chance(p_below) { below } else { above };
+    draw(rng, lo, hi)
+}
+
 /// A library effect of random kind (index `kind`) and size.
 fn draw_effect(rng: &mut Rng, kind: usize, shaft_mm: f64) -> Effect {
     match kind {
         0 => Effect::ActivePartStiffness {
-            scale: if rng.chance(0.5) {
-                log_uniform(rng, 0.4, 0.85)
-            } else {
-                log_uniform(rng, 1.2, 2.5)
-            },
+            scale: either_side(rng, 0.5, (0.4, 0.85), (1.2, 2.5), log_uniform),
         },
         1 => Effect::AddedMass {
             mass_kg: log_uniform(rng, 1.0, 20.0) * 1e-3,
             position_mm: rng.range(0.05, 0.95) * shaft_mm,
         },
         2 => Effect::SupportTemperature {
-            delta_c: if rng.chance(0.3) {
-                rng.range(-15.0, -3.0)
-            } else {
-                rng.range(3.0, 40.0)
-            },
+            delta_c: either_side(rng, 0.3, (-15.0, -3.0), (3.0, 40.0), Rng::range),
         },
         3 => Effect::SupportStiffness {
-            scale: if rng.chance(0.5) {
-                log_uniform(rng, 0.6, 0.92)
-            } else {
-                log_uniform(rng, 1.08, 1.6)
-            },
+            scale: either_side(rng, 0.5, (0.6, 0.92), (1.08, 1.6), log_uniform),
         },
         4 => Effect::MagneticPull {
             stiffness_n_m: log_uniform(rng, 3e4, 4e5),
@@ -273,31 +279,48 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
     Some(v[v.len() / 2])
 }
 
+/// The embedded nominal rigs of the cases: the free-free rotor and the two spin-ups.
+struct Rigs {
+    hammer: RigConfig,
+    /// (config, its TOML) per ramp of `RAMPS`.
+    runups: [(RigConfig, String); 2],
+}
+
+impl Rigs {
+    fn new() -> Result<Self, String> {
+        Ok(Self {
+            hammer: parse(HAMMER_TOML, "free-free.toml")?,
+            runups: [
+                with_ramp(RUNUP_TOML, RAMPS[0])?,
+                with_ramp(RUNUP_TOML, RAMPS[1])?,
+            ],
+        })
+    }
+}
+
 /// One case, diagnosed.
-fn run_case(index: usize, seed: u64) -> Result<CaseReport, String> {
+fn run_case(index: usize, seed: u64, rigs: &Rigs) -> Result<CaseReport, String> {
     let started = std::time::Instant::now();
     let mut rng = Rng::fork(seed, index as u64);
-    let hammer = parse(HAMMER_TOML, "free-free.toml")?;
-    let (runup, runup_text) = with_ramp(RUNUP_TOML, RAMPS[0])?;
-    let (runup_b, runup_b_text) = with_ramp(RUNUP_TOML, RAMPS[1])?;
+    let hammer = &rigs.hammer;
+    let [(runup, runup_text), (runup_b, runup_b_text)] = &rigs.runups;
     let shaft_mm = hammer.shaft_length_mm();
     let roll = rng.uniform();
     let hidden = if roll < 0.6 {
-        let kind = (rng.uniform() * NAMES.len() as f64) as usize % NAMES.len();
+        let kind = pick(&mut rng, NAMES.len());
         Hidden::Single(draw_effect(&mut rng, kind, shaft_mm))
     } else if roll < 0.75 {
         Hidden::None
     } else if roll < 0.875 {
-        let a = (rng.uniform() * 7.0) as usize % 7;
-        let b = (a + 1 + (rng.uniform() * 6.0) as usize % 6) % 7;
+        let a = pick(&mut rng, NAMES.len());
+        let b = (a + 1 + pick(&mut rng, NAMES.len() - 1)) % NAMES.len();
         Hidden::Two(
             draw_effect(&mut rng, a, shaft_mm),
             draw_effect(&mut rng, b, shaft_mm),
         )
     } else {
         Hidden::ThinSegment {
-            segment: (rng.uniform() * hammer.shaft.segments.len() as f64) as usize
-                % hammer.shaft.segments.len().max(1),
+            segment: pick(&mut rng, hammer.shaft.segments.len()),
             thinner: rng.range(0.04, 0.08),
         }
     };
@@ -308,25 +331,25 @@ fn run_case(index: usize, seed: u64) -> Result<CaseReport, String> {
         log_uniform(&mut rng, 0.5, 2.0),
     ];
     let s0 = seed.wrapping_mul(1000).wrapping_add(10 * index as u64);
-    let th = true_config(&hammer, &hidden, &nuisance, TestKind::Hammer)?;
-    let tr = true_config(&runup, &hidden, &nuisance, TestKind::Runup)?;
-    let tr_b = true_config(&runup_b, &hidden, &nuisance, TestKind::Runup)?;
+    let th = true_config(hammer, &hidden, &nuisance, TestKind::Hammer)?;
+    let tr = true_config(runup, &hidden, &nuisance, TestKind::Runup)?;
+    let tr_b = true_config(runup_b, &hidden, &nuisance, TestKind::Runup)?;
     let seen = vec![
-        session(&hammer, HAMMER_TOML, &th, s0 + 1, "hammer")?,
-        session(&runup, &runup_text, &tr, s0 + 2, "run-up")?,
+        session(hammer, HAMMER_TOML, &th, s0 + 1, "hammer")?,
+        session(runup, runup_text, &tr, s0 + 2, "run-up")?,
     ];
     let withheld = vec![
-        session(&hammer, HAMMER_TOML, &th, s0 + 3, "hammer (withheld)")?,
-        session(&runup_b, &runup_b_text, &tr_b, s0 + 4, "run-up (withheld)")?,
+        session(hammer, HAMMER_TOML, &th, s0 + 3, "hammer (withheld)")?,
+        session(runup_b, runup_b_text, &tr_b, s0 + 4, "run-up (withheld)")?,
     ];
-    let d = diagnose(&seen)?;
+    let base = Baseline::new(&seen)?;
+    let d = diagnose_with(&seen, &base)?;
     let truth_effect = match &hidden {
         Hidden::Single(e) => Some(e),
         _ => None,
     };
     // how far the hidden effect alone moves what the diagnosis sees (the truth is used only
     // here, for scoring)
-    let base = Baseline::new(&seen)?;
     let effect_chi2 = truth_effect.and_then(|e| shift_chi2(&seen, &base, e));
     let detectable = effect_chi2.is_some_and(|c| c >= DETECTABLE_CHI2);
     let best = d
@@ -360,14 +383,13 @@ fn run_case(index: usize, seed: u64) -> Result<CaseReport, String> {
 
 /// Chi-square of the change an effect makes to the predicted observables.
 fn shift_chi2(sessions: &[Session], base: &Baseline, e: &Effect) -> Option<f64> {
-    let mut items = base.items.clone();
-    for (s, session) in sessions.iter().enumerate() {
-        if let Ok(Some(c)) = session.model_with(std::slice::from_ref(e), &[]) {
-            items[s] = session.observe(&c).ok()?;
-        }
-    }
-    let shifted = crate::diagnose::observe::predicted_of(&base.keys, &items)?;
-    let delta = &shifted - &base.predicted;
+    let changed = observe_with(
+        sessions,
+        std::slice::from_ref(e),
+        &vec![true; sessions.len()],
+    )
+    .ok()?;
+    let delta = base.predicted_with(&changed)? - &base.predicted;
     Some(base.chol_l.solve_lower_triangular(&delta)?.norm_squared())
 }
 
@@ -378,31 +400,21 @@ fn withheld_gap(
     effect: Option<&Effect>,
 ) -> Result<(Option<f64>, Option<f64>), String> {
     let base = Baseline::new(withheld)?;
-    let significant: Vec<usize> = (0..base.keys.len())
-        .filter(|&k| ((base.measured[k] - base.predicted[k]) / base.std[k]).abs() > 3.0)
-        .collect();
-    if significant.is_empty() {
+    let significant = base.significant();
+    let Some(before) = gap_pct(&base, &base.predicted, &significant) else {
         return Ok((None, None));
-    }
-    let rms = |pred: &nalgebra::DVector<f64>| {
-        (significant
-            .iter()
-            .map(|&k| (100.0 * (base.measured[k] - pred[k]) / pred[k]).powi(2))
-            .sum::<f64>()
-            / significant.len() as f64)
-            .sqrt()
     };
-    let before = rms(&base.predicted);
     let Some(e) = effect else {
         return Ok((Some(before), Some(before)));
     };
-    let mut items = base.items.clone();
-    for (s, session) in withheld.iter().enumerate() {
-        if let Ok(Some(c)) = session.model_with(std::slice::from_ref(e), &[]) {
-            items[s] = session.observe(&c)?;
-        }
-    }
-    let after = crate::diagnose::observe::predicted_of(&base.keys, &items).map(|p| rms(&p));
+    let changed = observe_with(
+        withheld,
+        std::slice::from_ref(e),
+        &vec![true; withheld.len()],
+    )?;
+    let after = base
+        .predicted_with(&changed)
+        .and_then(|p| gap_pct(&base, &p, &significant));
     Ok((Some(before), after))
 }
 
@@ -413,6 +425,7 @@ pub fn run(n: usize, seed: u64) -> Result<BlindReport, String> {
         .map_or(1, |p| p.get())
         .min(n.max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
+    let rigs = Rigs::new()?;
     let results = std::sync::Mutex::new(Vec::new());
     std::thread::scope(|scope| {
         for _ in 0..workers {
@@ -422,7 +435,7 @@ pub fn run(n: usize, seed: u64) -> Result<BlindReport, String> {
                     if i >= n {
                         break;
                     }
-                    let r = run_case(i, seed);
+                    let r = run_case(i, seed, &rigs);
                     match &r {
                         Ok(c) => tracing::info!(
                             case = i,

@@ -670,6 +670,13 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
     ended.map_or(Ok(()), Err)
 }
 
+/// The `--config` of commands that otherwise use each recording's attached config.
+fn load_optional_config(path: Option<&std::path::Path>) -> Result<Option<RigConfig>, Failure> {
+    path.map(RigConfig::load)
+        .transpose()
+        .map_err(|e| Failure::BadInput(e.to_string()))
+}
+
 /// A recording replayed and analysed (its attached config or `config`); damage and analysis
 /// errors are bad input naming the file.
 fn replay_analysed(
@@ -707,12 +714,7 @@ fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
         out!("{}", report.table());
         return Ok(());
     }
-    let config = args
-        .config
-        .as_ref()
-        .map(|p| RigConfig::load(p))
-        .transpose()
-        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let config = load_optional_config(args.config.as_deref())?;
     let started = std::time::Instant::now();
     let mut sessions = Vec::new();
     for path in &args.files {
@@ -745,12 +747,7 @@ fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
 }
 
 fn run_accept(args: &AcceptArgs) -> Result<(), Failure> {
-    let config = args
-        .config
-        .as_ref()
-        .map(|p| RigConfig::load(p))
-        .transpose()
-        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let config = load_optional_config(args.config.as_deref())?;
     let mut report = spinrig::accept::AcceptReport::default();
     for path in &args.files {
         let file = path.display().to_string();

@@ -521,19 +521,19 @@ pub fn gap_plot(dir: &Path, d: &crate::diagnose::Diagnosis) -> Result<PathBuf, P
     };
     std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
     let signed = |g: &crate::diagnose::fit::GapEntry| {
-        (g.measured - g.predicted) / g.std.max(f64::MIN_POSITIVE)
+        (g.item.measured - g.item.predicted) / g.item.std.max(f64::MIN_POSITIVE)
     };
     let rows: Vec<(String, f64, Option<f64>)> = d
         .gap
         .iter()
         .filter(|g| g.fitted)
         .map(|g| {
-            let after = d
-                .gap_after
-                .iter()
-                .find(|a| a.session == g.session && a.observable == g.observable)
-                .map(signed);
-            (format!("{}: {}", g.session, g.observable), signed(g), after)
+            let after = d.after_of(g).map(signed);
+            (
+                format!("{}: {}", g.session, g.item.observable),
+                signed(g),
+                after,
+            )
         })
         .collect();
     let top = rows

@@ -17,6 +17,25 @@ fn simulate(out: &Path, args: &[&str]) {
     common::run_ok(&all);
 }
 
+/// The fast spin-up of these tests: to 60 krpm at 314 rad/s^2, half a second at speed.
+const RAMP: &str =
+    "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16},{hold_s=0.5}]";
+
+/// A hammer test of the free-free rotor, 6 hits, with an `--effect` if any.
+fn simulate_hammer(out: &Path, effect: Option<&str>) {
+    let config = common::config_path("free-free.toml");
+    let mut args = vec!["--config", config.to_str().unwrap(), "--hits", "6"];
+    args.extend(effect.iter().flat_map(|e| ["--effect", *e]));
+    simulate(out, &args);
+}
+
+/// A spin-up of the embedded default rig (seed 21, `RAMP`), with an `--effect` if any.
+fn simulate_runup(out: &Path, effect: Option<&str>) {
+    let mut args = vec!["--seed", "21", "--set", RAMP];
+    args.extend(effect.iter().flat_map(|e| ["--effect", *e]));
+    simulate(out, &args);
+}
+
 fn analysed(path: &Path) -> spinrig::replay::ReplayReport {
     let options = ReplayOptions {
         analyse: true,
@@ -70,10 +89,8 @@ fn show(label: &str, items: &[GapItem]) {
 #[test]
 fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
     let dir = tempfile::tempdir().unwrap();
-    let config = common::config_path("free-free.toml");
-    let config = config.to_str().unwrap();
     let model = dir.path().join("model.mcap");
-    simulate(&model, &["--config", config, "--hits", "6"]);
+    simulate_hammer(&model, None);
     let r = analysed(&model);
     let items = hammer_gap_against(&r, None);
     show("hammer, the model", &items);
@@ -94,17 +111,7 @@ fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
     assert!(loc.observables.is_empty(), "{loc:?}");
 
     let heavy = dir.path().join("heavy.mcap");
-    simulate(
-        &heavy,
-        &[
-            "--config",
-            config,
-            "--hits",
-            "6",
-            "--effect",
-            "added_mass:mass_g=5,position_mm=93",
-        ],
-    );
+    simulate_hammer(&heavy, Some("added_mass:mass_g=5,position_mm=93"));
     let r = analysed(&heavy);
     let items = hammer_gap_against(&r, None);
     show("hammer, 5 g the model lacks", &items);
@@ -133,9 +140,8 @@ fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
 #[test]
 fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical() {
     let dir = tempfile::tempdir().unwrap();
-    let ramp = "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16},{hold_s=0.5}]";
     let model = dir.path().join("model.mcap");
-    simulate(&model, &["--seed", "21", "--set", ramp]);
+    simulate_runup(&model, None);
     let r = analysed(&model);
     let items = runup_gap(r.runup.as_ref().unwrap());
     show("run-up, the model", &items);
@@ -152,17 +158,7 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
     );
 
     let stiff = dir.path().join("stiff.mcap");
-    simulate(
-        &stiff,
-        &[
-            "--seed",
-            "21",
-            "--set",
-            ramp,
-            "--effect",
-            "support_stiffness:scale=1.21",
-        ],
-    );
+    simulate_runup(&stiff, Some("support_stiffness:scale=1.21"));
     let r = analysed(&stiff);
     let items = runup_gap(r.runup.as_ref().unwrap());
     show("run-up, O-rings 21 % stiffer than modelled", &items);
@@ -194,27 +190,14 @@ fn diagnose_json(files: &[&Path]) -> serde_json::Value {
 #[test]
 fn diagnose_names_stiffer_o_rings_fits_their_scale_and_finds_no_gap_on_the_model() {
     let dir = tempfile::tempdir().unwrap();
-    let config = common::config_path("free-free.toml");
-    let config = config.to_str().unwrap();
-    let ramp = "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16},{hold_s=0.5}]";
     let (hammer, model, stiff) = (
         dir.path().join("hammer.mcap"),
         dir.path().join("runup.mcap"),
         dir.path().join("stiff.mcap"),
     );
-    simulate(&hammer, &["--config", config, "--hits", "6"]);
-    simulate(&model, &["--seed", "21", "--set", ramp]);
-    simulate(
-        &stiff,
-        &[
-            "--seed",
-            "21",
-            "--set",
-            ramp,
-            "--effect",
-            "support_stiffness:scale=1.21",
-        ],
-    );
+    simulate_hammer(&hammer, None);
+    simulate_runup(&model, None);
+    simulate_runup(&stiff, Some("support_stiffness:scale=1.21"));
 
     let d = diagnose_json(&[&hammer, &model]);
     println!("model: {}", d["verdict"]);
@@ -261,20 +244,14 @@ fn diagnose_names_stiffer_o_rings_fits_their_scale_and_finds_no_gap_on_the_model
 #[test]
 fn diagnose_finds_an_added_mass_and_declares_it_confounded_with_a_disk_at_that_end() {
     let dir = tempfile::tempdir().unwrap();
-    let config = common::config_path("free-free.toml");
-    let config = config.to_str().unwrap();
-    let ramp = "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16},{hold_s=0.5}]";
     let (hammer, runup) = (
         dir.path().join("hammer.mcap"),
         dir.path().join("runup.mcap"),
     );
     // 5 g at the shaft's end (93 mm): a point mass there and a thin disk there are one thing
-    let effect = "added_mass:mass_g=5,position_mm=93";
-    simulate(
-        &hammer,
-        &["--config", config, "--hits", "6", "--effect", effect],
-    );
-    simulate(&runup, &["--seed", "21", "--set", ramp, "--effect", effect]);
+    let effect = Some("added_mass:mass_g=5,position_mm=93");
+    simulate_hammer(&hammer, effect);
+    simulate_runup(&runup, effect);
     let d = diagnose_json(&[&hammer, &runup]);
     println!("5 g at 93 mm: {}", d["verdict"]);
     assert_eq!(d["verdict"]["best"], "added_mass", "{}", d["verdict"]);

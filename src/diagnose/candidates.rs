@@ -126,6 +126,14 @@ impl Candidate {
         }
     }
 
+    /// The effect at its first start point: enough to tell which sessions' models it changes.
+    pub fn probe(&self) -> Effect {
+        self.effect(
+            &self.start_points().first().cloned().unwrap_or_default(),
+            self.variants.first().copied(),
+        )
+    }
+
     /// Every combination of start values (the Cartesian product).
     pub fn start_points(&self) -> Vec<Vec<f64>> {
         let mut out = vec![Vec::new()];

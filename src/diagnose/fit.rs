@@ -16,8 +16,8 @@
 //!   acts on with the largest gap and held against the others (`heldout_*`).
 
 use super::candidates::Candidate;
-use super::gap::{GapItem, GapLocation, Regime, locate};
-use super::observe::{Baseline, Session, predicted_of};
+use super::gap::{GapItem, GapLocation, locate};
+use super::observe::{Baseline, Session, observe_with};
 use crate::effects::{Effect, End};
 use crate::optim::{Bound, Settings, least_squares_with};
 use nalgebra::DVector;
@@ -45,18 +45,11 @@ const FIT_SETTINGS: Settings = Settings {
 #[derive(Clone, Debug, Serialize)]
 pub struct GapEntry {
     pub session: String,
-    pub observable: String,
-    pub measured: f64,
-    pub predicted: f64,
-    pub unit: &'static str,
-    pub error_pct: f64,
-    /// One standard deviation of `measured - predicted`: the measurement's, the model's
-    /// accuracy and the nuisance (`observe`); FRF levels: the measurement's only.
-    pub std: f64,
-    pub sigmas: f64,
-    pub regime: Regime,
-    /// Beyond 3 sigma.
-    pub significant: bool,
+    /// Its `std` is one standard deviation of `measured - predicted`: the measurement's, the
+    /// model's accuracy and the nuisance (`observe`), the measurement's only for FRF levels;
+    /// `sigmas` and `significant` (beyond 3 sigma for a fitted observable) are against it.
+    #[serde(flatten)]
+    pub item: GapItem,
     /// In the fit and the evidence.
     pub fitted: bool,
 }
@@ -105,8 +98,6 @@ pub struct CandidateReport {
     pub explains: bool,
     #[serde(skip)]
     pub fitted_effect: Option<Effect>,
-    #[serde(skip)]
-    pub predicted: Option<DVector<f64>>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -184,36 +175,22 @@ struct Evaluator<'a> {
 
 impl Evaluator<'_> {
     /// Predicted fitted observables with `effects` on the sessions in `which` (the others keep
-    /// the nominal prediction); `None` if the model fails or loses an observable.
+    /// the nominal prediction), and whether any session's model changed; `None` if a model
+    /// fails or loses an observable.
     fn predict(&mut self, effects: &[Effect], which: &[bool]) -> Option<(DVector<f64>, bool)> {
-        let mut items: Vec<Vec<GapItem>> = self.base.items.clone();
-        let mut acts = false;
-        for (s, session) in self.sessions.iter().enumerate() {
-            if !which[s] {
-                continue;
-            }
-            let Ok(Some(config)) = session.model_with(effects, &[]) else {
-                continue;
-            };
-            self.evaluations += 1;
-            items[s] = session.observe(&config).ok()?;
-            acts = true;
-        }
-        Some((predicted_of(&self.base.keys, &items)?, acts))
+        let changed = observe_with(self.sessions, effects, which).ok()?;
+        let evaluated = changed.iter().filter(|c| c.is_some()).count();
+        self.evaluations += evaluated;
+        Some((self.base.predicted_with(&changed)?, evaluated > 0))
     }
 
-    /// Full item lists with `effects` on every session (for the report).
+    /// Full item lists with `effects` on every session (for the report; the nominal lists
+    /// where a model fails).
     fn items(&mut self, effects: &[Effect]) -> Vec<Vec<GapItem>> {
-        let mut items = self.base.items.clone();
-        for (s, session) in self.sessions.iter().enumerate() {
-            if let Ok(Some(config)) = session.model_with(effects, &[]) {
-                self.evaluations += 1;
-                if let Ok(list) = session.observe(&config) {
-                    items[s] = list;
-                }
-            }
-        }
-        items
+        let changed = observe_with(self.sessions, effects, &vec![true; self.sessions.len()])
+            .unwrap_or_default();
+        self.evaluations += changed.iter().filter(|c| c.is_some()).count();
+        self.base.items_with(changed)
     }
 }
 
@@ -245,11 +222,7 @@ fn fit_candidate(
         None => c.start_points(),
     };
     let bounds: Vec<Bound> = c.params.iter().map(|p| p.bound).collect();
-    let base = ev.base;
-    let whiten = |pred: &DVector<f64>| -> Option<DVector<f64>> {
-        let w = base.whitened_masked(pred, mask)?;
-        Some(w)
-    };
+    let whitener = ev.base.whitener(mask)?;
     let mut best: Option<FitOutcome> = None;
     for variant in variants {
         // the start with the lowest cost is refined
@@ -260,7 +233,9 @@ fn fit_candidate(
                 continue;
             };
             acts |= a;
-            let Some(w) = whiten(&pred) else { continue };
+            let Some(w) = whitener.whiten(&pred) else {
+                continue;
+            };
             let cost = w.norm_squared();
             if start.as_ref().is_none_or(|(b, _)| cost < *b) {
                 start = Some((cost, x));
@@ -272,7 +247,7 @@ fn fit_candidate(
         let Some((_, x0)) = start else { continue };
         let mut residuals = |x: &[f64]| -> Option<DVector<f64>> {
             let (pred, _) = ev.predict(&[c.effect(x, variant)], which)?;
-            whiten(&pred)
+            whitener.whiten(&pred)
         };
         let Some(fit) = least_squares_with(&mut residuals, &x0, &bounds, &FIT_SETTINGS) else {
             continue;
@@ -296,8 +271,8 @@ fn fit_candidate(
     best
 }
 
-/// rms `error_pct` over the keys in `mask` for a prediction.
-fn gap_pct(base: &Baseline, predicted: &DVector<f64>, mask: &[bool]) -> Option<f64> {
+/// rms `error_pct` over the keys in `mask` for a prediction (`None`: no key).
+pub fn gap_pct(base: &Baseline, predicted: &DVector<f64>, mask: &[bool]) -> Option<f64> {
     let errs: Vec<f64> = (0..base.keys.len())
         .filter(|&k| mask[k])
         .map(|k| 100.0 * (base.measured[k] - predicted[k]) / predicted[k])
@@ -341,32 +316,25 @@ fn effect_spec(e: &Effect) -> String {
     }
 }
 
-/// The gap list with the diagnosis' total uncertainty.
-fn gap_entries(sessions: &[Session], base: &Baseline) -> Vec<GapEntry> {
+/// The gap list of per-session observables `items` (the nominal model's or another's) with
+/// the diagnosis' total uncertainty.
+fn gap_entries(sessions: &[Session], items: &[Vec<GapItem>], base: &Baseline) -> Vec<GapEntry> {
     let mut out = Vec::new();
-    for (s, list) in base.items.iter().enumerate() {
+    for (s, list) in items.iter().enumerate() {
         for i in list {
             let k = base
                 .keys
                 .iter()
                 .position(|(ks, name)| *ks == s && *name == i.observable);
-            let std = k.map_or(i.std, |k| base.std[k]);
-            let sigmas = (i.measured - i.predicted).abs() / std.max(f64::MIN_POSITIVE);
+            let mut item = i.clone();
+            if let Some(k) = k {
+                item.std = base.std[k];
+                item.sigmas = (i.measured - i.predicted).abs() / item.std.max(f64::MIN_POSITIVE);
+                item.significant = item.sigmas > super::gap::SIGNIFICANT_SIGMAS;
+            }
             out.push(GapEntry {
                 session: sessions[s].label.clone(),
-                observable: i.observable.clone(),
-                measured: i.measured,
-                predicted: i.predicted,
-                unit: i.unit,
-                error_pct: i.error_pct,
-                std,
-                sigmas,
-                regime: i.regime,
-                significant: if k.is_some() {
-                    sigmas > super::gap::SIGNIFICANT_SIGMAS
-                } else {
-                    i.significant
-                },
+                item,
                 fitted: k.is_some(),
             });
         }
@@ -376,84 +344,72 @@ fn gap_entries(sessions: &[Session], base: &Baseline) -> Vec<GapEntry> {
 
 /// Diagnoses `sessions` against their nominal models.
 pub fn diagnose(sessions: &[Session]) -> Result<Diagnosis, String> {
+    diagnose_with(sessions, &Baseline::new(sessions)?)
+}
+
+/// `diagnose` with the sessions' baseline already computed.
+pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis, String> {
     let first = sessions.first().ok_or("no session to diagnose")?;
-    let base = Baseline::new(sessions)?;
     let n = base.keys.len();
     let all = vec![true; n];
     let nominal_chi2 = base
         .whitened(&base.predicted)
         .map_or(f64::NAN, |w| w.norm_squared());
-    let gap = gap_entries(sessions, &base);
+    let gap = gap_entries(sessions, &base.items, base);
+    // located on the fitted observables only
     let location = locate(
         &gap.iter()
             .map(|g| GapItem {
-                observable: g.observable.clone(),
-                measured: g.measured,
-                predicted: g.predicted,
-                std: g.std,
-                unit: g.unit,
-                error_pct: g.error_pct,
-                sigmas: g.sigmas,
-                regime: g.regime,
-                significant: g.significant && g.fitted,
+                significant: g.item.significant && g.fitted,
+                ..g.item.clone()
             })
             .collect::<Vec<_>>(),
     );
     // the gap's keys: the fitted observables significant against the nominal model
-    let significant: Vec<bool> = base
-        .keys
-        .iter()
-        .map(|(s, name)| {
-            gap.iter().any(|g| {
-                g.fitted
-                    && g.significant
-                    && g.observable == *name
-                    && g.session == sessions[*s].label
-            })
-        })
-        .collect();
+    let significant = base.significant();
     let gap_present = significant.iter().any(|&b| b) || chi2_p_value(nominal_chi2, n) < MIN_P;
     let aicc0 = aicc(nominal_chi2, n, 0);
-    let ball = first
-        .config
-        .supports
+    // the bearing-stiffness fit starts from the model's own (a free rotor has none: the
+    // candidate acts on no session there, and the start does not matter)
+    let ball = sessions
         .iter()
-        .chain(sessions.iter().flat_map(|s| s.config.supports.iter()))
+        .flat_map(|s| &s.config.supports)
         .map(|s| s.ball_stiffness_n_m)
         .next()
         .unwrap_or(3e8);
     let library = Candidate::library(first.config.shaft_length_mm(), ball);
     let mut ev = Evaluator {
         sessions,
-        base: &base,
+        base,
         evaluations: 0,
     };
     let everyone = vec![true; sessions.len()];
     let mut candidates = Vec::new();
     if gap_present {
-        // sessions holding the gap: a candidate acting on none of them cannot close it
+        // sessions holding the gap (every session when only the chi-square says there is
+        // one): a candidate acting on none of them cannot close it
+        let any_significant = significant.iter().any(|&b| b);
         let gap_sessions: Vec<bool> = (0..sessions.len())
             .map(|s| {
-                base.keys
-                    .iter()
-                    .zip(&significant)
-                    .any(|((ks, _), &sig)| *ks == s && sig)
-                    || !significant.iter().any(|&b| b)
+                !any_significant
+                    || base
+                        .keys
+                        .iter()
+                        .zip(&significant)
+                        .any(|((ks, _), &sig)| *ks == s && sig)
             })
             .collect();
         for c in &library {
-            let probe = c.effect(
-                &c.start_points().first().cloned().unwrap_or_default(),
-                c.variants.first().copied(),
-            );
-            let acts_on_gap = sessions.iter().zip(&gap_sessions).any(|(s, &g)| {
-                g && matches!(s.model_with(std::slice::from_ref(&probe), &[]), Ok(Some(_)))
-            });
+            let probe = c.probe();
+            let acts_on_gap = sessions
+                .iter()
+                .zip(&gap_sessions)
+                .any(|(s, &g)| g && s.acted_on_by(&probe));
             if !acts_on_gap {
                 candidates.push(idle_candidate(
                     c,
                     sessions,
-                    &base,
+                    base,
                     &significant,
                     nominal_chi2,
                     n,
@@ -476,8 +432,8 @@ pub fn diagnose(sessions: &[Session]) -> Result<Diagnosis, String> {
                     .map(|(p, (&value, &std))| (p.name.to_string(), ParameterValue { value, std }))
                     .collect(),
                 effect_spec: effect_spec(&joint.effect),
-                gap_before_pct: gap_pct(&base, &base.predicted, &significant),
-                gap_after_pct: gap_pct(&base, &joint.predicted, &significant),
+                gap_before_pct: gap_pct(base, &base.predicted, &significant),
+                gap_after_pct: gap_pct(base, &joint.predicted, &significant),
                 heldout_gap_before_pct: None,
                 heldout_gap_after_pct: None,
                 fitted_on: sessions.iter().map(|s| s.label.clone()).collect(),
@@ -495,7 +451,6 @@ pub fn diagnose(sessions: &[Session]) -> Result<Diagnosis, String> {
                 acts: joint.acts,
                 explains: delta_aicc > EXPLAINS_DELTA_AICC && p_value > MIN_P,
                 fitted_effect: Some(joint.effect.clone()),
-                predicted: Some(joint.predicted.clone()),
             };
             validate(
                 &mut ev,
@@ -515,14 +470,7 @@ pub fn diagnose(sessions: &[Session]) -> Result<Diagnosis, String> {
         .find(|c| verdict.best.as_deref() == Some(c.effect))
         .and_then(|c| c.fitted_effect.clone())
     {
-        Some(e) => {
-            let items = ev.items(&[e]);
-            let after = Baseline {
-                items,
-                ..base.clone()
-            };
-            gap_entries(sessions, &after)
-        }
+        Some(e) => gap_entries(sessions, &ev.items(&[e]), base),
         None => Vec::new(),
     };
     Ok(Diagnosis {
@@ -578,7 +526,6 @@ fn idle_candidate(
         acts: false,
         explains: false,
         fitted_effect: None,
-        predicted: None,
     }
 }
 
@@ -596,35 +543,27 @@ fn validate(
         return;
     }
     let base = ev.base;
-    let probe = c.effect(
-        &c.start_points().first().cloned().unwrap_or_default(),
-        c.variants.first().copied(),
-    );
-    let chi2_of_session = |s: usize| {
-        let mask: Vec<bool> = base.keys.iter().map(|(ks, _)| *ks == s).collect();
-        base.chi2_of(&base.predicted, &mask).unwrap_or(0.0)
-    };
+    let probe = c.probe();
+    let acted_on: Vec<bool> = sessions.iter().map(|s| s.acted_on_by(&probe)).collect();
     let Some(fit_session) = (0..sessions.len())
-        .filter(|&s| {
-            matches!(
-                sessions[s].model_with(std::slice::from_ref(&probe), &[]),
-                Ok(Some(_))
-            )
+        .filter(|&s| acted_on[s])
+        .map(|s| {
+            let mask: Vec<bool> = base.keys.iter().map(|(ks, _)| *ks == s).collect();
+            let chi2 = base
+                .whitener(&mask)
+                .and_then(|w| w.whiten(&base.predicted))
+                .map_or(0.0, |w| w.norm_squared());
+            (s, chi2)
         })
-        .max_by(|&a, &b| chi2_of_session(a).total_cmp(&chi2_of_session(b)))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(s, _)| s)
     else {
         return;
     };
     let which: Vec<bool> = (0..sessions.len()).map(|s| s == fit_session).collect();
     let mask: Vec<bool> = base.keys.iter().map(|(s, _)| *s == fit_session).collect();
     let others: Vec<bool> = (0..sessions.len()).map(|s| s != fit_session).collect();
-    let acts_elsewhere = (0..sessions.len()).any(|s| {
-        others[s]
-            && matches!(
-                sessions[s].model_with(std::slice::from_ref(&probe), &[]),
-                Ok(Some(_))
-            )
-    });
+    let acts_elsewhere = (0..sessions.len()).any(|s| others[s] && acted_on[s]);
     // a candidate that acts on the fitting session only leaves the others at the nominal
     // prediction whatever its parameters: its joint fit is the validation fit
     let held = if acts_elsewhere {
@@ -737,6 +676,15 @@ fn verdict(
     }
 }
 
+impl Diagnosis {
+    /// `g`'s observable in `gap_after` (with the best candidate added).
+    pub fn after_of(&self, g: &GapEntry) -> Option<&GapEntry> {
+        self.gap_after
+            .iter()
+            .find(|a| a.session == g.session && a.item.observable == g.item.observable)
+    }
+}
+
 /// The diagnosis as text: the gap, the candidates ranked, the verdict.
 pub fn table(d: &Diagnosis) -> String {
     use std::fmt::Write;
@@ -764,21 +712,19 @@ pub fn table(d: &Diagnosis) -> String {
     );
     for g in &d.gap {
         let after = d
-            .gap_after
-            .iter()
-            .find(|a| a.session == g.session && a.observable == g.observable)
-            .map_or(String::new(), |a| format!("  {:>+7.2}", a.error_pct));
+            .after_of(g)
+            .map_or(String::new(), |a| format!("  {:>+7.2}", a.item.error_pct));
         let _ = writeln!(
             o,
             "  {:<24} {:<38} {:>12.5} {:>12.5} {:>+8.2} {:>7.1}{}{}",
             g.session,
-            g.observable,
-            g.measured,
-            g.predicted,
-            g.error_pct,
-            g.sigmas,
+            g.item.observable,
+            g.item.measured,
+            g.item.predicted,
+            g.item.error_pct,
+            g.item.sigmas,
             after,
-            match (g.significant, g.fitted) {
+            match (g.item.significant, g.fitted) {
                 (true, true) => "  GAP",
                 (true, false) => "  (not fitted)",
                 _ => "",

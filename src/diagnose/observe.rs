@@ -8,7 +8,7 @@
 //! certificates and drawings leave). Its effect on the observables is linearised: a column of
 //! sensitivities per nuisance parameter, from one model evaluation each.
 
-use super::gap::{GapItem, Regime, hammer_gap, runup_gap};
+use super::gap::{GapItem, hammer_gap, runup_gap};
 use crate::analysis::{HammerAnalysis, HammerResults, RunupAnalysis, RunupResults};
 use crate::config::RigConfig;
 use crate::effects::Effect;
@@ -101,13 +101,6 @@ impl Session {
         }
     }
 
-    pub fn regime(&self) -> Regime {
-        match self.measurement {
-            Measurement::Hammer { .. } => Regime::Standstill,
-            Measurement::Runup(_) => Regime::Rotation,
-        }
-    }
-
     /// The observables held against `config`.
     pub fn observe(&self, config: &RigConfig) -> Result<Vec<GapItem>, String> {
         match &self.measurement {
@@ -126,25 +119,42 @@ impl Session {
         }
     }
 
-    /// The nominal config with `effects` added (as this session's test sees them) and
-    /// `nuisance` applied; `None` when no effect changes the model of this test (a support
-    /// effect on a free rotor, the magnetic pull at standstill).
-    pub fn model_with(
-        &self,
-        effects: &[Effect],
-        nuisance: &[(Nuisance, f64)],
-    ) -> Result<Option<RigConfig>, String> {
+    /// The nominal config with `effects` added (as this session's test sees them); `None`
+    /// when no effect changes the model of this test (a support effect on a free rotor, the
+    /// magnetic pull at standstill).
+    pub fn model_with(&self, effects: &[Effect]) -> Result<Option<RigConfig>, String> {
         let mut c = self.config.clone();
         let mut changed = false;
         for e in effects {
             changed |= e.apply(&mut c, self.test()).map_err(|e| e.to_string())?;
         }
-        for &(n, rel) in nuisance {
-            n.apply(&mut c, rel);
-            changed = true;
-        }
         Ok(changed.then_some(c))
     }
+
+    /// Whether `effect` changes this session's model at all.
+    pub fn acted_on_by(&self, effect: &Effect) -> bool {
+        matches!(self.model_with(std::slice::from_ref(effect)), Ok(Some(_)))
+    }
+}
+
+/// The observables of the sessions in `which` with `effects` added: `None` for a session
+/// left out or whose model no effect changes (its nominal observables stand).
+pub fn observe_with(
+    sessions: &[Session],
+    effects: &[Effect],
+    which: &[bool],
+) -> Result<Vec<Option<Vec<GapItem>>>, String> {
+    sessions
+        .iter()
+        .zip(which)
+        .map(|(s, &w)| match w {
+            false => Ok(None),
+            true => match s.model_with(effects)? {
+                Some(config) => s.observe(&config).map(Some),
+                None => Ok(None),
+            },
+        })
+        .collect()
 }
 
 /// Measured modes paired with predicted ones by their order in the band (the n-th measured
@@ -204,18 +214,44 @@ pub struct Baseline {
     pub keys: Vec<(usize, String)>,
     pub measured: DVector<f64>,
     pub predicted: DVector<f64>,
-    /// Lower Cholesky factor of the covariance of `measured - predicted`.
+    /// Covariance of `measured - predicted`.
+    pub cov: DMatrix<f64>,
+    /// Its lower Cholesky factor.
     pub chol_l: DMatrix<f64>,
     /// Per-observable standard deviation (square root of the covariance's diagonal).
     pub std: DVector<f64>,
 }
 
-/// Picks `keys`' predicted values out of per-session item lists; `None` if one is missing.
-pub fn predicted_of(keys: &[(usize, String)], items: &[Vec<GapItem>]) -> Option<DVector<f64>> {
+/// Whitens residuals over a subset of the fitted keys with their own covariance: set up once
+/// per fit, applied at every evaluation.
+pub struct Whitener {
+    idx: Vec<usize>,
+    measured: DVector<f64>,
+    chol_l: DMatrix<f64>,
+}
+
+impl Whitener {
+    /// `L^-1 (measured - predicted)` over the subset, for a prediction of every fitted key.
+    pub fn whiten(&self, predicted: &DVector<f64>) -> Option<DVector<f64>> {
+        let r = DVector::from_iterator(
+            self.idx.len(),
+            self.idx
+                .iter()
+                .zip(self.measured.iter())
+                .map(|(&k, m)| m - predicted[k]),
+        );
+        self.chol_l.solve_lower_triangular(&r)
+    }
+}
+
+/// `keys`' predicted values from per-session item lists; `None` if one is missing.
+fn predicted_of<'a>(
+    keys: &[(usize, String)],
+    list_of: impl Fn(usize) -> Option<&'a [GapItem]>,
+) -> Option<DVector<f64>> {
     let mut v = DVector::zeros(keys.len());
     for (k, (s, name)) in keys.iter().enumerate() {
-        v[k] = items
-            .get(*s)?
+        v[k] = list_of(*s)?
             .iter()
             .find(|i| &i.observable == name)?
             .predicted;
@@ -248,7 +284,8 @@ impl Baseline {
             keys.iter()
                 .map(|(s, n)| find(*s, n).map_or(f64::NAN, |i| i.measured)),
         );
-        let predicted = predicted_of(&keys, &items).ok_or("observables went missing")?;
+        let predicted = predicted_of(&keys, |s| items.get(s).map(Vec::as_slice))
+            .ok_or("observables went missing")?;
         let n = keys.len();
         let mut cov = DMatrix::<f64>::zeros(n, n);
         for (k, (s, name)) in keys.iter().enumerate() {
@@ -274,14 +311,16 @@ impl Baseline {
             );
             cov += &col * col.transpose();
         }
-        let chol = nalgebra::Cholesky::new(cov).ok_or("the observables' covariance is singular")?;
-        let chol_l = chol.l();
+        let chol_l = nalgebra::Cholesky::new(cov.clone())
+            .ok_or("the observables' covariance is singular")?
+            .l();
         let std = DVector::from_iterator(n, (0..n).map(|k| chol_l.row(k).norm()));
         Ok(Self {
             items,
             keys,
             measured,
             predicted,
+            cov,
             chol_l,
             std,
         })
@@ -293,25 +332,49 @@ impl Baseline {
         self.chol_l.solve_lower_triangular(&r)
     }
 
-    /// Whitened residuals over the keys in `mask` only (their own covariance).
-    pub fn whitened_masked(&self, predicted: &DVector<f64>, mask: &[bool]) -> Option<DVector<f64>> {
-        if mask.iter().all(|&m| m) {
-            return self.whitened(predicted);
-        }
+    /// The whitener of the keys in `mask` (`None`: their covariance is singular).
+    pub fn whitener(&self, mask: &[bool]) -> Option<Whitener> {
         let idx: Vec<usize> = (0..self.keys.len()).filter(|&k| mask[k]).collect();
         let n = idx.len();
-        if n == 0 {
-            return Some(DVector::zeros(0));
-        }
-        let cov = &self.chol_l * self.chol_l.transpose();
-        let sub = DMatrix::from_fn(n, n, |a, b| cov[(idx[a], idx[b])]);
-        let r = DVector::from_iterator(n, idx.iter().map(|&k| self.measured[k] - predicted[k]));
-        nalgebra::Cholesky::new(sub)?.l().solve_lower_triangular(&r)
+        let chol_l = if n == self.keys.len() {
+            self.chol_l.clone()
+        } else {
+            let sub = DMatrix::from_fn(n, n, |a, b| self.cov[(idx[a], idx[b])]);
+            nalgebra::Cholesky::new(sub)?.l()
+        };
+        Some(Whitener {
+            measured: DVector::from_iterator(n, idx.iter().map(|&k| self.measured[k])),
+            idx,
+            chol_l,
+        })
     }
 
-    /// Chi-square of a prediction of the fitted keys, restricted to `mask` (keys kept).
-    pub fn chi2_of(&self, predicted: &DVector<f64>, mask: &[bool]) -> Option<f64> {
-        Some(self.whitened_masked(predicted, mask)?.norm_squared())
+    /// The fitted keys beyond 3 sigma of the nominal model.
+    pub fn significant(&self) -> Vec<bool> {
+        (0..self.keys.len())
+            .map(|k| {
+                ((self.measured[k] - self.predicted[k]) / self.std[k]).abs()
+                    > super::gap::SIGNIFICANT_SIGMAS
+            })
+            .collect()
+    }
+
+    /// The fitted keys' prediction with some sessions' observables changed (`observe_with`);
+    /// `None` if a changed session lost one.
+    pub fn predicted_with(&self, changed: &[Option<Vec<GapItem>>]) -> Option<DVector<f64>> {
+        predicted_of(&self.keys, |s| match changed.get(s) {
+            Some(Some(list)) => Some(list.as_slice()),
+            _ => self.items.get(s).map(Vec::as_slice),
+        })
+    }
+
+    /// Every session's observables with some changed (`observe_with`).
+    pub fn items_with(&self, changed: Vec<Option<Vec<GapItem>>>) -> Vec<Vec<GapItem>> {
+        self.items
+            .iter()
+            .zip(changed.into_iter().chain(std::iter::repeat(None)))
+            .map(|(nominal, c)| c.unwrap_or_else(|| nominal.clone()))
+            .collect()
     }
 }
 

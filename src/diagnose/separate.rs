@@ -107,7 +107,7 @@ fn separation(a: &[(String, f64)], b: &[(String, f64)]) -> f64 {
                 let std = model_std_rel(name) * 0.5 * (x.abs() + y.abs());
                 best = best.max((x - y).abs() / std.max(f64::MIN_POSITIVE));
             }
-            None if name.ends_with(".speed_rpm") => best = best.max(f64::INFINITY),
+            None if name.ends_with(".speed_rpm") => best = f64::INFINITY,
             None => {}
         }
     }
