@@ -1,6 +1,8 @@
 //! A full diagnosis of one hammer test and one run-up, from their MCAP files: replay and
 //! analysis of both, then `diagnose` (gap, seven candidates fitted, evidence, validation,
-//! verdict). The diagnosis runs on one thread. Target: under 10 s on one core.
+//! verdict). The diagnosis runs on one thread. Target: under 10 s on one core. The effects are
+//! sized to leave a gap (5 g at 60 mm or a 1.5e5 N/m pull stay within the tolerances, and a
+//! diagnosis without a gap fits nothing: 0.8 s).
 
 use spinrig::config::RigConfig;
 use spinrig::effects::Effect;
@@ -59,8 +61,8 @@ fn main() {
     );
     let cases = [
         ("support_stiffness:scale=1.21", false),
-        ("added_mass:mass_g=5,position_mm=60", true),
-        ("magnetic_pull:stiffness_n_m=1.5e5", false),
+        ("added_mass:mass_g=5,position_mm=93", true),
+        ("magnetic_pull:stiffness_n_m=4e5", false),
     ];
     println!("full diagnosis of one hammer test and one run-up (one thread):");
     for (effect, on_hammer) in cases {
