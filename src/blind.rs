@@ -298,8 +298,12 @@ impl Rigs {
     }
 }
 
-/// One case, diagnosed.
-fn run_case(index: usize, seed: u64, rigs: &Rigs) -> Result<CaseReport, String> {
+/// One case, diagnosed, with the diagnosis itself.
+fn run_case(
+    index: usize,
+    seed: u64,
+    rigs: &Rigs,
+) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), String> {
     let started = std::time::Instant::now();
     let mut rng = Rng::fork(seed, index as u64);
     let hammer = &rigs.hammer;
@@ -364,7 +368,7 @@ fn run_case(index: usize, seed: u64, rigs: &Rigs) -> Result<CaseReport, String> 
         _ => None,
     };
     let (wb, wa) = withheld_gap(&withheld, best.and_then(|b| b.fitted_effect.as_ref()))?;
-    Ok(CaseReport {
+    let report = CaseReport {
         case: index,
         class: hidden.class(),
         hidden,
@@ -378,10 +382,22 @@ fn run_case(index: usize, seed: u64, rigs: &Rigs) -> Result<CaseReport, String> 
         withheld_gap_before_pct: wb,
         withheld_gap_after_pct: wa,
         seconds: started.elapsed().as_secs_f64(),
-    })
+    };
+    Ok((report, d))
 }
 
-/// Chi-square of the change an effect makes to the predicted observables.
+/// Case `index` of the blind run of `seed`, with its whole diagnosis (what `--blind N
+/// --seed S` scored it on).
+pub fn case(
+    index: usize,
+    seed: u64,
+) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), String> {
+    run_case(index, seed, &Rigs::new()?)
+}
+
+/// Chi-square of the change an effect makes to the predicted observables; infinite when the
+/// model with it loses an observable the measurement holds (a mode or a peak gone is as
+/// detectable as it gets). `None`: the model with it cannot be evaluated.
 fn shift_chi2(sessions: &[Session], base: &Baseline, e: &Effect) -> Option<f64> {
     let changed = observe_with(
         sessions,
@@ -389,7 +405,10 @@ fn shift_chi2(sessions: &[Session], base: &Baseline, e: &Effect) -> Option<f64> 
         &vec![true; sessions.len()],
     )
     .ok()?;
-    let delta = base.predicted_with(&changed)? - &base.predicted;
+    let Some(predicted) = base.predicted_with(&changed) else {
+        return Some(f64::INFINITY);
+    };
+    let delta = predicted - &base.predicted;
     Some(base.chol_l.solve_lower_triangular(&delta)?.norm_squared())
 }
 
@@ -435,7 +454,7 @@ pub fn run(n: usize, seed: u64) -> Result<BlindReport, String> {
                     if i >= n {
                         break;
                     }
-                    let r = run_case(i, seed, &rigs);
+                    let r = run_case(i, seed, &rigs).map(|(c, _)| c);
                     match &r {
                         Ok(c) => tracing::info!(
                             case = i,

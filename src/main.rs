@@ -67,6 +67,10 @@ struct DiagnoseArgs {
     /// Seed of the blind cases.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// With --blind: diagnose only case K of the run (its hidden effect and the whole
+    /// diagnosis, as for recordings).
+    #[arg(long, value_name = "K", requires = "blind")]
+    case: Option<usize>,
     #[arg(long)]
     json: bool,
 }
@@ -706,6 +710,23 @@ fn replay_analysed(
 }
 
 fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
+    if let Some(k) = args.case {
+        let (case, d) = spinrig::blind::case(k, args.seed).map_err(Failure::BadInput)?;
+        if args.json {
+            return print_json(&serde_json::json!({ "case": case, "diagnosis": d }));
+        }
+        out!(
+            "case {k} of seed {}: hidden {} (nuisance E {:+.2} %, density {:+.2} %, diameters {:+.2} %, noise x{:.2})\n{}",
+            args.seed,
+            serde_json::to_string(&case.hidden).unwrap_or_default(),
+            100.0 * case.nuisance[0],
+            100.0 * case.nuisance[1],
+            100.0 * case.nuisance[2],
+            case.nuisance[3],
+            spinrig::diagnose::fit::table(&d)
+        );
+        return Ok(());
+    }
     if let Some(n) = args.blind {
         let report = spinrig::blind::run(n, args.seed).map_err(Failure::BadInput)?;
         if args.json {

@@ -145,6 +145,14 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
     let r = analysed(&model);
     let items = runup_gap(r.runup.as_ref().unwrap());
     show("run-up, the model", &items);
+    // held against the model again (as the diagnosis does), the waterfall's branches come
+    // with the model's whirl frequencies: on the model they sit within the 2 % a hump is held to
+    let branches = branch_gap(&r);
+    show("run-up, the model, waterfall branches", &branches);
+    assert!(branches.len() >= 2, "{branches:?}");
+    for b in &branches {
+        assert!(b.error_pct.abs() < 2.0 && !b.significant, "{b:?}");
+    }
     assert!(
         items
             .iter()
@@ -162,6 +170,13 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
     let r = analysed(&stiff);
     let items = runup_gap(r.runup.as_ref().unwrap());
     show("run-up, O-rings 21 % stiffer than modelled", &items);
+    // stiffer mounts raise the lowest branch (about 3.7 kHz) above the model's
+    let stiff_branches = branch_gap(&r);
+    show(
+        "run-up, O-rings stiffer, waterfall branches",
+        &stiff_branches,
+    );
+    assert!(stiff_branches[0].error_pct > 1.0, "{stiff_branches:?}");
     let loc = locate(&items);
     println!("  -> {}", loc.summary);
     assert!(loc.in_rotation && !loc.at_standstill);
@@ -178,6 +193,17 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
             .any(|&(a, b)| a < 41_000.0 && b > 41_000.0),
         "{loc:?}"
     );
+}
+
+/// The waterfall-branch observables of an analysed run-up held against its own config.
+fn branch_gap(r: &spinrig::replay::ReplayReport) -> Vec<GapItem> {
+    let config = r.analysis_config.as_deref().unwrap();
+    let again =
+        spinrig::analysis::RunupAnalysis::repredicted(config, r.runup.as_ref().unwrap()).unwrap();
+    runup_gap(&again)
+        .into_iter()
+        .filter(|i| i.observable.starts_with("waterfall."))
+        .collect()
 }
 
 /// `spinrig diagnose` on a hammer test and a run-up of one rotor.

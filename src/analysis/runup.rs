@@ -19,7 +19,7 @@ use crate::dsp::speed::SpeedMonitor;
 use crate::dsp::tacho::{SpeedEstimate, SpeedSource, TachoEdge, TachoEvent};
 use crate::dsp::waterfall::{Waterfall, WaterfallRow, WaterfallSettings, WaterfallStep, row_peaks};
 use crate::fem::eigen::C64;
-use crate::fem::response::transmitted_force;
+use crate::fem::response::transmitted_forces;
 use crate::fem::supported::Fidelity;
 use crate::predict::{CampbellReport, PredictOptions};
 use crate::proto as pb;
@@ -108,11 +108,17 @@ pub struct RunupModel {
     campbell: CampbellReport,
     design_unbalance: Vec<C64>,
     design_grade_mm_s: f64,
+    /// The natural frequencies (whirl modes, Hz) at the speeds asked for (`for_response`).
+    natural_hz: Vec<(f64, Vec<f64>)>,
 }
+
+/// Damping ratio above which a pole is no whirl mode the waterfall could show (the O-rings'
+/// relaxation poles are overdamped).
+const MAX_WHIRL_DAMPING: f64 = 0.3;
 
 impl RunupModel {
     pub fn new(config: &RigConfig) -> Result<Self, String> {
-        Self::build(config, None)
+        Self::build(config, None, &[])
     }
 
     /// The model for holding a measured run-up against (`diagnose`): the unbalance response
@@ -120,10 +126,24 @@ impl RunupModel {
     /// Campbell diagram, burst or critical-speed prediction (half a second, and the diagnosis
     /// evaluates many models).
     pub fn for_response(config: &RigConfig, top_rpm: f64) -> Result<Self, String> {
-        Self::build(config, Some(top_rpm))
+        Self::build(config, Some(top_rpm), &[])
     }
 
-    fn build(config: &RigConfig, response_only_to_rpm: Option<f64>) -> Result<Self, String> {
+    /// `for_response` with the natural frequencies of the whirl modes at `natural_at_rpm` (the
+    /// speeds of the branches seen in a waterfall).
+    pub fn for_response_and_branches(
+        config: &RigConfig,
+        top_rpm: f64,
+        natural_at_rpm: &[f64],
+    ) -> Result<Self, String> {
+        Self::build(config, Some(top_rpm), natural_at_rpm)
+    }
+
+    fn build(
+        config: &RigConfig,
+        response_only_to_rpm: Option<f64>,
+        natural_at_rpm: &[f64],
+    ) -> Result<Self, String> {
         let rig = &config.rig.name;
         let case_mass = config.rig.case_mass_kg.ok_or_else(|| {
             format!("rig '{rig}': rig.case_mass_kg is needed to predict the case response")
@@ -143,21 +163,25 @@ impl RunupModel {
         let grid_top = response_only_to_rpm.map_or(rated, |t| t.clamp(GRID_STEP_RPM, rated));
         let n = (grid_top / GRID_STEP_RPM).ceil() as usize + 2;
         let grid_rpm: Vec<f64> = (0..n).map(|i| i as f64 * GRID_STEP_RPM).collect();
-        let mut unit_response = Vec::new();
-        for u in &design {
-            let mut row = Vec::with_capacity(n);
-            for &rpm in &grid_rpm {
-                let w = rpm * RPM;
-                if w == 0.0 {
+        let mut unit_response = vec![Vec::with_capacity(n); design.len()];
+        for &rpm in &grid_rpm {
+            let w = rpm * RPM;
+            if w == 0.0 {
+                for row in &mut unit_response {
                     row.push(C64::new(0.0, 0.0));
-                    continue;
                 }
-                let load = [(u.node, C64::new(w * w, 0.0))];
-                let f = transmitted_force(supported, Fidelity::Reduced, &load, w, w)
-                    .map_err(|e| e.to_string())?;
+                continue;
+            }
+            let loads: Vec<[(usize, C64); 1]> = design
+                .iter()
+                .map(|u| [(u.node, C64::new(w * w, 0.0))])
+                .collect();
+            let sets: Vec<&[(usize, C64)]> = loads.iter().map(|l| l.as_slice()).collect();
+            let forces = transmitted_forces(supported, Fidelity::Reduced, &sets, w, w)
+                .map_err(|e| e.to_string())?;
+            for (row, f) in unit_response.iter_mut().zip(forces) {
                 row.push(f / case_mass);
             }
-            unit_response.push(row);
         }
         let (forward_criticals_rpm, first_flexural_rpm, burst_rpm, campbell) =
             match response_only_to_rpm {
@@ -205,6 +229,23 @@ impl RunupModel {
                 .unbalance
                 .as_ref()
                 .map_or(0.0, |u| u.balance_grade_mm_s),
+            natural_hz: natural_at_rpm
+                .iter()
+                .map(|&rpm| {
+                    let modes = supported
+                        .system(Fidelity::Reduced)
+                        .eigenmodes(rpm * RPM)
+                        .map_err(|e| e.to_string())?;
+                    let mut hz: Vec<f64> = modes
+                        .iter()
+                        .filter(|m| m.eigenvalue.im.abs() > 0.0)
+                        .filter(|m| m.damping_ratio() < MAX_WHIRL_DAMPING)
+                        .map(|m| m.freq_hz().abs())
+                        .collect();
+                    hz.sort_by(f64::total_cmp);
+                    Ok((rpm, hz))
+                })
+                .collect::<Result<_, String>>()?,
         })
     }
 
@@ -272,6 +313,11 @@ impl RunupModel {
             .copied()
             .min_by(|a, b| (a - rpm).abs().total_cmp(&(b - rpm).abs()))
     }
+}
+
+/// Humps a waterfall branch holds at least: a fifth of the rows, and 8.
+pub fn branch_min_points(r: &RunupResults) -> usize {
+    (r.waterfall_rows / 5).max(8)
 }
 
 /// Residual unbalance fitted from the 1X cut.
@@ -384,6 +430,10 @@ pub struct RunupResults {
     /// The predicted 1X curve (speed rpm, amplitude) for the fitted unbalance.
     #[serde(skip)]
     pub predicted_curve: Vec<(f64, f64)>,
+    /// The model's whirl frequencies (Hz) at the speeds of the waterfall's branches (only when
+    /// held against a measured run-up: `repredicted`).
+    #[serde(skip)]
+    pub model_natural_hz: Vec<(f64, Vec<f64>)>,
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -473,7 +523,16 @@ impl RunupAnalysis {
             .iter()
             .map(|p| p.speed_rpm)
             .fold(0.0, f64::max);
-        let model = RunupModel::for_response(config, 1.15 * top + 2.0 * GRID_STEP_RPM)?;
+        let branch_rpm: Vec<f64> =
+            crate::dsp::waterfall::branches(&measured.waterfall_peaks, branch_min_points(measured))
+                .iter()
+                .map(|b| b.speed_rpm)
+                .collect();
+        let model = RunupModel::for_response_and_branches(
+            config,
+            1.15 * top + 2.0 * GRID_STEP_RPM,
+            &branch_rpm,
+        )?;
         let mut a = Self::with_model(config, model)?;
         a.vibration_cut = measured.one_x_source == "vibration";
         a.one_x = measured.order_1x.clone();
@@ -1358,6 +1417,7 @@ impl RunupAnalysis {
                 .iter()
                 .map(|&(r, c)| (r, c.norm()))
                 .collect(),
+            model_natural_hz: m.natural_hz.clone(),
         }
     }
 }

@@ -57,26 +57,50 @@ impl Candidate {
         vec![
             one(
                 "active_part_stiffness",
-                vec![p("scale", 0.3, 3.0, true, &[0.8, 1.0, 1.25])],
+                vec![p(
+                    "scale",
+                    0.3,
+                    3.0,
+                    true,
+                    &[0.45, 0.65, 0.85, 1.0, 1.2, 1.6, 2.2],
+                )],
             ),
             one(
                 "added_mass",
                 vec![
-                    p("mass_g", 0.1, 50.0, true, &[5.0]),
+                    p("mass_g", 0.1, 50.0, true, &[3.0, 15.0]),
                     p("position_mm", 0.0, l, false, &positions),
                 ],
             ),
             one(
                 "support_temperature",
-                vec![p("delta_c", -20.0, 60.0, false, &[-5.0, 5.0, 20.0])],
+                vec![p(
+                    "delta_c",
+                    -20.0,
+                    60.0,
+                    false,
+                    &[-15.0, -8.0, -3.0, 2.0, 6.0, 10.0, 15.0, 22.0, 32.0, 45.0],
+                )],
             ),
             one(
                 "support_stiffness",
-                vec![p("scale", 0.3, 3.0, true, &[0.85, 1.0, 1.15])],
+                vec![p(
+                    "scale",
+                    0.3,
+                    3.0,
+                    true,
+                    &[0.5, 0.7, 0.85, 1.0, 1.15, 1.35, 1.7, 2.3],
+                )],
             ),
             one(
                 "magnetic_pull",
-                vec![p("stiffness_n_m", 0.0, 5e5, false, &[2e4])],
+                vec![p(
+                    "stiffness_n_m",
+                    0.0,
+                    5e5,
+                    false,
+                    &[2e4, 1e5, 2.5e5, 4.5e5],
+                )],
             ),
             one(
                 "bearing_stiffness",
@@ -85,13 +109,13 @@ impl Candidate {
                     1e5,
                     1e9,
                     true,
-                    &[ball_stiffness_n_m.clamp(1e5, 1e9), 1e7, 1e6],
+                    &[ball_stiffness_n_m.clamp(1e5, 1e9), 3e7, 1e7, 3e6, 1e6],
                 )],
             ),
             Candidate {
                 name: "overhung_disk",
                 params: vec![
-                    p("mass_g", 0.1, 100.0, true, &[10.0]),
+                    p("mass_g", 0.1, 100.0, true, &[3.0, 15.0, 50.0]),
                     p("transverse_inertia_kg_m2", 0.0, 1e-4, false, &[1e-6]),
                 ],
                 variants: vec![End::Start, End::End],

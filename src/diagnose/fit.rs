@@ -6,9 +6,16 @@
 //! - Residuals are `measured - predicted` of the fitted observables, whitened by the
 //!   covariance of `observe::Baseline` (measurement, model accuracy, nuisance), so that the
 //!   cost is a chi-square and the fit is a maximum likelihood.
-//! - Evidence is AICc, `chi2 + 2k + 2k(k+1)/(n-k-1)`, against the nominal model's
-//!   `chi2` (k = 0): `delta_aicc` is what a candidate gains; more than `EXPLAINS_DELTA_AICC`
-//!   with a residual chi-square that the noise allows (`p > MIN_P`) explains the gap.
+//! - Each candidate's start grid is evaluated and its two best local minima are refined by
+//!   bounded Levenberg-Marquardt (the unbalance is fitted anew for every model, so the
+//!   landscape is not convex). The nuisance is then linearised again about the fitted model
+//!   (a large effect changes how E, density and diameters move the observables) and the fit
+//!   refined once more with that covariance.
+//! - Evidence is AICc, `D + 2k + 2k(k+1)/(n-k-1)` with `D = chi2 + ln det C - ln det C0` (-2 ln
+//!   of the Gaussian likelihood, its covariance `C` the candidate's, `C0` the nominal one),
+//!   against the nominal model's `chi2` (k = 0): `delta_aicc` is what a candidate gains; more
+//!   than `EXPLAINS_DELTA_AICC` with a residual chi-square that the noise allows
+//!   (`p > MIN_P`) explains the gap.
 //! - Identifiability: explaining candidates within `CONFOUNDED_DELTA_AICC` of the best cannot
 //!   be told apart from these data: the verdict is `ambiguous`, names them, and the test that
 //!   would separate them (`separate::suggest`).
@@ -201,8 +208,72 @@ struct FitOutcome {
     x: Vec<f64>,
     std: Vec<f64>,
     chi2: f64,
+    /// `ln det` of the covariance the chi-square was taken with, less the nominal one's: with
+    /// the chi-square, -2 ln of the likelihood ratio to the nominal model.
+    log_det_gain: f64,
     predicted: DVector<f64>,
     acts: bool,
+}
+
+impl FitOutcome {
+    /// -2 ln of the likelihood ratio to the nominal model, plus the nominal chi-square.
+    fn deviance(&self) -> f64 {
+        self.chi2 + self.log_det_gain
+    }
+}
+
+/// A candidate is fitted again about its own fit when its chi-square is within this share of
+/// the best one's plus `RELINEARISE_MARGIN`: the nuisance's second-order terms it picks up
+/// there are a few tens in chi-square.
+const RELINEARISE_SHARE: f64 = 4.0;
+const RELINEARISE_MARGIN: f64 = 50.0;
+
+/// Starts refined by least squares: a landscape with the unbalance fitted anew for every model
+/// is not convex, so the two best local minima of the start grid are followed, the second
+/// only when its cost is within `SECOND_START_SHARE` of the first's (one far higher lies on a
+/// slope the first's basin does not reach).
+const REFINED_STARTS: usize = 2;
+const SECOND_START_SHARE: f64 = 3.0;
+
+/// A start: cost, parameters, variant.
+type Start = (f64, Vec<f64>, Option<End>);
+
+/// The starts to refine, per variant: the local minima of the costs along a one-parameter
+/// grid (the lowest first), or the lowest costs of a grid of several parameters. Each variant
+/// (the disk's end) is followed: the start grid does not tell the ends apart reliably.
+fn starts_to_refine(costs: &[Start], one_parameter: bool) -> Vec<(Vec<f64>, Option<End>)> {
+    let mut variants: Vec<Option<End>> = Vec::new();
+    for c in costs {
+        if !variants.contains(&c.2) {
+            variants.push(c.2);
+        }
+    }
+    variants
+        .into_iter()
+        .flat_map(|v| {
+            let of: Vec<Start> = costs.iter().filter(|c| c.2 == v).cloned().collect();
+            starts_of_variant(&of, one_parameter)
+        })
+        .collect()
+}
+
+fn starts_of_variant(costs: &[Start], one_parameter: bool) -> Vec<(Vec<f64>, Option<End>)> {
+    let local_minimum = |i: usize| {
+        (i == 0 || costs[i].0 <= costs[i - 1].0)
+            && (i + 1 == costs.len() || costs[i].0 <= costs[i + 1].0)
+    };
+    let mut picked: Vec<&Start> = (0..costs.len())
+        .filter(|&i| !one_parameter || local_minimum(i))
+        .map(|i| &costs[i])
+        .collect();
+    picked.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let first = picked.first().map_or(f64::INFINITY, |p| p.0);
+    picked
+        .into_iter()
+        .take(REFINED_STARTS)
+        .filter(|p| p.0 <= SECOND_START_SHARE * first)
+        .map(|p| (p.1.clone(), p.2))
+        .collect()
 }
 
 fn fit_candidate(
@@ -223,28 +294,27 @@ fn fit_candidate(
     };
     let bounds: Vec<Bound> = c.params.iter().map(|p| p.bound).collect();
     let whitener = ev.base.whitener(mask)?;
-    let mut best: Option<FitOutcome> = None;
-    for variant in variants {
-        // the start with the lowest cost is refined
-        let mut start: Option<(f64, Vec<f64>)> = None;
-        let mut acts = false;
+    let mut acts = false;
+    // every variant's grid, then each variant's best starts refined (a start that the model
+    // cannot evaluate, losing an observable, is no start; its grid neighbours still are)
+    let mut costs: Vec<Start> = Vec::with_capacity(starts.len() * variants.len());
+    for &variant in &variants {
         for x in starts.iter().cloned() {
             let Some((pred, a)) = ev.predict(&[c.effect(&x, variant)], which) else {
                 continue;
             };
             acts |= a;
-            let Some(w) = whitener.whiten(&pred) else {
-                continue;
-            };
-            let cost = w.norm_squared();
-            if start.as_ref().is_none_or(|(b, _)| cost < *b) {
-                start = Some((cost, x));
+            if let Some(w) = whitener.whiten(&pred) {
+                costs.push((w.norm_squared(), x, variant));
             }
         }
-        if !acts {
-            continue;
-        }
-        let Some((_, x0)) = start else { continue };
+    }
+    if !acts {
+        return None;
+    }
+    // the best least-squares fit and its variant
+    let mut best: Option<(crate::optim::Fit, Option<End>)> = None;
+    for (x0, variant) in starts_to_refine(&costs, c.params.len() == 1) {
         let mut residuals = |x: &[f64]| -> Option<DVector<f64>> {
             let (pred, _) = ev.predict(&[c.effect(x, variant)], which)?;
             whitener.whiten(&pred)
@@ -252,23 +322,85 @@ fn fit_candidate(
         let Some(fit) = least_squares_with(&mut residuals, &x0, &bounds, &FIT_SETTINGS) else {
             continue;
         };
-        let effect = c.effect(&fit.params, variant);
-        let Some((predicted, _)) = ev.predict(std::slice::from_ref(&effect), which) else {
-            continue;
-        };
-        if best.as_ref().is_none_or(|b| fit.cost < b.chi2) {
-            best = Some(FitOutcome {
-                effect,
-                variant,
-                x: fit.params,
-                std: fit.std_dev,
-                chi2: fit.cost,
-                predicted,
-                acts,
-            });
+        if best.as_ref().is_none_or(|b| fit.cost < b.0.cost) {
+            best = Some((fit, variant));
         }
     }
-    best
+    let (fit, variant) = best?;
+    let effect = c.effect(&fit.params, variant);
+    let (predicted, _) = ev.predict(std::slice::from_ref(&effect), which)?;
+    Some(FitOutcome {
+        effect,
+        variant,
+        x: fit.params,
+        std: fit.std_dev,
+        chi2: fit.cost,
+        log_det_gain: 0.0,
+        predicted,
+        acts,
+    })
+}
+
+/// `fit` (on every session) again with the nuisance linearised about the fitted model: a
+/// large effect changes how E, density and diameters move the observables. The fit as it was
+/// if that fails.
+fn relinearised(ev: &mut Evaluator<'_>, c: &Candidate, fit: FitOutcome) -> FitOutcome {
+    let everyone = vec![true; ev.sessions.len()];
+    let all = vec![true; ev.base.keys.len()];
+    let Some(nominal_log_det) = ev.base.whitener(&all).map(|w| w.log_det) else {
+        return fit;
+    };
+    // the whitener linearised about a fit, and the fit's deviance with it
+    let local = |ev: &mut Evaluator<'_>, f: &FitOutcome| {
+        let (cov, n) =
+            ev.base
+                .covariance_with(ev.sessions, std::slice::from_ref(&f.effect), &f.predicted)?;
+        ev.evaluations += n;
+        let w = ev.base.whitener_of(&cov, &all)?;
+        let chi2 = w.whiten(&f.predicted)?.norm_squared();
+        Some((w, chi2))
+    };
+    let Some((w, chi2)) = local(ev, &fit) else {
+        return fit;
+    };
+    let here = FitOutcome {
+        chi2,
+        log_det_gain: w.log_det - nominal_log_det,
+        ..fit
+    };
+    let bounds: Vec<Bound> = c.params.iter().map(|p| p.bound).collect();
+    let variant = here.variant;
+    let mut residuals = |x: &[f64]| -> Option<DVector<f64>> {
+        let (pred, _) = ev.predict(&[c.effect(x, variant)], &everyone)?;
+        w.whiten(&pred)
+    };
+    let Some(refit) = least_squares_with(&mut residuals, &here.x, &bounds, &FIT_SETTINGS) else {
+        return here;
+    };
+    let effect = c.effect(&refit.params, variant);
+    let Some((predicted, _)) = ev.predict(std::slice::from_ref(&effect), &everyone) else {
+        return here;
+    };
+    let moved = FitOutcome {
+        effect,
+        variant,
+        x: refit.params,
+        std: refit.std_dev,
+        chi2: refit.cost,
+        log_det_gain: 0.0,
+        predicted,
+        acts: here.acts,
+    };
+    // the refit's deviance with the covariance linearised about itself in turn: the better of
+    // the two points stands
+    match local(ev, &moved) {
+        Some((w2, chi2)) if chi2 + w2.log_det - nominal_log_det < here.deviance() => FitOutcome {
+            chi2,
+            log_det_gain: w2.log_det - nominal_log_det,
+            ..moved
+        },
+        _ => here,
+    }
 }
 
 /// rms `error_pct` over the keys in `mask` for a prediction (`None`: no key).
@@ -356,11 +488,11 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
         .whitened(&base.predicted)
         .map_or(f64::NAN, |w| w.norm_squared());
     let gap = gap_entries(sessions, &base.items, base);
-    // located on the fitted observables only
+    // located on the fitted observables and the waterfall branches
     let location = locate(
         &gap.iter()
             .map(|g| GapItem {
-                significant: g.item.significant && g.fitted,
+                significant: g.item.significant && super::observe::located(&g.item.observable),
                 ..g.item.clone()
             })
             .collect::<Vec<_>>(),
@@ -399,6 +531,8 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
                         .any(|((ks, _), &sig)| *ks == s && sig)
             })
             .collect();
+        // every candidate fitted against the nominal covariance ...
+        let mut joints: Vec<(&Candidate, FitOutcome)> = Vec::new();
         for c in &library {
             let probe = c.probe();
             let acts_on_gap = sessions
@@ -416,11 +550,24 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
                 ));
                 continue;
             }
-            let Some(joint) = fit_candidate(&mut ev, c, &everyone, &all, None) else {
-                continue;
+            if let Some(joint) = fit_candidate(&mut ev, c, &everyone, &all, None) {
+                joints.push((c, joint));
+            }
+        }
+        // ... and those that may still rank first or pass the residual test fitted again with
+        // the nuisance linearised about their fit (one far behind stays behind)
+        let best_chi2 = joints
+            .iter()
+            .map(|(_, j)| j.chi2)
+            .fold(f64::INFINITY, f64::min);
+        for (c, joint) in joints {
+            let joint = if joint.chi2 <= RELINEARISE_SHARE * best_chi2 + RELINEARISE_MARGIN {
+                relinearised(&mut ev, c, joint)
+            } else {
+                joint
             };
             let k = c.counted_params;
-            let a = aicc(joint.chi2, n, k);
+            let a = aicc(joint.deviance(), n, k);
             let p_value = chi2_p_value(joint.chi2, n.saturating_sub(k));
             let delta_aicc = aicc0 - a;
             let mut report = CandidateReport {
@@ -724,9 +871,14 @@ pub fn table(d: &Diagnosis) -> String {
             g.item.error_pct,
             g.item.sigmas,
             after,
-            match (g.item.significant, g.fitted) {
-                (true, true) => "  GAP",
-                (true, false) => "  (not fitted)",
+            match (
+                g.item.significant,
+                g.fitted,
+                super::observe::located(&g.item.observable),
+            ) {
+                (true, true, _) => "  GAP",
+                (true, false, true) => "  GAP (not fitted)",
+                (true, false, false) => "  (not fitted)",
                 _ => "",
             }
         );

@@ -9,15 +9,26 @@
 //! - `frf.<lo>-<hi>_hz.level_db`: the median |H1| level over an octave band against the
 //!   model's, with the random error of |H1| from the coherence, `sqrt(1 - g^2) / (g sqrt(2 n))`
 //!   for `n` hits averaged, carried to the median;
-//! - `critical.<sweep>.<n>.speed_rpm` and `.amplification_factor` (run-ups): the 1X peak
-//!   against the peak of the model's response to the fitted unbalance, with the cut's speed
-//!   step at the peak over sqrt(12) (a resolution, not a statistical error) and, for the
-//!   amplification factor, the step's effect on the half-power width (held to 5 %: its two
-//!   estimators differ by about 3 % on the model itself);
+//! - `critical.<sweep>.<n>.speed_rpm` and `.amplification_factor` (run-ups): the n-th critical
+//!   peak of the measured 1X cut against the highest point of the model's response to the
+//!   fitted unbalance within 15 % of it, with the cut's speed step at the peak over sqrt(12)
+//!   (a resolution, not a statistical error) and, for the amplification factor (from the
+//!   lower half-power speed, on both sides alike), the step's effect on the half-power width (held to 5 %: its two estimators differ by about 3 % on
+//!   the model itself). A peak under the amplification factor of `MIN_CRITICAL_AF` keeps its
+//!   amplification factor only;
+//! - `waterfall.branch<n>.freq_hz` (run-ups): the median frequency of a natural-frequency
+//!   branch of the waterfall (resonance humps off the shaft orders at one frequency in a fifth
+//!   of the rows or more, `dsp::waterfall::branches`) against the model's whirl frequency
+//!   nearest it at the branch's median speed, with the humps' scatter over the root of their
+//!   number and the waterfall's frequency step over sqrt(12) (held to 2 %: a hump is not the
+//!   pole);
 //! - `one_x.<lo>-<hi>_rpm.rms`: the 1X amplitude's rms over a speed range against the model's
-//!   with the fitted unbalance, with the scatter of the measured points about a local fit.
+//!   with the fitted unbalance plus the noise power in the order's bin (what a measured order
+//!   holds besides the response), both taken from the differences of successive blocks, with
+//!   the scatter of the measured points.
 
 use crate::analysis::{HammerResults, RunupResults};
+use crate::dsp::orders::OrderPoint;
 use serde::Serialize;
 
 /// Where an observable is measured.
@@ -54,6 +65,9 @@ pub const MODEL_ACCURACY_PCT: f64 = 0.5;
 /// Relative error below which a damping ratio is taken as held: materials' loss factors are
 /// not known better.
 pub const DAMPING_ACCURACY_PCT: f64 = 20.0;
+/// Relative error below which a waterfall branch is taken as held: a hump of the response
+/// spectrum is not the pole itself, and they differ by about the mode's damping ratio.
+pub const BRANCH_ACCURACY_PCT: f64 = 2.0;
 /// Sigmas beyond which a difference is not the measurement's scatter.
 pub const SIGNIFICANT_SIGMAS: f64 = 3.0;
 
@@ -205,8 +219,10 @@ fn cut_step_rpm(r: &RunupResults, speed_rpm: f64) -> f64 {
     steps[steps.len() / 2]
 }
 
-/// Amplification factor of an amplitude curve's peak near `near_rpm`: `N_c / (N_2 - N_1)`
-/// from the half-power speeds, or from the lower side alone when the curve ends first.
+/// Amplification factor of an amplitude curve's peak near `near_rpm` from the lower
+/// half-power speed alone, `N_c / (2 (N_c - N_1))`: above a rigid-body critical on soft
+/// supports the response levels off near the half-power level, so whether it crosses it again
+/// is the noise's choice, while the rise to the peak is always there.
 pub fn amplification_factor(curve: &[(f64, f64)], near_rpm: f64) -> Option<f64> {
     let (i, &(nc, a)) = curve
         .iter()
@@ -214,22 +230,45 @@ pub fn amplification_factor(curve: &[(f64, f64)], near_rpm: f64) -> Option<f64> 
         .filter(|(_, p)| (p.0 - near_rpm).abs() < 0.1 * near_rpm)
         .max_by(|x, y| x.1.1.total_cmp(&y.1.1))?;
     let half = a / std::f64::consts::SQRT_2;
-    let cross = |j: usize, k: usize| {
-        let ((s0, a0), (s1, a1)) = (curve[j], curve[k]);
+    let n1 = (1..=i).rev().find(|&j| curve[j - 1].1 < half).map(|j| {
+        let ((s0, a0), (s1, a1)) = (curve[j - 1], curve[j]);
         s0 + (half - a0) / (a1 - a0) * (s1 - s0)
-    };
-    let lower = (1..=i)
-        .rev()
-        .find(|&j| curve[j - 1].1 < half)
-        .map(|j| cross(j - 1, j));
-    let upper = (i + 1..curve.len())
-        .find(|&j| curve[j].1 < half)
-        .map(|j| cross(j - 1, j));
-    match (lower, upper) {
-        (Some(n1), Some(n2)) if n2 > n1 => Some(nc / (n2 - n1)),
-        (Some(n1), None) if nc > n1 => Some(nc / (2.0 * (nc - n1))),
-        _ => None,
+    })?;
+    lower_side_af(nc, n1)
+}
+
+/// `N_c / (2 (N_c - N_1))`.
+fn lower_side_af(nc: f64, n1: f64) -> Option<f64> {
+    (nc > n1).then(|| nc / (2.0 * (nc - n1)))
+}
+
+/// Amplification factor under which a peak is critically damped (API 684): its speed is no
+/// critical speed to hold against the model's (a flat hump's top moves with the noise), while
+/// its amplification factor still is an observable.
+pub const MIN_CRITICAL_AF: f64 = 2.5;
+/// Share of a measured peak's speed within which the model curve's peak is sought.
+const PEAK_WINDOW_SHARE: f64 = 0.15;
+
+/// The model curve's highest point within `PEAK_WINDOW_SHARE` of `near_rpm`, refined by the
+/// parabola through it and its neighbours (continuous in the model's parameters, as a fit
+/// needs); `None` if the curve has no point there.
+pub fn peak_near(curve: &[(f64, f64)], near_rpm: f64) -> Option<f64> {
+    let (i, _) = curve
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| (p.0 - near_rpm).abs() <= PEAK_WINDOW_SHARE * near_rpm)
+        .max_by(|x, y| x.1.1.total_cmp(&y.1.1))?;
+    let at = curve[i].0;
+    if i == 0 || i + 1 >= curve.len() {
+        return Some(at);
     }
+    let ((s0, a0), (s1, a1), (s2, a2)) = (curve[i - 1], curve[i], curve[i + 1]);
+    let denom = a0 - 2.0 * a1 + a2;
+    if denom >= 0.0 || (s2 - s1 - (s1 - s0)).abs() > 1e-6 * s1 {
+        return Some(at);
+    }
+    let shift = 0.5 * (a0 - a2) / denom;
+    Some(s1 + shift.clamp(-1.0, 1.0) * (s2 - s1))
 }
 
 /// Speed ranges of the 1X comparison, rpm.
@@ -238,28 +277,52 @@ const ONE_X_RANGE_RPM: f64 = 10_000.0;
 /// The observables of a spin-up session.
 pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
     let mut out = Vec::new();
+    // measured critical peaks, each held against the model curve's peak near it; of two
+    // peaks on one hump (the curve not down to half power between them) the higher stands
+    let mut humps: Vec<&crate::analysis::runup::SweepPeak> = Vec::new();
+    for sp in r.peaks.iter().filter(|p| p.peak.critical) {
+        match humps.last_mut() {
+            Some(last)
+                if last.sweep == sp.sweep
+                    && sp.peak.half_power_rpm[0].is_some_and(|n1| n1 < last.peak.speed_rpm) =>
+            {
+                if sp.peak.amplitude > last.peak.amplitude {
+                    *last = sp;
+                }
+            }
+            _ => humps.push(sp),
+        }
+    }
     let mut n_by_sweep = std::collections::BTreeMap::<&str, usize>::new();
-    for c in &r.critical_speeds {
-        let n = n_by_sweep.entry(c.sweep).or_insert(0);
+    for sp in humps {
+        let m = &sp.peak;
+        let n = n_by_sweep.entry(sp.sweep).or_insert(0);
         *n += 1;
-        let Some(m) = &c.measured else { continue };
+        let name = format!("critical.{}.{}", sp.sweep, n);
+        let (Some(predicted_rpm), Some(n1)) = (
+            peak_near(&r.predicted_curve, m.speed_rpm),
+            m.half_power_rpm[0],
+        ) else {
+            continue;
+        };
+        let Some(af) = lower_side_af(m.speed_rpm, n1) else {
+            continue;
+        };
         let step = cut_step_rpm(r, m.speed_rpm);
-        let name = format!("critical.{}.{}", c.sweep, n);
-        out.push(item(
-            format!("{name}.speed_rpm"),
-            m.speed_rpm,
-            c.predicted_rpm,
-            step / 12f64.sqrt(),
-            "rpm",
-            Regime::Rotation,
-            MODEL_ACCURACY_PCT,
-        ));
-        let predicted_af = amplification_factor(&r.predicted_curve, c.predicted_rpm);
-        if let (Some(af), Some(paf), [Some(n1), upper]) =
-            (m.amplification_factor, predicted_af, m.half_power_rpm)
-        {
+        if af >= MIN_CRITICAL_AF {
+            out.push(item(
+                format!("{name}.speed_rpm"),
+                m.speed_rpm,
+                predicted_rpm,
+                step / 12f64.sqrt(),
+                "rpm",
+                Regime::Rotation,
+                MODEL_ACCURACY_PCT,
+            ));
+        }
+        if let Some(paf) = amplification_factor(&r.predicted_curve, predicted_rpm) {
             // the half-power width is known to about one step on each side
-            let width = upper.map_or(2.0 * (m.speed_rpm - n1), |n2| n2 - n1);
+            let width: f64 = 2.0 * (m.speed_rpm - n1);
             let std = af * (2f64.sqrt() * step / 12f64.sqrt()) / width.max(step);
             out.push(item(
                 format!("{name}.amplification_factor"),
@@ -274,43 +337,90 @@ pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
             ));
         }
     }
+    // the waterfall's natural-frequency branches, each against the model's whirl frequency
+    // nearest it at the branch's median speed
+    let branches = crate::dsp::waterfall::branches(
+        &r.waterfall_peaks,
+        crate::analysis::runup::branch_min_points(r),
+    );
+    for (i, b) in branches.iter().enumerate() {
+        let Some((_, hz)) = r
+            .model_natural_hz
+            .iter()
+            .find(|(rpm, _)| (rpm - b.speed_rpm).abs() <= 1e-6 * b.speed_rpm.abs().max(1.0))
+        else {
+            continue;
+        };
+        let Some(predicted) = hz
+            .iter()
+            .copied()
+            .min_by(|x, y| (x - b.freq_hz).abs().total_cmp(&(y - b.freq_hz).abs()))
+        else {
+            continue;
+        };
+        let std = (b.scatter_hz.powi(2) / b.points as f64
+            + r.waterfall_freq_step_hz.powi(2) / 12.0)
+            .sqrt();
+        out.push(item(
+            format!("waterfall.branch{}.freq_hz", i + 1),
+            b.freq_hz,
+            predicted,
+            std,
+            "Hz",
+            Regime::Rotation,
+            BRANCH_ACCURACY_PCT,
+        ));
+    }
     // the 1X curve, range by range
     if r.predicted_1x.len() == r.order_1x.len() && !r.order_1x.is_empty() {
+        let phase_known = r.one_x_source == "tacho";
         let top = r.order_1x.iter().map(|p| p.speed_rpm).fold(0.0, f64::max);
         let mut lo = 0.0;
         while lo < top {
             let hi = lo + ONE_X_RANGE_RPM;
-            let pts: Vec<(f64, f64)> = r
+            let pts: Vec<(&OrderPoint, f64)> = r
                 .order_1x
                 .iter()
                 .zip(&r.predicted_1x)
                 .filter(|(p, _)| p.speed_rpm >= lo && p.speed_rpm < hi)
-                .map(|(p, q)| (p.amplitude, *q))
+                .map(|(p, q)| (p, *q))
                 .collect();
             lo = hi;
             if pts.len() < 8 {
                 continue;
             }
             let nf = pts.len() as f64;
-            let rms = |f: fn(&(f64, f64)) -> f64| {
-                (pts.iter().map(|p| f(p).powi(2)).sum::<f64>() / nf).sqrt()
+            let mean_sq = |f: &dyn Fn(&(&OrderPoint, f64)) -> f64| {
+                pts.iter().map(|p| f(p).powi(2)).sum::<f64>() / nf
             };
-            let (m, p) = (rms(|p| p.0), rms(|p| p.1));
-            // scatter: successive differences of the measured points (a smooth curve cancels)
-            let scatter = (pts
-                .windows(2)
-                .map(|w| (w[1].0 - w[0].0).powi(2))
-                .sum::<f64>()
-                / (2.0 * (nf - 1.0)))
-                .sqrt();
-            if p.is_nan() || p <= 0.0 {
+            let m = mean_sq(&|p| p.0.amplitude).sqrt();
+            let model_power = mean_sq(&|p| p.1);
+            // successive blocks are independent: their differences hold the noise (a smooth
+            // curve cancels), the amplitude's scatter and, with the phase, the noise power
+            // in the order's bin, which adds to the model's power in what is measured
+            let diff_sq = |f: &dyn Fn(&OrderPoint) -> f64| {
+                pts.windows(2)
+                    .map(|w| (f(w[1].0) - f(w[0].0)).powi(2))
+                    .sum::<f64>()
+                    / (nf - 1.0)
+            };
+            let scatter = (0.5 * diff_sq(&|p| p.amplitude)).sqrt();
+            let noise_power = if phase_known {
+                0.5 * (diff_sq(&|p| p.complex().re) + diff_sq(&|p| p.complex().im))
+            } else {
+                diff_sq(&|p| p.amplitude)
+            };
+            let p = (model_power + noise_power).sqrt();
+            if p.is_nan() || p <= 0.0 || model_power <= 0.0 {
                 continue;
             }
+            // the noise power is estimated from nf - 1 differences
+            let noise_std = noise_power * (2.0 / (nf - 1.0)).sqrt() / (2.0 * p);
             out.push(item(
                 format!("one_x.{:.0}-{:.0}_rpm.rms", hi - ONE_X_RANGE_RPM, hi),
                 m,
                 p,
-                scatter / nf.sqrt(),
+                (scatter.powi(2) / nf + noise_std.powi(2)).sqrt(),
                 "m/s^2",
                 Regime::Rotation,
                 5.0,
@@ -401,24 +511,36 @@ mod tests {
     }
 
     #[test]
-    fn amplification_factor_of_an_sdof_curve_is_one_over_two_zeta() {
-        let (zeta, nc) = (0.1, 40_000.0);
-        let curve: Vec<(f64, f64)> = (1..2000)
-            .map(|i| {
-                let s = i as f64 * 40.0;
-                let r = s / nc;
-                // unbalance-like response r^2 / |1 - r^2 + 2 j zeta r|
-                (
-                    s,
-                    r * r / ((1.0 - r * r).powi(2) + (2.0 * zeta * r).powi(2)).sqrt(),
-                )
-            })
-            .collect();
-        let af = amplification_factor(&curve, nc).unwrap();
-        assert!(
-            (af - 1.0 / (2.0 * zeta)).abs() / (1.0 / (2.0 * zeta)) < 0.05,
-            "{af}"
-        );
+    fn amplification_factor_of_an_sdof_curve_is_its_closed_form_lower_side_value() {
+        for zeta in [0.05, 0.1] {
+            let nc = 40_000.0;
+            let curve: Vec<(f64, f64)> = (1..2000)
+                .map(|i| {
+                    let s = i as f64 * 40.0;
+                    let r = s / nc;
+                    // unbalance-like response r^2 / |1 - r^2 + 2 j zeta r|
+                    (
+                        s,
+                        r * r / ((1.0 - r * r).powi(2) + (2.0 * zeta * r).powi(2)).sqrt(),
+                    )
+                })
+                .collect();
+            // closed form: peak at r_p = 1 / sqrt(1 - 2 zeta^2), height 1 / (2 zeta sqrt(1 -
+            // zeta^2)); the lower half-power point solves r^4 = h^2 ((1 - r^2)^2 + 4 zeta^2 r^2),
+            // a quadratic in r^2
+            let rp = 1.0 / (1.0 - 2.0 * zeta * zeta).sqrt();
+            let h2 = 0.5 / (4.0 * zeta * zeta * (1.0 - zeta * zeta));
+            let (qa, qb, qc) = (1.0 - h2, h2 * (2.0 - 4.0 * zeta * zeta), -h2);
+            let s1 = (-qb + (qb * qb - 4.0 * qa * qc).sqrt()) / (2.0 * qa);
+            let expected = rp / (2.0 * (rp - s1.sqrt()));
+            let af = amplification_factor(&curve, nc).unwrap();
+            assert!(
+                (af - expected).abs() / expected < 0.01,
+                "{zeta}: {af} {expected}"
+            );
+            // the lower side reads a little above 1 / (2 zeta): the rise is the steeper side
+            assert!(af > 1.0 / (2.0 * zeta) && af < 1.2 / (2.0 * zeta), "{af}");
+        }
     }
 
     #[test]

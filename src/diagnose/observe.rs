@@ -183,11 +183,21 @@ fn paired_by_order(
         .collect()
 }
 
-/// Whether an observable enters the fit (and the evidence): the FRF band levels do not (the
+/// Whether an observable enters the fit (and the evidence). The FRF band levels do not (the
 /// mode frequencies and damping carry what they hold, and their level depends on the
-/// windowing and the hit's spectrum as much as on the model).
+/// windowing and the hit's spectrum as much as on the model). Nor do the waterfall branches:
+/// a hump is paired with the model's nearest pole, and that pairing jumps to another pole
+/// once an effect moves the poles by more than their spacing, which leaves the fit's cost
+/// discontinuous (with them fitted, a 50 g end disk in the blind run made every candidate fit
+/// worse than none); they are located, as measured against the model.
 pub fn fitted(observable: &str) -> bool {
-    !observable.starts_with("frf.")
+    !observable.starts_with("frf.") && !observable.starts_with("waterfall.")
+}
+
+/// Whether an observable counts where the gap is located: the fitted ones and the waterfall
+/// branches (their measurement is sound; their pairing is what keeps them out of the fit).
+pub fn located(observable: &str) -> bool {
+    fitted(observable) || observable.starts_with("waterfall.")
 }
 
 /// The model's own accuracy on an observable, one standard deviation relative: half the
@@ -196,6 +206,8 @@ pub fn fitted(observable: &str) -> bool {
 pub fn model_std_rel(observable: &str) -> f64 {
     let pct = if observable.ends_with(".damping_ratio") {
         super::gap::DAMPING_ACCURACY_PCT
+    } else if observable.starts_with("waterfall.") {
+        super::gap::BRANCH_ACCURACY_PCT
     } else if observable.ends_with(".freq_hz") || observable.ends_with(".speed_rpm") {
         super::gap::MODEL_ACCURACY_PCT
     } else {
@@ -216,6 +228,10 @@ pub struct Baseline {
     pub predicted: DVector<f64>,
     /// Covariance of `measured - predicted`.
     pub cov: DMatrix<f64>,
+    /// Per nuisance parameter, its one-standard-deviation change of the predictions.
+    pub nuisance_cols: Vec<DVector<f64>>,
+    /// Per fitted key, the measurement's variance.
+    measurement_var: DVector<f64>,
     /// Its lower Cholesky factor.
     pub chol_l: DMatrix<f64>,
     /// Per-observable standard deviation (square root of the covariance's diagonal).
@@ -228,6 +244,8 @@ pub struct Whitener {
     idx: Vec<usize>,
     measured: DVector<f64>,
     chol_l: DMatrix<f64>,
+    /// `ln det` of the subset's covariance.
+    pub log_det: f64,
 }
 
 impl Whitener {
@@ -259,6 +277,38 @@ fn predicted_of<'a>(
     Some(v)
 }
 
+/// One nuisance parameter's column: the change of the fitted keys' predictions (about
+/// `predicted`) when it moves by one standard deviation, on the sessions `on` selects (zero on
+/// the others, and for an observable the perturbed model loses).
+fn nuisance_column(
+    sessions: &[Session],
+    configs: &[&RigConfig],
+    keys: &[(usize, String)],
+    predicted: &DVector<f64>,
+    nuisance: Nuisance,
+    on: impl Fn(usize) -> bool,
+) -> Result<DVector<f64>, String> {
+    let mut perturbed = Vec::with_capacity(sessions.len());
+    for (i, (s, config)) in sessions.iter().zip(configs).enumerate() {
+        if !on(i) {
+            perturbed.push(Vec::new());
+            continue;
+        }
+        let mut c = (*config).clone();
+        nuisance.apply(&mut c, NUISANCE_STD);
+        perturbed.push(s.observe(&c).map_err(|e| format!("{}: {e}", s.label))?);
+    }
+    Ok(DVector::from_iterator(
+        keys.len(),
+        keys.iter().enumerate().map(|(k, (s, name))| {
+            perturbed[*s]
+                .iter()
+                .find(|i| &i.observable == name)
+                .map_or(0.0, |i| i.predicted - predicted[k])
+        }),
+    ))
+}
+
 impl Baseline {
     /// Observes every session against its nominal model and perturbs each nuisance once.
     pub fn new(sessions: &[Session]) -> Result<Self, String> {
@@ -287,43 +337,88 @@ impl Baseline {
         let predicted = predicted_of(&keys, |s| items.get(s).map(Vec::as_slice))
             .ok_or("observables went missing")?;
         let n = keys.len();
-        let mut cov = DMatrix::<f64>::zeros(n, n);
+        let mut measurement_var = DVector::zeros(n);
         for (k, (s, name)) in keys.iter().enumerate() {
-            let i = find(*s, name).ok_or("observables went missing")?;
-            cov[(k, k)] = i.std.powi(2) + (model_std_rel(name) * i.predicted).powi(2);
+            measurement_var[k] = find(*s, name)
+                .ok_or("observables went missing")?
+                .std
+                .powi(2);
         }
-        for nuisance in NUISANCES {
-            let mut perturbed = Vec::with_capacity(sessions.len());
-            for s in sessions {
-                let mut c = s.config.clone();
-                nuisance.apply(&mut c, NUISANCE_STD);
-                perturbed.push(s.observe(&c).map_err(|e| format!("{}: {e}", s.label))?);
-            }
-            // an observable the perturbed model loses contributes no sensitivity
-            let col = DVector::from_iterator(
-                n,
-                keys.iter().enumerate().map(|(k, (s, name))| {
-                    perturbed[*s]
-                        .iter()
-                        .find(|i| &i.observable == name)
-                        .map_or(0.0, |i| i.predicted - predicted[k])
-                }),
-            );
-            cov += &col * col.transpose();
-        }
-        let chol_l = nalgebra::Cholesky::new(cov.clone())
-            .ok_or("the observables' covariance is singular")?
-            .l();
-        let std = DVector::from_iterator(n, (0..n).map(|k| chol_l.row(k).norm()));
-        Ok(Self {
+        let configs: Vec<&RigConfig> = sessions.iter().map(|s| &s.config).collect();
+        let nuisance_cols = NUISANCES
+            .iter()
+            .map(|&nuisance| {
+                nuisance_column(sessions, &configs, &keys, &predicted, nuisance, |_| true)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut base = Self {
             items,
             keys,
             measured,
             predicted,
-            cov,
-            chol_l,
-            std,
-        })
+            cov: DMatrix::zeros(0, 0),
+            nuisance_cols,
+            measurement_var,
+            chol_l: DMatrix::zeros(0, 0),
+            std: DVector::zeros(0),
+        };
+        base.cov = base.covariance(&base.predicted, &base.nuisance_cols);
+        base.chol_l = nalgebra::Cholesky::new(base.cov.clone())
+            .ok_or("the observables' covariance is singular")?
+            .l();
+        base.std = DVector::from_iterator(n, (0..n).map(|k| base.chol_l.row(k).norm()));
+        Ok(base)
+    }
+
+    /// The covariance of `measured - predicted` about a prediction: the measurement's
+    /// variance, the model's accuracy relative to the prediction, the nuisance columns.
+    fn covariance(&self, predicted: &DVector<f64>, cols: &[DVector<f64>]) -> DMatrix<f64> {
+        let n = self.keys.len();
+        let mut cov = DMatrix::from_diagonal(&DVector::from_iterator(
+            n,
+            self.keys.iter().enumerate().map(|(k, (_, name))| {
+                self.measurement_var[k] + (model_std_rel(name) * predicted[k]).powi(2)
+            }),
+        ));
+        for col in cols {
+            cov += col * col.transpose();
+        }
+        cov
+    }
+
+    /// The covariance linearised again about the model with `effects` (its prediction
+    /// `predicted`): the nuisance columns of the sessions whose model the effects change are
+    /// taken there, the others' kept. `None` if a perturbed model fails.
+    pub fn covariance_with(
+        &self,
+        sessions: &[Session],
+        effects: &[Effect],
+        predicted: &DVector<f64>,
+    ) -> Option<(DMatrix<f64>, usize)> {
+        let models: Vec<Option<RigConfig>> = sessions
+            .iter()
+            .map(|s| s.model_with(effects).ok().flatten())
+            .collect();
+        let configs: Vec<&RigConfig> = sessions
+            .iter()
+            .zip(&models)
+            .map(|(s, m)| m.as_ref().unwrap_or(&s.config))
+            .collect();
+        let changed = |s: usize| models[s].is_some();
+        let mut cols = Vec::with_capacity(NUISANCES.len());
+        for (&nuisance, nominal) in NUISANCES.iter().zip(&self.nuisance_cols) {
+            let mut col =
+                nuisance_column(sessions, &configs, &self.keys, predicted, nuisance, changed)
+                    .ok()?;
+            for (k, (s, _)) in self.keys.iter().enumerate() {
+                if !changed(*s) {
+                    col[k] = nominal[k];
+                }
+            }
+            cols.push(col);
+        }
+        let evaluations = NUISANCES.len() * models.iter().filter(|m| m.is_some()).count();
+        Some((self.covariance(predicted, &cols), evaluations))
     }
 
     /// Whitened residuals `L^-1 (measured - predicted)` of a prediction of the fitted keys.
@@ -334,18 +429,21 @@ impl Baseline {
 
     /// The whitener of the keys in `mask` (`None`: their covariance is singular).
     pub fn whitener(&self, mask: &[bool]) -> Option<Whitener> {
+        self.whitener_of(&self.cov, mask)
+    }
+
+    /// The whitener of the keys in `mask` with covariance `cov` (of every fitted key).
+    pub fn whitener_of(&self, cov: &DMatrix<f64>, mask: &[bool]) -> Option<Whitener> {
         let idx: Vec<usize> = (0..self.keys.len()).filter(|&k| mask[k]).collect();
         let n = idx.len();
-        let chol_l = if n == self.keys.len() {
-            self.chol_l.clone()
-        } else {
-            let sub = DMatrix::from_fn(n, n, |a, b| self.cov[(idx[a], idx[b])]);
-            nalgebra::Cholesky::new(sub)?.l()
-        };
+        let sub = DMatrix::from_fn(n, n, |a, b| cov[(idx[a], idx[b])]);
+        let chol_l = nalgebra::Cholesky::new(sub)?.l();
+        let log_det = 2.0 * chol_l.diagonal().iter().map(|d| d.ln()).sum::<f64>();
         Some(Whitener {
             measured: DVector::from_iterator(n, idx.iter().map(|&k| self.measured[k])),
             idx,
             chol_l,
+            log_det,
         })
     }
 

@@ -189,9 +189,91 @@ pub fn row_peaks(
     out
 }
 
+/// A natural-frequency branch of the waterfall: resonance humps (`row_peaks`) of many rows at
+/// one frequency, the measured trace of a Campbell diagram's line.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct WaterfallBranch {
+    /// Median speed and median frequency of its points.
+    pub speed_rpm: f64,
+    pub freq_hz: f64,
+    /// Scatter of its points' frequencies (1.4826 times the median absolute deviation).
+    pub scatter_hz: f64,
+    pub points: usize,
+}
+
+/// Share of a frequency within which neighbouring humps belong to one branch.
+const BRANCH_GAP_SHARE: f64 = 0.03;
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The branches of the humps `peaks` (`(speed rpm, Hz)`): humps sorted by frequency fall into
+/// one branch while each is within 3 % of the one before; a branch holds at least
+/// `min_points` humps (a line seen in a few rows is noise, not a mode).
+pub fn branches(peaks: &[(f64, f64)], min_points: usize) -> Vec<WaterfallBranch> {
+    let mut sorted: Vec<(f64, f64)> = peaks
+        .iter()
+        .copied()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
+    sorted.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..=sorted.len() {
+        let split =
+            i == sorted.len() || sorted[i].1 - sorted[i - 1].1 > BRANCH_GAP_SHARE * sorted[i - 1].1;
+        if !split {
+            continue;
+        }
+        let group = &sorted[start..i];
+        start = i;
+        if group.len() < min_points.max(3) {
+            continue;
+        }
+        let mut speeds: Vec<f64> = group.iter().map(|p| p.0).collect();
+        let mut freqs: Vec<f64> = group.iter().map(|p| p.1).collect();
+        let freq_hz = median(&mut freqs);
+        let mut dev: Vec<f64> = freqs.iter().map(|f| (f - freq_hz).abs()).collect();
+        out.push(WaterfallBranch {
+            speed_rpm: median(&mut speeds),
+            freq_hz,
+            scatter_hz: 1.4826 * median(&mut dev),
+            points: group.len(),
+        });
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn humps_at_two_frequencies_make_two_branches_and_a_stray_one_none() {
+        let mut peaks = Vec::new();
+        for i in 0..40 {
+            let rpm = 1000.0 * i as f64;
+            // a branch rising 1 Hz per krpm about 3600 Hz, one flat at 5450 Hz +/- 10 Hz
+            peaks.push((rpm, 3600.0 + 0.001 * rpm));
+            peaks.push((rpm, 5450.0 + if i % 2 == 0 { 10.0 } else { -10.0 }));
+        }
+        peaks.push((5000.0, 1200.0));
+        let b = branches(&peaks, 8);
+        assert_eq!(b.len(), 2, "{b:?}");
+        assert!((b[0].freq_hz - 3619.5).abs() < 1e-9, "{b:?}");
+        assert!((b[0].speed_rpm - 19_500.0).abs() < 1e-9);
+        assert_eq!(b[0].points, 40);
+        assert!((b[1].freq_hz - 5450.0).abs() < 1e-9);
+        // MAD of +/-10 is 10
+        assert!((b[1].scatter_hz - 14.826).abs() < 1e-9);
+    }
 
     #[test]
     fn a_sinusoid_reads_its_amplitude_and_rows_follow_speed_steps() {

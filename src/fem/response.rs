@@ -130,25 +130,47 @@ pub fn transmitted_force(
     freq_rad_s: f64,
     speed_rad_s: f64,
 ) -> Result<C64, FemError> {
-    let mut f = DVector::<C64>::zeros(model.full.dof_count());
-    for &(node, amplitude) in loads {
-        f[2 * node] += amplitude;
-    }
-    let x = model
+    Ok(transmitted_forces(model, fidelity, &[loads], freq_rad_s, speed_rad_s)?[0])
+}
+
+/// `transmitted_force` for several load sets at one frequency and speed: the dynamic
+/// stiffness is factored once, and only the bearing coordinates of each response are formed.
+pub fn transmitted_forces(
+    model: &SupportedRotor,
+    fidelity: Fidelity,
+    load_sets: &[&[(usize, C64)]],
+    freq_rad_s: f64,
+    speed_rad_s: f64,
+) -> Result<Vec<C64>, FemError> {
+    let n = model.full.dof_count();
+    let lu = model
         .system(fidelity)
         .dynamic_stiffness(freq_rad_s, speed_rad_s)
-        .lu()
-        .solve(&model.load(fidelity, &f))
-        .ok_or_else(|| {
-            FemError::Numerical(format!(
-                "dynamic stiffness singular at {freq_rad_s} rad/s, speed {speed_rad_s} rad/s"
-            ))
-        })?;
-    let q = model.to_physical(fidelity, &x);
-    Ok(model
+        .lu();
+    let mounts: Vec<(usize, C64)> = model
         .supports
         .iter()
         .enumerate()
-        .map(|(i, s)| s.mount_stiffness(C64::new(0.0, freq_rad_s)) * q[model.bearing_dof(i)])
-        .sum())
+        .map(|(i, s)| {
+            (
+                model.bearing_dof(i),
+                s.mount_stiffness(C64::new(0.0, freq_rad_s)),
+            )
+        })
+        .collect();
+    load_sets
+        .iter()
+        .map(|loads| {
+            let dofs: Vec<(usize, C64)> = loads.iter().map(|&(node, a)| (2 * node, a)).collect();
+            let x = lu.solve(&model.point_loads(fidelity, &dofs, n)).ok_or_else(|| {
+                FemError::Numerical(format!(
+                    "dynamic stiffness singular at {freq_rad_s} rad/s, speed {speed_rad_s} rad/s"
+                ))
+            })?;
+            Ok(mounts
+                .iter()
+                .map(|&(dof, k)| k * model.physical_at(fidelity, &x, dof))
+                .sum())
+        })
+        .collect()
 }

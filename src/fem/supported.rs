@@ -112,6 +112,43 @@ impl SupportedRotor {
         }
     }
 
+    /// One full DOF of a vector of `fidelity`'s coordinates (`to_physical(..)[dof]` without
+    /// forming the rest).
+    pub fn physical_at(&self, fidelity: Fidelity, q: &DVector<C64>, dof: usize) -> C64 {
+        match fidelity {
+            Fidelity::Full => q[dof],
+            Fidelity::Reduced => self
+                .basis
+                .row(dof)
+                .iter()
+                .zip(q.iter())
+                .map(|(&b, &x)| x * b)
+                .sum(),
+        }
+    }
+
+    /// `load` of a full-DOF load vector (`n` DOFs) that is zero but at `dofs`.
+    pub fn point_loads(&self, fidelity: Fidelity, dofs: &[(usize, C64)], n: usize) -> DVector<C64> {
+        match fidelity {
+            Fidelity::Full => {
+                let mut f = DVector::zeros(n);
+                for &(d, a) in dofs {
+                    f[d] += a;
+                }
+                f
+            }
+            Fidelity::Reduced => {
+                let mut q = DVector::zeros(self.basis.ncols());
+                for &(d, a) in dofs {
+                    for (qi, &b) in q.iter_mut().zip(self.basis.row(d).iter()) {
+                        *qi += a * b;
+                    }
+                }
+                q
+            }
+        }
+    }
+
     /// A vector in `fidelity`'s coordinates that applies the full-DOF load `f`.
     pub fn load(&self, fidelity: Fidelity, f: &DVector<C64>) -> DVector<C64> {
         match fidelity {
