@@ -17,7 +17,9 @@ use crate::dsp::critical::{CriticalSettings, MeasuredPeak, find_peaks};
 use crate::dsp::orders::{OrderPoint, OrderSettings, OrderTracker};
 use crate::dsp::speed::SpeedMonitor;
 use crate::dsp::tacho::{SpeedEstimate, SpeedSource, TachoEdge, TachoEvent};
-use crate::dsp::waterfall::{Waterfall, WaterfallRow, WaterfallSettings, WaterfallStep, row_peaks};
+use crate::dsp::waterfall::{
+    Waterfall, WaterfallBranch, WaterfallRow, WaterfallSettings, WaterfallStep, row_peaks,
+};
 use crate::fem::eigen::C64;
 use crate::fem::response::transmitted_forces;
 use crate::fem::supported::Fidelity;
@@ -316,7 +318,7 @@ impl RunupModel {
 }
 
 /// Humps a waterfall branch holds at least: a fifth of the rows, and 8.
-pub fn branch_min_points(r: &RunupResults) -> usize {
+fn branch_min_points(r: &RunupResults) -> usize {
     (r.waterfall_rows / 5).max(8)
 }
 
@@ -430,10 +432,10 @@ pub struct RunupResults {
     /// The predicted 1X curve (speed rpm, amplitude) for the fitted unbalance.
     #[serde(skip)]
     pub predicted_curve: Vec<(f64, f64)>,
-    /// The model's whirl frequencies (Hz) at the speeds of the waterfall's branches (only when
-    /// held against a measured run-up: `repredicted`).
+    /// The waterfall's natural-frequency branches, each with the model's whirl frequencies
+    /// (Hz) at its median speed (only when held against a measured run-up: `repredicted`).
     #[serde(skip)]
-    pub model_natural_hz: Vec<(f64, Vec<f64>)>,
+    pub waterfall_branches: Vec<(WaterfallBranch, Vec<f64>)>,
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -523,16 +525,15 @@ impl RunupAnalysis {
             .iter()
             .map(|p| p.speed_rpm)
             .fold(0.0, f64::max);
-        let branch_rpm: Vec<f64> =
-            crate::dsp::waterfall::branches(&measured.waterfall_peaks, branch_min_points(measured))
-                .iter()
-                .map(|b| b.speed_rpm)
-                .collect();
-        let model = RunupModel::for_response_and_branches(
+        let branches =
+            crate::dsp::waterfall::branches(&measured.waterfall_peaks, branch_min_points(measured));
+        let branch_rpm: Vec<f64> = branches.iter().map(|b| b.speed_rpm).collect();
+        let mut model = RunupModel::for_response_and_branches(
             config,
             1.15 * top + 2.0 * GRID_STEP_RPM,
             &branch_rpm,
         )?;
+        let natural = std::mem::take(&mut model.natural_hz);
         let mut a = Self::with_model(config, model)?;
         a.vibration_cut = measured.one_x_source == "vibration";
         a.one_x = measured.order_1x.clone();
@@ -558,6 +559,10 @@ impl RunupAnalysis {
         r.max_one_x = measured.max_one_x;
         r.alarms = measured.alarms.clone();
         r.response_channel = measured.response_channel.clone();
+        r.waterfall_branches = branches
+            .into_iter()
+            .zip(natural.into_iter().map(|(_, hz)| hz))
+            .collect();
         Ok(r)
     }
 
@@ -1417,7 +1422,7 @@ impl RunupAnalysis {
                 .iter()
                 .map(|&(r, c)| (r, c.norm()))
                 .collect(),
-            model_natural_hz: m.natural_hz.clone(),
+            waterfall_branches: Vec::new(),
         }
     }
 }

@@ -339,18 +339,7 @@ pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
     }
     // the waterfall's natural-frequency branches, each against the model's whirl frequency
     // nearest it at the branch's median speed
-    let branches = crate::dsp::waterfall::branches(
-        &r.waterfall_peaks,
-        crate::analysis::runup::branch_min_points(r),
-    );
-    for (i, b) in branches.iter().enumerate() {
-        let Some((_, hz)) = r
-            .model_natural_hz
-            .iter()
-            .find(|(rpm, _)| (rpm - b.speed_rpm).abs() <= 1e-6 * b.speed_rpm.abs().max(1.0))
-        else {
-            continue;
-        };
+    for (i, (b, hz)) in r.waterfall_branches.iter().enumerate() {
         let Some(predicted) = hz
             .iter()
             .copied()

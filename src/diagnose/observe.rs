@@ -229,7 +229,7 @@ pub struct Baseline {
     /// Covariance of `measured - predicted`.
     pub cov: DMatrix<f64>,
     /// Per nuisance parameter, its one-standard-deviation change of the predictions.
-    pub nuisance_cols: Vec<DVector<f64>>,
+    nuisance_cols: Vec<DVector<f64>>,
     /// Per fitted key, the measurement's variance.
     measurement_var: DVector<f64>,
     /// Its lower Cholesky factor.
