@@ -12,7 +12,7 @@
 use crate::analysis::{HammerAnalysis, RunupAnalysis};
 use crate::config::RigConfig;
 use crate::diagnose::fit::{diagnose_with, gap_pct};
-use crate::diagnose::observe::{Baseline, Measurement, NUISANCES, Session, observe_with};
+use crate::diagnose::observe::{Baseline, Measurement, NUISANCES, Scope, Session, observe_with};
 use crate::effects::{Effect, End, NAMES};
 use crate::record::TestKind;
 use crate::rng::Rng;
@@ -403,6 +403,7 @@ fn shift_chi2(sessions: &[Session], base: &Baseline, e: &Effect) -> Option<f64> 
         sessions,
         std::slice::from_ref(e),
         &vec![true; sessions.len()],
+        Scope::Fitted,
     )
     .ok()?;
     let Some(predicted) = base.predicted_with(&changed) else {
@@ -430,6 +431,7 @@ fn withheld_gap(
         withheld,
         std::slice::from_ref(e),
         &vec![true; withheld.len()],
+        Scope::Fitted,
     )?;
     let after = base
         .predicted_with(&changed)

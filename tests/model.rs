@@ -149,16 +149,20 @@ fn mounts_with_three_branches_reproduce_their_complex_stiffness() {
 fn free_free_accelerance_is_the_direct_solution_and_has_the_mass_line() {
     let m = RigModel::build(&load("free-free.toml")).unwrap();
     let rotor = m.free_rotor();
-    let modes = FreeFreeModes::of(&rotor).unwrap();
+    let all = FreeFreeModes::of(&rotor).unwrap();
+    // the modes to 26 kHz (four times the hammer band's top) and the others' flexibility
+    let kept = FreeFreeModes::up_to(&rotor, 26_000.0).unwrap();
+    assert!(kept.freqs_hz.len() < all.freqs_hz.len() / 4);
     let mats = rotor.matrices();
     let (i, j) = (
         2 * rotor.node_at(0.0).unwrap(),
         2 * rotor.node_at(0.093).unwrap(),
     );
     // direct: A = -w^2 e_i^T (K + j K'' - w^2 M)^-1 e_j, solved on the full matrices
-    let freqs = [700.0, 2500.0, 2967.0, 4000.0, 8000.0];
-    let modal = modes.accelerance(i, j, &freqs);
-    for (f, a) in freqs.iter().zip(&modal) {
+    let freqs = [700.0, 2500.0, 2967.0, 4000.0, 6500.0, 8000.0];
+    let modal = all.accelerance(i, j, &freqs);
+    let truncated = kept.accelerance(i, j, &freqs);
+    for ((f, a), t) in freqs.iter().zip(&modal).zip(&truncated) {
         let w2 = (2.0 * PI * f).powi(2);
         let n = rotor.dof_count();
         let d = DMatrix::from_fn(n, n, |r, c| {
@@ -174,6 +178,14 @@ fn free_free_accelerance_is_the_direct_solution_and_has_the_mass_line() {
         assert!(
             (a / direct - 1.0).norm() < 1e-6,
             "{f} Hz: modal {a} vs direct {direct}"
+        );
+        println!(
+            "{f} Hz: modes to 26 kHz and residual {:.2e} off the direct solution",
+            (t / direct - 1.0).norm()
+        );
+        assert!(
+            (t / direct - 1.0).norm() < 1e-4,
+            "{f} Hz: modes to 26 kHz {t} vs direct {direct}"
         );
     }
     // far below the first mode the rotor is rigid: A = 1/m + (z_i - z_g)(z_j - z_g) / J_g
@@ -195,7 +207,7 @@ fn free_free_accelerance_is_the_direct_solution_and_has_the_mass_line() {
     };
     let (zi, zj) = (0.0, 0.093);
     let rigid = 1.0 / mass + (zi - zg) * (zj - zg) / jg;
-    let a = modes.accelerance(i, j, &[20.0])[0];
+    let a = all.accelerance(i, j, &[20.0])[0];
     println!(
         "mass line at 20 Hz: {a:.5} vs rigid body {rigid:.5} (m {:.1} g)",
         mass * 1e3

@@ -43,6 +43,11 @@ pub struct HammerResults {
     pub min_coherence: f64,
 }
 
+/// The model's modes are kept to this many times the band's top, the rest stand in by
+/// their static flexibility (`FreeFreeModes::up_to`: the FRF in the band within 1e-4 of the
+/// complete modal sum).
+const MODES_UP_TO_BAND_TOPS: f64 = 4.0;
+
 pub struct HammerAnalysis {
     processor: HammerProcessor,
     modes: FreeFreeModes,
@@ -71,8 +76,9 @@ impl HammerAnalysis {
                 .ok_or_else(|| format!("no model node at {mm} mm"))
         };
         let (exc_dof, resp_dof) = (2 * node(excitation_mm)?, 2 * node(response_mm)?);
-        let modes = FreeFreeModes::of(&rotor).map_err(|e| e.to_string())?;
         let p = &config.processing.hammer;
+        let modes = FreeFreeModes::up_to(&rotor, MODES_UP_TO_BAND_TOPS * p.band_hz[1])
+            .map_err(|e| e.to_string())?;
         Ok(Self {
             processor: HammerProcessor::new(
                 p,
@@ -124,22 +130,24 @@ impl HammerAnalysis {
         use crate::fem::eigen::C64;
         let a = 1.0 / self.tau_s;
         let m = &self.modes;
+        let residual = m.residual(self.resp_dof, self.exc_dof);
         freqs_hz
             .iter()
             .map(|&f| {
                 let s = C64::new(a, 2.0 * std::f64::consts::PI * f);
-                (0..m.freqs_hz.len())
-                    .map(|r| {
-                        let pp = m.shapes[(self.resp_dof, r)] * m.shapes[(self.exc_dof, r)];
-                        if r < m.rigid_count {
-                            return C64::new(pp, 0.0);
-                        }
-                        let wr = 2.0 * std::f64::consts::PI * m.freqs_hz[r];
-                        let zeta = 0.5 * m.modal_loss_factors[r];
-                        C64::new(pp, 0.0)
-                            * (1.0 - wr * wr / (s * s + 2.0 * zeta * wr * s + wr * wr))
-                    })
-                    .sum()
+                s * s * residual
+                    + (0..m.freqs_hz.len())
+                        .map(|r| {
+                            let pp = m.shapes[(self.resp_dof, r)] * m.shapes[(self.exc_dof, r)];
+                            if r < m.rigid_count {
+                                return C64::new(pp, 0.0);
+                            }
+                            let wr = 2.0 * std::f64::consts::PI * m.freqs_hz[r];
+                            let zeta = 0.5 * m.modal_loss_factors[r];
+                            C64::new(pp, 0.0)
+                                * (1.0 - wr * wr / (s * s + 2.0 * zeta * wr * s + wr * wr))
+                        })
+                        .sum::<C64>()
             })
             .collect()
     }

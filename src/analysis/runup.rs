@@ -520,13 +520,35 @@ impl RunupAnalysis {
         config: &RigConfig,
         measured: &RunupResults,
     ) -> Result<RunupResults, String> {
+        Self::repredicted_with(config, measured, true)
+    }
+
+    /// `repredicted` without the waterfall's branches (no whirl modes solved at their speeds):
+    /// the 1X response and its critical speeds only, what the diagnosis' fit evaluates.
+    pub fn repredicted_response(
+        config: &RigConfig,
+        measured: &RunupResults,
+    ) -> Result<RunupResults, String> {
+        Self::repredicted_with(config, measured, false)
+    }
+
+    fn repredicted_with(
+        config: &RigConfig,
+        measured: &RunupResults,
+        with_branches: bool,
+    ) -> Result<RunupResults, String> {
         let top = measured
             .order_1x
             .iter()
             .map(|p| p.speed_rpm)
             .fold(0.0, f64::max);
-        let branches =
-            crate::dsp::waterfall::branches(&measured.waterfall_peaks, branch_min_points(measured));
+        let branches = match with_branches {
+            true => crate::dsp::waterfall::branches(
+                &measured.waterfall_peaks,
+                branch_min_points(measured),
+            ),
+            false => Vec::new(),
+        };
         let branch_rpm: Vec<f64> = branches.iter().map(|b| b.speed_rpm).collect();
         let mut model = RunupModel::for_response_and_branches(
             config,

@@ -24,7 +24,7 @@
 
 use super::candidates::Candidate;
 use super::gap::{GapItem, GapLocation, locate};
-use super::observe::{Baseline, Session, observe_with};
+use super::observe::{Baseline, Scope, Session, observe_with};
 use crate::effects::{Effect, End};
 use crate::optim::{Bound, Settings, least_squares_with};
 use nalgebra::DVector;
@@ -185,7 +185,7 @@ impl Evaluator<'_> {
     /// the nominal prediction), and whether any session's model changed; `None` if a model
     /// fails or loses an observable.
     fn predict(&mut self, effects: &[Effect], which: &[bool]) -> Option<(DVector<f64>, bool)> {
-        let changed = observe_with(self.sessions, effects, which).ok()?;
+        let changed = observe_with(self.sessions, effects, which, Scope::Fitted).ok()?;
         let evaluated = changed.iter().filter(|c| c.is_some()).count();
         self.evaluations += evaluated;
         Some((self.base.predicted_with(&changed)?, evaluated > 0))
@@ -194,8 +194,8 @@ impl Evaluator<'_> {
     /// Full item lists with `effects` on every session (for the report; the nominal lists
     /// where a model fails).
     fn items(&mut self, effects: &[Effect]) -> Vec<Vec<GapItem>> {
-        let changed = observe_with(self.sessions, effects, &vec![true; self.sessions.len()])
-            .unwrap_or_default();
+        let all = vec![true; self.sessions.len()];
+        let changed = observe_with(self.sessions, effects, &all, Scope::All).unwrap_or_default();
         self.evaluations += changed.iter().filter(|c| c.is_some()).count();
         self.base.items_with(changed)
     }

@@ -102,7 +102,7 @@ impl Session {
     }
 
     /// The observables held against `config`.
-    pub fn observe(&self, config: &RigConfig) -> Result<Vec<GapItem>, String> {
+    pub fn observe(&self, config: &RigConfig, scope: Scope) -> Result<Vec<GapItem>, String> {
         match &self.measurement {
             Measurement::Hammer {
                 results,
@@ -115,7 +115,10 @@ impl Session {
                 r.comparison = paired_by_order(&r.modes, &a.predicted_hz(), band);
                 Ok(hammer_gap(&r, band, &a.predicted_damping_ratios()))
             }
-            Measurement::Runup(r) => Ok(runup_gap(&RunupAnalysis::repredicted(config, r)?)),
+            Measurement::Runup(r) => Ok(runup_gap(&match scope {
+                Scope::All => RunupAnalysis::repredicted(config, r)?,
+                Scope::Fitted => RunupAnalysis::repredicted_response(config, r)?,
+            })),
         }
     }
 
@@ -143,6 +146,7 @@ pub fn observe_with(
     sessions: &[Session],
     effects: &[Effect],
     which: &[bool],
+    scope: Scope,
 ) -> Result<Vec<Option<Vec<GapItem>>>, String> {
     sessions
         .iter()
@@ -150,11 +154,21 @@ pub fn observe_with(
         .map(|(s, &w)| match w {
             false => Ok(None),
             true => match s.model_with(effects)? {
-                Some(config) => s.observe(&config).map(Some),
+                Some(config) => s.observe(&config, scope).map(Some),
                 None => Ok(None),
             },
         })
         .collect()
+}
+
+/// Which observables an evaluation of a model forms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scope {
+    /// Every one (the report, the baseline).
+    All,
+    /// What the fit and the evidence read (`fitted`): no whirl modes are solved for the
+    /// waterfall's branches, which the fit leaves out.
+    Fitted,
 }
 
 /// Measured modes paired with predicted ones by their order in the band (the n-th measured
@@ -296,7 +310,10 @@ fn nuisance_column(
         }
         let mut c = (*config).clone();
         nuisance.apply(&mut c, NUISANCE_STD);
-        perturbed.push(s.observe(&c).map_err(|e| format!("{}: {e}", s.label))?);
+        perturbed.push(
+            s.observe(&c, Scope::Fitted)
+                .map_err(|e| format!("{}: {e}", s.label))?,
+        );
     }
     Ok(DVector::from_iterator(
         keys.len(),
@@ -315,7 +332,7 @@ impl Baseline {
         let items: Vec<Vec<GapItem>> = sessions
             .iter()
             .map(|s| {
-                s.observe(&s.config)
+                s.observe(&s.config, Scope::All)
                     .map_err(|e| format!("{}: {e}", s.label))
             })
             .collect::<Result<_, _>>()?;

@@ -5,8 +5,11 @@
 //! through viscoelastic mounts, `system` is the linear system both full and reduced models share,
 //! `campbell` sweeps speed for whirl branches and critical speeds, `response` computes unbalance
 //! responses and receptances, `burst` the centrifugal strength of the active part, `oring` the
-//! O-ring identification. Inputs are SI; the rig config is translated into them elsewhere.
+//! O-ring identification, `eigen` the dense eigen-solvers and `banded` the lowest modes of a
+//! banded pencil (what the reduction basis and the hammer analysis ask for). Inputs are SI; the
+//! rig config is translated into them elsewhere.
 
+pub mod banded;
 pub mod burst;
 pub mod campbell;
 pub mod eigen;

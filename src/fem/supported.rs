@@ -11,6 +11,7 @@
 //! projected; each speed then needs only a small state-space eigen-solve.
 
 use super::FemError;
+use super::banded::lowest_modes;
 use super::eigen::{C64, real_mul, real_tr_mul, symmetric_generalized};
 use super::rotor::{PointMass, Rotor, RotorMatrices};
 use super::support::Support;
@@ -285,14 +286,9 @@ fn ritz_basis(
     let m = &full.matrices.mass;
     let k = &full.matrices.stiffness;
     let n = m.nrows();
-    let modes = symmetric_generalized(k, m)?;
     let cut = (2.0 * std::f64::consts::PI * options.max_mode_freq_hz).powi(2);
-    let kept = modes
-        .eigenvalues
-        .iter()
-        .take_while(|&&mu| mu <= cut)
-        .count()
-        .max(1);
+    let modes = lowest_modes(k, m, cut, 1)?;
+    let kept = modes.eigenvalues.len();
     let mut columns: Vec<DVector<f64>> = (0..kept)
         .map(|j| modes.vectors.column(j).into_owned())
         .collect();

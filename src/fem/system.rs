@@ -40,6 +40,14 @@ pub struct SystemMatrices {
 #[derive(Clone, Debug)]
 pub struct LinearSystem {
     pub matrices: SystemMatrices,
+    mass_cholesky: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    /// What the state matrix needs, formed at its first use: a full-size system that only
+    /// ever gives frequency responses (an unbalance sweep) never pays for the inverse.
+    state_parts: std::sync::OnceLock<StateParts>,
+}
+
+#[derive(Clone, Debug)]
+struct StateParts {
     mass_inv: DMatrix<f64>,
     mass_inv_hysteretic: DMatrix<f64>,
     /// Velocity states are `q' / velocity_scale`, which balances the state matrix (its
@@ -108,25 +116,33 @@ pub fn mac(a: &DVector<C64>, b: &DVector<C64>) -> f64 {
 
 impl LinearSystem {
     pub fn new(matrices: SystemMatrices) -> Result<Self, FemError> {
-        let mass_inv = matrices
-            .mass
-            .clone()
-            .cholesky()
-            .ok_or_else(|| FemError::Numerical("mass matrix is not positive definite".into()))?
-            .inverse();
-        let mass_inv_hysteretic = &mass_inv * &matrices.hysteretic;
-        let stiffness_scale =
-            (&mass_inv * &matrices.stiffness).norm() / (matrices.mass.nrows() as f64).sqrt();
-        let velocity_scale = if stiffness_scale > 0.0 {
-            stiffness_scale.sqrt()
-        } else {
-            1.0
-        };
+        let mass_cholesky =
+            matrices.mass.clone().cholesky().ok_or_else(|| {
+                FemError::Numerical("mass matrix is not positive definite".into())
+            })?;
         Ok(Self {
             matrices,
-            mass_inv,
-            mass_inv_hysteretic,
-            velocity_scale,
+            mass_cholesky,
+            state_parts: std::sync::OnceLock::new(),
+        })
+    }
+
+    fn state_parts(&self) -> &StateParts {
+        self.state_parts.get_or_init(|| {
+            let mass_inv = self.mass_cholesky.inverse();
+            let mass_inv_hysteretic = &mass_inv * &self.matrices.hysteretic;
+            let stiffness_scale = (&mass_inv * &self.matrices.stiffness).norm()
+                / (self.matrices.mass.nrows() as f64).sqrt();
+            let velocity_scale = if stiffness_scale > 0.0 {
+                stiffness_scale.sqrt()
+            } else {
+                1.0
+            };
+            StateParts {
+                mass_inv,
+                mass_inv_hysteretic,
+                velocity_scale,
+            }
         })
     }
 
@@ -149,11 +165,12 @@ impl LinearSystem {
         let (n, nz) = (self.dof_count(), self.internal_state_count());
         let mut a = DMatrix::<C64>::zeros(2 * n + nz, 2 * n + nz);
         // -M^-1 (C - j Omega G)
-        let mc = &self.mass_inv * &m.damping;
-        let mg = &self.mass_inv * &m.gyroscopic;
-        let mk = &self.mass_inv * &m.stiffness;
-        let mkz = &self.mass_inv * &m.state_coupling;
-        let s = self.velocity_scale;
+        let parts = self.state_parts();
+        let mc = &parts.mass_inv * &m.damping;
+        let mg = &parts.mass_inv * &m.gyroscopic;
+        let mk = &parts.mass_inv * &m.stiffness;
+        let mkz = &parts.mass_inv * &m.state_coupling;
+        let s = parts.velocity_scale;
         for i in 0..n {
             for j in 0..n {
                 a[(i, j)] = C64::new(-mc[(i, j)], speed_rad_s * mg[(i, j)]);
@@ -191,8 +208,9 @@ impl LinearSystem {
                 } else {
                     // y^H dA x with dA = [0, -j sgn M^-1 K''_r / s, 0; 0 ...]
                     let yv = y.rows(0, n).into_owned();
-                    let dax = real_mul(&self.mass_inv_hysteretic, &xq)
-                        * C64::new(0.0, -sign / self.velocity_scale);
+                    let parts = self.state_parts();
+                    let dax = real_mul(&parts.mass_inv_hysteretic, &xq)
+                        * C64::new(0.0, -sign / parts.velocity_scale);
                     let yx = dot_h(&y.into_owned(), &x.into_owned());
                     if yx.norm() > 0.0 {
                         dot_h(&yv, &dax) / yx

@@ -1,0 +1,658 @@
+//! The lowest eigenpairs of a sparse symmetric pencil `K x = mu M x`: the DOFs ordered for a
+//! narrow band (reverse Cuthill-McKee), Sturm-sequence bisection on band `LDL^T` factors of
+//! `K - sigma M`, then inverse iteration for the vectors.
+//!
+//! A beam model couples each node only to its neighbours, so its matrices are banded once the
+//! DOFs run along the shaft; a bearing mass joined to one node fits into the band next to it.
+//! Each factorisation then costs `n b^2` instead of the dense solver's `n^3`, and only the modes
+//! asked for are computed. By Sylvester's law of inertia, the number of negative pivots of
+//! `K - sigma M = L D L^T` is the number of eigenvalues below `sigma` (M positive definite), so
+//! bisection on that count brackets every eigenvalue and misses none. Eigenvalues closer than
+//! the bisection's resolution (the two rigid-body modes of a free rotor) are solved together
+//! by block inverse iteration. Every pair is checked against its residual and the set against
+//! M-orthonormality; when a check fails, or the band is too wide to gain anything, the dense
+//! solver answers instead.
+
+use super::FemError;
+use super::eigen::{SymmetricModes, symmetric_generalized};
+use nalgebra::{DMatrix, DVector};
+
+/// Relative width to which bisection brackets a lone eigenvalue before inverse iteration
+/// (about the shift, the iteration then gains this over the relative gap to the next
+/// eigenvalue per sweep).
+const SINGLE_REL: f64 = 1e-3;
+/// Relative width below which eigenvalues that bisection has not split are one cluster.
+const BRACKET_REL: f64 = 1e-9;
+/// Relative residual `|K x - mu M x| / |K x|` at which the iteration stops.
+const RESIDUAL_REL: f64 = 1e-11;
+/// Largest relative residual of a pair accepted once the iteration stops gaining (rounding
+/// sets a floor a little above `RESIDUAL_REL` for some modes).
+const RESIDUAL_STALLED_REL: f64 = 1e-8;
+/// Inverse-iteration sweeps per bracket at most.
+const MAX_SWEEPS: usize = 40;
+/// The band is used only when it is at most this share of the order.
+const MAX_BAND_SHARE: f64 = 0.25;
+
+/// The eigenpairs with `mu <= max_eigenvalue`, ascending and M-orthonormal, and at least
+/// `min_count` of them (the lowest) when fewer lie below. `K` symmetric, `M` symmetric
+/// positive definite.
+pub fn lowest_modes(
+    k: &DMatrix<f64>,
+    m: &DMatrix<f64>,
+    max_eigenvalue: f64,
+    min_count: usize,
+) -> Result<SymmetricModes, FemError> {
+    let n = m.nrows();
+    if k.nrows() != n || k.ncols() != n || m.ncols() != n {
+        return Err(FemError::Numerical(format!(
+            "pencil of a {}x{} stiffness and a {}x{} mass",
+            k.nrows(),
+            k.ncols(),
+            n,
+            m.ncols()
+        )));
+    }
+    match BandPencil::new(k, m) {
+        Some(mut p) => match p.lowest(max_eigenvalue, min_count) {
+            Some(modes) => Ok(modes),
+            None => {
+                tracing::debug!("band eigen-solver failed its checks; dense solver used");
+                dense_lowest(k, m, max_eigenvalue, min_count)
+            }
+        },
+        None => dense_lowest(k, m, max_eigenvalue, min_count),
+    }
+}
+
+/// `(K - sigma M)^-1`, from band factors (from a dense LU when the band is too wide or a
+/// pivot vanishes).
+pub fn shifted_inverse(
+    k: &DMatrix<f64>,
+    m: &DMatrix<f64>,
+    sigma: f64,
+) -> Result<DMatrix<f64>, FemError> {
+    let n = m.nrows();
+    if let Some(mut p) = BandPencil::new(k, m)
+        && p.factor(sigma).is_some()
+    {
+        let mut out = DMatrix::zeros(n, n);
+        let mut x = vec![0.0; n];
+        for (new, &old) in p.order.iter().enumerate() {
+            x.iter_mut().for_each(|v| *v = 0.0);
+            x[new] = 1.0;
+            p.solve(&mut x);
+            for (r, &o) in p.order.iter().enumerate() {
+                out[(o, old)] = x[r];
+            }
+        }
+        if out.iter().all(|v| v.is_finite()) {
+            return Ok(out);
+        }
+    }
+    (k - m * sigma)
+        .lu()
+        .try_inverse()
+        .ok_or_else(|| FemError::Numerical(format!("K - {sigma:e} M is singular")))
+}
+
+fn dense_lowest(
+    k: &DMatrix<f64>,
+    m: &DMatrix<f64>,
+    max_eigenvalue: f64,
+    min_count: usize,
+) -> Result<SymmetricModes, FemError> {
+    let all = symmetric_generalized(k, m)?;
+    let count = all
+        .eigenvalues
+        .iter()
+        .take_while(|&&mu| mu <= max_eigenvalue)
+        .count()
+        .max(min_count)
+        .min(all.eigenvalues.len());
+    Ok(SymmetricModes {
+        eigenvalues: all.eigenvalues[..count].to_vec(),
+        vectors: all.vectors.columns(0, count).into_owned(),
+    })
+}
+
+/// The pencil in lower band storage, its DOFs permuted for a narrow band.
+struct BandPencil {
+    n: usize,
+    /// Half bandwidth.
+    b: usize,
+    /// `order[new] = old` DOF.
+    order: Vec<usize>,
+    /// Lower band, column `j` at `j * (b + 1)`, entry `(i, j)` (`i >= j`) at offset `i - j`.
+    k: Vec<f64>,
+    m: Vec<f64>,
+    /// Scratch: the factor of the last `K - sigma M`, same layout (`D` on the diagonal).
+    work: Vec<f64>,
+    /// Largest absolute row sum of `K` (a bound on its norm).
+    k_bound: f64,
+}
+
+impl BandPencil {
+    fn new(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Option<Self> {
+        let n = m.nrows();
+        if n < 8 {
+            return None;
+        }
+        let order = reverse_cuthill_mckee(k, m);
+        let mut position = vec![0; n];
+        for (new, &old) in order.iter().enumerate() {
+            position[old] = new;
+        }
+        let mut b = 0;
+        for i in 0..n {
+            for j in 0..i {
+                if k[(i, j)] != 0.0 || m[(i, j)] != 0.0 || k[(j, i)] != 0.0 || m[(j, i)] != 0.0 {
+                    b = b.max(position[i].abs_diff(position[j]));
+                }
+            }
+        }
+        if b as f64 > MAX_BAND_SHARE * n as f64 {
+            return None;
+        }
+        let w = b + 1;
+        let mut kb = vec![0.0; n * w];
+        let mut mb = vec![0.0; n * w];
+        for j in 0..n {
+            for d in 0..w.min(n - j) {
+                let (oi, oj) = (order[j + d], order[j]);
+                // symmetric parts: tiny asymmetries of assembly averaged out
+                kb[j * w + d] = 0.5 * (k[(oi, oj)] + k[(oj, oi)]);
+                mb[j * w + d] = 0.5 * (m[(oi, oj)] + m[(oj, oi)]);
+            }
+        }
+        let mut p = Self {
+            n,
+            b,
+            order,
+            k: kb,
+            m: mb,
+            work: vec![0.0; n * w],
+            k_bound: 0.0,
+        };
+        p.k_bound = p.row_sum_bound(&p.k);
+        Some(p)
+    }
+
+    /// Factors `K - sigma M = L D L^T` (no pivoting) into `work`; the number of negative
+    /// pivots, or `None` when a pivot vanishes.
+    fn factor(&mut self, sigma: f64) -> Option<usize> {
+        let (n, b, w) = (self.n, self.b, self.b + 1);
+        for (a, (k, m)) in self.work.iter_mut().zip(self.k.iter().zip(&self.m)) {
+            *a = k - sigma * m;
+        }
+        let a = &mut self.work;
+        let mut negative = 0;
+        for j in 0..n {
+            // column j of L times D, from the columns before it in the band
+            let (done, rest) = a.split_at_mut(j * w);
+            let col = &mut rest[..w];
+            for c in j.saturating_sub(b)..j {
+                let prior = &done[c * w..(c + 1) * w];
+                let dl = prior[j - c] * prior[0];
+                if dl == 0.0 {
+                    continue;
+                }
+                // rows j..c+w of column c update rows j.. of column j
+                let len = (c + w).min(n) - j;
+                for (x, l) in col[..len].iter_mut().zip(&prior[j - c..j - c + len]) {
+                    *x -= l * dl;
+                }
+            }
+            let d = col[0];
+            if d == 0.0 || !d.is_finite() {
+                return None;
+            }
+            if d < 0.0 {
+                negative += 1;
+            }
+            let below = (n - j).min(w);
+            let inv = 1.0 / d;
+            col[1..below].iter_mut().for_each(|x| *x *= inv);
+        }
+        Some(negative)
+    }
+
+    /// Number of eigenvalues below `sigma`, nudging `sigma` off a vanishing pivot.
+    fn count_below(&mut self, sigma: f64) -> Option<usize> {
+        let mut s = sigma;
+        for _ in 0..4 {
+            if let Some(c) = self.factor(s) {
+                return Some(c);
+            }
+            s += (s.abs() * 1e-12).max(f64::MIN_POSITIVE);
+        }
+        None
+    }
+
+    /// Solves `L D L^T y = x` in place with the factor in `work`.
+    fn solve(&self, x: &mut [f64]) {
+        let (n, w) = (self.n, self.b + 1);
+        let a = &self.work;
+        for j in 0..n {
+            let xj = x[j];
+            for i in (j + 1)..(j + w).min(n) {
+                x[i] -= a[j * w + (i - j)] * xj;
+            }
+        }
+        for j in 0..n {
+            x[j] /= a[j * w];
+        }
+        for j in (0..n).rev() {
+            let mut s = x[j];
+            for i in (j + 1)..(j + w).min(n) {
+                s -= a[j * w + (i - j)] * x[i];
+            }
+            x[j] = s;
+        }
+    }
+
+    /// `y = A x` for a band matrix `A` (`self.k` or `self.m`).
+    fn mul(&self, band: &[f64], x: &[f64], y: &mut [f64]) {
+        let (n, w) = (self.n, self.b + 1);
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for j in 0..n {
+            y[j] += band[j * w] * x[j];
+            for i in (j + 1)..(j + w).min(n) {
+                let a = band[j * w + (i - j)];
+                y[i] += a * x[j];
+                y[j] += a * x[i];
+            }
+        }
+    }
+
+    fn lowest(&mut self, max_eigenvalue: f64, min_count: usize) -> Option<SymmetricModes> {
+        let n = self.n;
+        let min_count = min_count.min(n);
+        // an upper bound holding at least min_count eigenvalues
+        let mut hi = max_eigenvalue;
+        let mut count_hi = self.count_below(hi)?;
+        let span = self.spectral_bound();
+        while count_hi < min_count {
+            hi = if hi > 0.0 { 2.0 * hi } else { span };
+            count_hi = self.count_below(hi)?;
+            if hi > 4.0 * span {
+                return None;
+            }
+        }
+        let resolution = BRACKET_REL * hi.abs().max(f64::MIN_POSITIVE);
+        // a lower bound below every eigenvalue (rigid-body modes sit at about 0)
+        let mut lo = -resolution;
+        while self.count_below(lo)? > 0 {
+            lo *= 16.0;
+            if lo < -4.0 * span {
+                return None;
+            }
+        }
+        if count_hi == 0 {
+            return Some(SymmetricModes {
+                eigenvalues: Vec::new(),
+                vectors: DMatrix::zeros(n, 0),
+            });
+        }
+        let mut brackets = Vec::new();
+        self.bisect(lo, 0, hi, count_hi, resolution, &mut brackets)?;
+        let mut values = Vec::with_capacity(count_hi);
+        let mut vectors: Vec<DVector<f64>> = Vec::with_capacity(count_hi);
+        for (a, c, bnd) in brackets {
+            self.vectors_in(a, bnd, c, &mut values, &mut vectors)?;
+        }
+        // M-orthonormality of the whole set (close pairs from separate brackets included)
+        let mut mx = vec![0.0; n];
+        let mut flat: Vec<Vec<f64>> = vectors.iter().map(|v| v.as_slice().to_vec()).collect();
+        for i in 0..flat.len() {
+            self.mul(&self.m, &flat[i], &mut mx);
+            for fj in flat.iter().take(i) {
+                let d: f64 = fj.iter().zip(&mx).map(|(a, b)| a * b).sum();
+                if d.abs() > 1e-6 {
+                    return None;
+                }
+            }
+            let nn: f64 = flat[i].iter().zip(&mx).map(|(a, b)| a * b).sum();
+            if (nn - 1.0).abs() > 1e-8 {
+                return None;
+            }
+        }
+        // back to the caller's DOF order
+        let mut out = DMatrix::zeros(n, flat.len());
+        for (c, v) in flat.iter_mut().enumerate() {
+            for (new, &old) in self.order.iter().enumerate() {
+                out[(old, c)] = v[new];
+            }
+        }
+        Some(SymmetricModes {
+            eigenvalues: values,
+            vectors: out,
+        })
+    }
+
+    /// Largest absolute row sum of a band matrix.
+    fn row_sum_bound(&self, band: &[f64]) -> f64 {
+        let (n, w) = (self.n, self.b + 1);
+        let mut row = vec![0.0f64; n];
+        for j in 0..n {
+            row[j] += band[j * w].abs();
+            for i in (j + 1)..(j + w).min(n) {
+                let a = band[j * w + (i - j)].abs();
+                row[i] += a;
+                row[j] += a;
+            }
+        }
+        row.into_iter().fold(0.0, f64::max)
+    }
+
+    /// A generous bound on `|mu|`: the bound on `K` over the smallest diagonal of `M`.
+    fn spectral_bound(&self) -> f64 {
+        let w = self.b + 1;
+        let mdiag = (0..self.n)
+            .map(|j| self.m[j * w])
+            .fold(f64::INFINITY, f64::min);
+        if mdiag > 0.0 {
+            self.k_bound / mdiag * 1e3
+        } else {
+            self.k_bound * 1e12
+        }
+    }
+
+    /// Splits `[a, b)` (counts `ca`, `cb` below its ends) into brackets that each hold one
+    /// eigenvalue, or a cluster narrower than `resolution`: `(start, count, end)`.
+    fn bisect(
+        &mut self,
+        a: f64,
+        ca: usize,
+        b: f64,
+        cb: usize,
+        resolution: f64,
+        out: &mut Vec<(f64, usize, f64)>,
+    ) -> Option<()> {
+        if cb <= ca {
+            return Some(());
+        }
+        let size = a.abs().max(b.abs());
+        let narrow = b - a <= resolution.max(BRACKET_REL * size);
+        if narrow || (cb - ca == 1 && b - a <= SINGLE_REL * size) {
+            out.push((a, cb - ca, b));
+            return Some(());
+        }
+        // geometric steps across decades (the spectrum spreads as the mode number to the
+        // fourth), arithmetic ones near zero
+        let floor = a.max(resolution);
+        let mid = if b > 4.0 * floor {
+            (floor * b).sqrt()
+        } else {
+            0.5 * (a + b)
+        };
+        let cm = self.count_below(mid)?;
+        if cm < ca || cm > cb {
+            return None;
+        }
+        self.bisect(a, ca, mid, cm, resolution, out)?;
+        self.bisect(mid, cm, b, cb, resolution, out)
+    }
+
+    /// The `count` eigenpairs in `[a, b]` by (block) inverse iteration about its middle,
+    /// M-orthogonal to the pairs found before; appended to `values` and `vectors`.
+    fn vectors_in(
+        &mut self,
+        a: f64,
+        b: f64,
+        count: usize,
+        values: &mut Vec<f64>,
+        vectors: &mut Vec<DVector<f64>>,
+    ) -> Option<()> {
+        let n = self.n;
+        let shift = 0.5 * (a + b);
+        if self.factor(shift).is_none() {
+            // the shift hit an eigenvalue exactly: move it within the bracket
+            self.factor(a + 0.25 * (b - a))?;
+        }
+        // earlier vectors close in frequency (a separate bracket, nearly the same mode)
+        let gap = 1e-3 * shift.abs().max(b - a);
+        let near: Vec<usize> = (0..values.len())
+            .filter(|&i| (values[i] - shift).abs() <= gap)
+            .collect();
+        let mut block: Vec<Vec<f64>> = (0..count)
+            .map(|c| {
+                let mut s = 0x9E37_79B9_7F4A_7C15u64 ^ ((values.len() + c) as u64 * 0x2545_F491);
+                (0..n)
+                    .map(|_| {
+                        s = s
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(1442695040888963407);
+                        ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut mx = vec![0.0; n];
+        let mut kx = vec![0.0; n];
+        let mut rhs = vec![0.0; n];
+        let mut accepted = false;
+        let mut last = f64::INFINITY;
+        let mut mus = vec![0.0; count];
+        for _ in 0..MAX_SWEEPS {
+            for v in block.iter_mut() {
+                self.mul(&self.m, v, &mut rhs);
+                self.solve(&mut rhs);
+                v.copy_from_slice(&rhs);
+            }
+            // M-orthonormalise against the near earlier vectors and within the block
+            for i in 0..count {
+                for &e in &near {
+                    let ev = vectors[e].as_slice();
+                    self.mul(&self.m, ev, &mut mx);
+                    let d: f64 = block[i].iter().zip(&mx).map(|(x, y)| x * y).sum();
+                    block[i].iter_mut().zip(ev).for_each(|(x, y)| *x -= d * y);
+                }
+                for j in 0..i {
+                    self.mul(&self.m, &block[j], &mut mx);
+                    let d: f64 = block[i].iter().zip(&mx).map(|(x, y)| x * y).sum();
+                    let (head, tail) = block.split_at_mut(i);
+                    tail[0]
+                        .iter_mut()
+                        .zip(&head[j])
+                        .for_each(|(x, y)| *x -= d * y);
+                }
+                self.mul(&self.m, &block[i], &mut mx);
+                let nn: f64 = block[i].iter().zip(&mx).map(|(x, y)| x * y).sum();
+                if nn.is_nan() || nn <= 0.0 || nn.is_infinite() {
+                    return None;
+                }
+                let s = 1.0 / nn.sqrt();
+                block[i].iter_mut().for_each(|x| *x *= s);
+            }
+            // Rayleigh-Ritz within the block (a cluster's vectors are any basis of it)
+            if count > 1 {
+                let mut kr = DMatrix::zeros(count, count);
+                let mut mr = DMatrix::zeros(count, count);
+                for j in 0..count {
+                    self.mul(&self.k, &block[j], &mut kx);
+                    self.mul(&self.m, &block[j], &mut mx);
+                    for i in 0..count {
+                        kr[(i, j)] = block[i].iter().zip(&kx).map(|(x, y)| x * y).sum();
+                        mr[(i, j)] = block[i].iter().zip(&mx).map(|(x, y)| x * y).sum();
+                    }
+                }
+                let small = symmetric_generalized(
+                    &((&kr + kr.transpose()) * 0.5),
+                    &((&mr + mr.transpose()) * 0.5),
+                )
+                .ok()?;
+                let rotated: Vec<Vec<f64>> = (0..count)
+                    .map(|c| {
+                        (0..n)
+                            .map(|r| {
+                                (0..count)
+                                    .map(|i| block[i][r] * small.vectors[(i, c)])
+                                    .sum()
+                            })
+                            .collect()
+                    })
+                    .collect();
+                block = rotated;
+            }
+            // residuals
+            let mut worst = 0.0f64;
+            for (c, v) in block.iter().enumerate() {
+                self.mul(&self.k, v, &mut kx);
+                self.mul(&self.m, v, &mut mx);
+                let xkx: f64 = v.iter().zip(&kx).map(|(x, y)| x * y).sum();
+                let xmx: f64 = v.iter().zip(&mx).map(|(x, y)| x * y).sum();
+                let mu = xkx / xmx;
+                mus[c] = mu;
+                let r: f64 = kx
+                    .iter()
+                    .zip(&mx)
+                    .map(|(k, m)| (k - mu * m).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                // against |K x|, or the stiffness' size for a rigid-body mode (K x = 0)
+                let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                let scale = norm(&kx)
+                    .max(mu.abs() * norm(&mx))
+                    .max(1e-6 * self.k_bound * norm(v));
+                worst = worst.max(if scale > 0.0 { r / scale } else { 0.0 });
+            }
+            if worst <= RESIDUAL_REL || (worst <= RESIDUAL_STALLED_REL && worst > 0.5 * last) {
+                accepted = true;
+                break;
+            }
+            last = worst;
+        }
+        if !accepted {
+            return None;
+        }
+        // each value must lie in its bracket (up to the residual's reach)
+        let slack = 1e-6 * a.abs().max(b.abs()).max(b - a);
+        if mus.iter().any(|&mu| mu < a - slack || mu > b + slack) {
+            return None;
+        }
+        let mut idx: Vec<usize> = (0..count).collect();
+        idx.sort_by(|&i, &j| mus[i].total_cmp(&mus[j]));
+        for i in idx {
+            values.push(mus[i]);
+            vectors.push(DVector::from_vec(block[i].clone()));
+        }
+        Some(())
+    }
+}
+
+/// A DOF order with a narrow band: reverse Cuthill-McKee on the pattern of `K + M`, each
+/// connected part started from a node of least degree.
+fn reverse_cuthill_mckee(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Vec<usize> {
+    let n = m.nrows();
+    let adjacency: Vec<Vec<usize>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .filter(|&j| j != i && (k[(i, j)] != 0.0 || m[(i, j)] != 0.0))
+                .collect()
+        })
+        .collect();
+    let mut seen = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    while order.len() < n {
+        let Some(start) = (0..n)
+            .filter(|&i| !seen[i])
+            .min_by_key(|&i| (adjacency[i].len(), i))
+        else {
+            break;
+        };
+        seen[start] = true;
+        let mut head = order.len();
+        order.push(start);
+        while head < order.len() {
+            let v = order[head];
+            head += 1;
+            let mut next: Vec<usize> = adjacency[v].iter().copied().filter(|&u| !seen[u]).collect();
+            next.sort_by_key(|&u| (adjacency[u].len(), u));
+            for u in next {
+                seen[u] = true;
+                order.push(u);
+            }
+        }
+    }
+    order.reverse();
+    order
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n` equal masses on equal springs between two walls, DOFs shuffled: eigenvalues
+    /// `(4 k / m) sin^2(j pi / (2 (n + 1)))`.
+    fn chain(n: usize, shuffle: bool) -> (DMatrix<f64>, DMatrix<f64>) {
+        let order: Vec<usize> = if shuffle {
+            (0..n).map(|i| (i * 37 + 11) % n).collect()
+        } else {
+            (0..n).collect()
+        };
+        let mut k = DMatrix::zeros(n, n);
+        let m = DMatrix::identity(n, n) * 2.0;
+        for i in 0..n {
+            k[(order[i], order[i])] = 2.0 * 5.0;
+            if i + 1 < n {
+                k[(order[i], order[i + 1])] = -5.0;
+                k[(order[i + 1], order[i])] = -5.0;
+            }
+        }
+        (k, m)
+    }
+
+    #[test]
+    fn chain_eigenvalues_match_the_closed_form() {
+        let n = 61; // prime, so the stride 37 shuffles every DOF
+        let (k, m) = chain(n, true);
+        let modes = lowest_modes(&k, &m, 1.0, 0).unwrap();
+        let exact: Vec<f64> = (1..=61)
+            .map(|j| 4.0 * 5.0 / 2.0 * (j as f64 * std::f64::consts::PI / 124.0).sin().powi(2))
+            .filter(|&mu| mu <= 1.0)
+            .collect();
+        assert_eq!(modes.eigenvalues.len(), exact.len());
+        assert!(exact.len() > 3 && exact.len() < n);
+        for (a, b) in modes.eigenvalues.iter().zip(&exact) {
+            assert!((a - b).abs() < 1e-12 * b.max(1e-3), "{a} vs {b}");
+        }
+        let mm = modes.vectors.transpose() * &m * &modes.vectors;
+        assert!((mm - DMatrix::identity(exact.len(), exact.len())).norm() < 1e-10);
+    }
+
+    #[test]
+    fn a_free_chain_keeps_both_modes_of_its_double_zero() {
+        // two separate free chains: the rigid mode at 0 is double, then equal pairs
+        let n = 20;
+        let mut k = DMatrix::zeros(2 * n, 2 * n);
+        for part in 0..2 {
+            for i in 0..(n - 1) {
+                let (a, b) = (part * n + i, part * n + i + 1);
+                k[(a, a)] += 3.0;
+                k[(b, b)] += 3.0;
+                k[(a, b)] -= 3.0;
+                k[(b, a)] -= 3.0;
+            }
+        }
+        let m = DMatrix::identity(2 * n, 2 * n);
+        let modes = lowest_modes(&k, &m, 0.5, 0).unwrap();
+        // free chain of n: 2 k (1 - cos(j pi / n)), j = 0..n-1, each twice
+        let exact: Vec<f64> = (0..n)
+            .map(|j| 6.0 * (1.0 - (j as f64 * std::f64::consts::PI / n as f64).cos()))
+            .filter(|&mu| mu <= 0.5)
+            .flat_map(|mu| [mu, mu])
+            .collect();
+        assert_eq!(modes.eigenvalues.len(), exact.len());
+        for (a, b) in modes.eigenvalues.iter().zip(&exact) {
+            assert!((a - b).abs() < 1e-10, "{a} vs {b}");
+        }
+        let c = exact.len();
+        let mm = modes.vectors.transpose() * &m * &modes.vectors;
+        let dev = (mm - DMatrix::identity(c, c)).norm();
+        assert!(dev < 1e-9, "{dev:e}");
+        let r = &k * &modes.vectors
+            - &m * &modes.vectors
+                * DMatrix::from_diagonal(&DVector::from_vec(modes.eigenvalues.clone()));
+        assert!(r.norm() < 1e-9);
+    }
+}
