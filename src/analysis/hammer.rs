@@ -117,10 +117,19 @@ impl HammerAnalysis {
     /// Predicted damping ratios of the modes of `predicted_hz`, in the same order: half the
     /// modal loss factor (hysteretic damping of the materials).
     pub fn predicted_damping_ratios(&self) -> Vec<f64> {
+        self.predicted_modes_to(self.band_hz[1])
+            .into_iter()
+            .map(|(_, zeta)| zeta)
+            .collect()
+    }
+
+    /// Predicted free-free modes from the band's bottom to `max_hz` (which may lie above the
+    /// band, up to the modes the model keeps): natural frequency and damping ratio.
+    pub fn predicted_modes_to(&self, max_hz: f64) -> Vec<(f64, f64)> {
         let m = &self.modes;
         (m.rigid_count..m.freqs_hz.len())
-            .filter(|&r| m.freqs_hz[r] >= self.band_hz[0] && m.freqs_hz[r] <= self.band_hz[1])
-            .map(|r| 0.5 * m.modal_loss_factors[r])
+            .filter(|&r| m.freqs_hz[r] >= self.band_hz[0] && m.freqs_hz[r] <= max_hz)
+            .map(|r| (m.freqs_hz[r], 0.5 * m.modal_loss_factors[r]))
             .collect()
     }
 

@@ -34,8 +34,11 @@ use std::collections::BTreeMap;
 /// AICc gain over the nominal model beyond which a candidate explains the gap ("very
 /// strong" support in Burnham and Anderson's reading of AIC differences).
 pub const EXPLAINS_DELTA_AICC: f64 = 10.0;
-/// AICc difference under which two candidates are not told apart.
-pub const CONFOUNDED_DELTA_AICC: f64 = 4.0;
+/// AICc difference under which two candidates are not told apart: Burnham and Anderson give
+/// a model 4-7 behind the best "considerably less" support, not none (a 5 g mass 78 mm along
+/// the shaft, fitted at chi2 8.1 for 13, stood 5.2 behind a softer laminated part at 4.9; the
+/// two free-free modes cannot tell them apart, and 4 would have named the wrong one alone).
+pub const CONFOUNDED_DELTA_AICC: f64 = 7.0;
 /// Least p-value of a residual chi-square that the noise is taken to allow.
 pub const MIN_P: f64 = 1e-3;
 /// Stopping rules of a candidate's fit: a chi-square that moves by less than 1e-4 of itself
@@ -229,11 +232,11 @@ const RELINEARISE_SHARE: f64 = 4.0;
 const RELINEARISE_MARGIN: f64 = 50.0;
 
 /// Starts refined by least squares: a landscape with the unbalance fitted anew for every model
-/// is not convex, so the two best local minima of the start grid are followed, the second
-/// only when its cost is within `SECOND_START_SHARE` of the first's (one far higher lies on a
-/// slope the first's basin does not reach).
+/// is not convex, so the two best local minima of the start grid are followed, whatever their
+/// costs on the grid (a grid point on the flank of a narrow basin can cost many times what the
+/// basin's bottom does: O-rings 39.8 K warmer cost 1108 at the grid's 45 K, against 295 for
+/// a wrong minimum at -8 K).
 const REFINED_STARTS: usize = 2;
-const SECOND_START_SHARE: f64 = 3.0;
 
 /// A start: cost, parameters, variant.
 type Start = (f64, Vec<f64>, Option<End>);
@@ -267,11 +270,9 @@ fn starts_of_variant(costs: &[Start], one_parameter: bool) -> Vec<(Vec<f64>, Opt
         .map(|i| &costs[i])
         .collect();
     picked.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let first = picked.first().map_or(f64::INFINITY, |p| p.0);
     picked
         .into_iter()
         .take(REFINED_STARTS)
-        .filter(|p| p.0 <= SECOND_START_SHARE * first)
         .map(|p| (p.1.clone(), p.2))
         .collect()
 }
@@ -309,6 +310,13 @@ fn fit_candidate(
             }
         }
     }
+    tracing::debug!(
+        candidate = c.name,
+        evaluated = costs.len(),
+        of = starts.len() * variants.len(),
+        costs = ?costs.iter().map(|s| (s.1.clone(), s.0)).collect::<Vec<_>>(),
+        "start grid"
+    );
     if !acts {
         return None;
     }

@@ -11,11 +11,15 @@
 //!   for `n` hits averaged, carried to the median;
 //! - `critical.<sweep>.<n>.speed_rpm` and `.amplification_factor` (run-ups): the n-th critical
 //!   peak of the measured 1X cut against the highest point of the model's response to the
-//!   fitted unbalance within 15 % of it, with the cut's speed step at the peak over sqrt(12)
-//!   (a resolution, not a statistical error) and, for the amplification factor (from the
-//!   lower half-power speed, on both sides alike), the step's effect on the half-power width (held to 5 %: its two estimators differ by about 3 % on
-//!   the model itself). A peak under the amplification factor of `MIN_CRITICAL_AF` keeps its
-//!   amplification factor only;
+//!   fitted unbalance within 15 % of it. Its uncertainty has two parts: the cut's speed step
+//!   at the peak over sqrt(12) (a resolution), and the scatter of the 1X amplitudes, carried
+//!   to the speed by least squares (a parabola over the hump's top for the peak, a line
+//!   through the half-power crossing for the lower half-power speed; the delta method for
+//!   the vertex and the crossing). A broad hump under noise has its peak anywhere on a
+//!   plateau, and the scatter says how wide. The amplification factor (from the lower
+//!   half-power speed, on both sides alike) carries both speeds' errors (held to 5 %: its two
+//!   estimators differ by about 3 % on the model itself). A peak under the amplification
+//!   factor of `MIN_CRITICAL_AF` keeps its amplification factor only;
 //! - `waterfall.branch<n>.freq_hz` (run-ups): the median frequency of a natural-frequency
 //!   branch of the waterfall (resonance humps off the shaft orders at one frequency in a fifth
 //!   of the rows or more, `dsp::waterfall::branches`) against the model's whirl frequency
@@ -29,6 +33,7 @@
 
 use crate::analysis::{HammerResults, RunupResults};
 use crate::dsp::orders::OrderPoint;
+use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
 /// Where an observable is measured.
@@ -219,6 +224,100 @@ fn cut_step_rpm(r: &RunupResults, speed_rpm: f64) -> f64 {
     steps[steps.len() / 2]
 }
 
+/// The 1X points (speed, amplitude) of one sweep of the cut: `run-up` up to the highest
+/// speed, `coast-down` after it (as the analysis splits them).
+fn sweep_points(r: &RunupResults, sweep: &str) -> Vec<(f64, f64)> {
+    let Some(top) = r
+        .order_1x
+        .iter()
+        .max_by(|a, b| a.speed_rpm.total_cmp(&b.speed_rpm))
+    else {
+        return Vec::new();
+    };
+    let up = sweep == "run-up";
+    r.order_1x
+        .iter()
+        .filter(|p| (p.time_s <= top.time_s) == up)
+        .map(|p| (p.speed_rpm, p.amplitude))
+        .collect()
+}
+
+/// Standard deviations that the amplitudes' scatter gives a hump's peak speed and its lower
+/// half-power speed, rpm: a parabola fitted by least squares to the points within half the
+/// peak's distance to `n1_rpm` of it (its vertex' deviation by the delta method; a top
+/// that does not curve down has its peak anywhere on it), and a line fitted to the points
+/// within a quarter of that distance of `n1_rpm` (the deviation of its crossing of the
+/// half-power level, that level's own error from the top's fit included). `None` with too
+/// few points to fit.
+fn hump_scatter(
+    points: &[(f64, f64)],
+    peak_rpm: f64,
+    n1_rpm: f64,
+    peak_amplitude: f64,
+) -> Option<(f64, f64)> {
+    let half = 0.5 * (peak_rpm - n1_rpm);
+    if half <= 0.0 {
+        return None;
+    }
+    // the top: A = c0 + c1 u + c2 u^2, u = (N - Nc) / half
+    let top: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| (p.0 - peak_rpm).abs() <= half)
+        .map(|p| ((p.0 - peak_rpm) / half, p.1))
+        .collect();
+    let (c, cov, var) = polyfit(&top, 3)?;
+    let peak_std = if c[2] < 0.0 {
+        // u0 = -c1 / (2 c2)
+        let g = [0.0, -1.0 / (2.0 * c[2]), c[1] / (2.0 * c[2] * c[2])];
+        let v: f64 = (0..3)
+            .flat_map(|i| (0..3).map(move |j| (i, j)))
+            .map(|(i, j)| g[i] * cov[(i, j)] * g[j])
+            .sum();
+        (v.max(0.0).sqrt() * half).min(half)
+    } else {
+        half / 3f64.sqrt()
+    };
+    // the rise: A = d0 + d1 v, v = (N - N1) / half
+    let rise: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|p| (p.0 - n1_rpm).abs() <= 0.5 * half)
+        .map(|p| ((p.0 - n1_rpm) / half, p.1))
+        .collect();
+    let level_var = var / top.len() as f64 / 2.0;
+    let n1_std = match polyfit(&rise, 2) {
+        Some((d, dcov, _)) if d[1] > 0.0 => {
+            let level = peak_amplitude / 2f64.sqrt();
+            let v0 = (level - d[0]) / d[1];
+            // v = (L - d0) / d1: its gradient in (d0, d1) and L
+            let g = [-1.0 / d[1], -v0 / d[1]];
+            let v = g[0] * g[0] * dcov[(0, 0)]
+                + 2.0 * g[0] * g[1] * dcov[(0, 1)]
+                + g[1] * g[1] * dcov[(1, 1)]
+                + level_var / (d[1] * d[1]);
+            (v.max(0.0).sqrt() * half).min(half)
+        }
+        _ => 0.5 * half / 3f64.sqrt(),
+    };
+    Some((peak_std, n1_std))
+}
+
+/// Least-squares polynomial of `terms` coefficients (ascending powers) through `points`:
+/// the coefficients, their covariance, and the residual variance; `None` with fewer than
+/// `terms + 2` points or a singular fit.
+fn polyfit(points: &[(f64, f64)], terms: usize) -> Option<(Vec<f64>, DMatrix<f64>, f64)> {
+    let n = points.len();
+    if n < terms + 2 {
+        return None;
+    }
+    let x = DMatrix::from_fn(n, terms, |i, j| points[i].0.powi(j as i32));
+    let y = DVector::from_iterator(n, points.iter().map(|p| p.1));
+    let xtx_inv = (x.transpose() * &x).try_inverse()?;
+    let c = &xtx_inv * x.transpose() * &y;
+    let residual = &y - &x * &c;
+    let var = residual.norm_squared() / (n - terms) as f64;
+    Some((c.iter().copied().collect(), xtx_inv * var, var))
+}
+
 /// Amplification factor of an amplitude curve's peak near `near_rpm` from the lower
 /// half-power speed alone, `N_c / (2 (N_c - N_1))`: above a rigid-body critical on soft
 /// supports the response levels off near the half-power level, so whether it crosses it again
@@ -309,21 +408,31 @@ pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
             continue;
         };
         let step = cut_step_rpm(r, m.speed_rpm);
+        let points = sweep_points(r, sp.sweep);
+        let (peak_std, n1_std) =
+            hump_scatter(&points, m.speed_rpm, n1, m.amplitude).unwrap_or((0.0, 0.0));
+        let resolution = step / 12f64.sqrt();
         if af >= MIN_CRITICAL_AF {
             out.push(item(
                 format!("{name}.speed_rpm"),
                 m.speed_rpm,
                 predicted_rpm,
-                step / 12f64.sqrt(),
+                resolution.hypot(peak_std),
                 "rpm",
                 Regime::Rotation,
                 MODEL_ACCURACY_PCT,
             ));
         }
         if let Some(paf) = amplification_factor(&r.predicted_curve, predicted_rpm) {
-            // the half-power width is known to about one step on each side
+            // the half-power width is known to about one step on each side, and the two
+            // speeds to their scatter: AF = Nc / (2 (Nc - N1))
             let width: f64 = 2.0 * (m.speed_rpm - n1);
-            let std = af * (2f64.sqrt() * step / 12f64.sqrt()) / width.max(step);
+            let gap = (m.speed_rpm - n1).max(step);
+            let from_n1 = af / gap * n1_std;
+            let from_peak = af * n1 / (m.speed_rpm * gap) * peak_std;
+            let std = (af * (2f64.sqrt() * resolution) / width.max(step))
+                .hypot(from_n1)
+                .hypot(from_peak);
             out.push(item(
                 format!("{name}.amplification_factor"),
                 af,
@@ -486,6 +595,58 @@ pub fn locate(items: &[GapItem]) -> GapLocation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_hump_peaks_scatter_is_what_its_points_noise_gives() {
+        // a hump A = 1 - k u^2 (u = (N - Nc) / 2000 rpm, k such that A(N1) = 1/sqrt 2) under
+        // white noise of 0.02, sampled every 50 rpm: the deviation hump_scatter gives the peak
+        // speed is the spread of least-squares vertices over many draws, and the one it gives
+        // the lower half-power speed is the line's error at the crossing over its slope
+        let mut rng = crate::rng::Rng::new(5);
+        let (nc, n1, sigma) = (40_000.0, 36_000.0, 0.02);
+        let half = 0.5 * (nc - n1);
+        let k = (1.0 - 0.5f64.sqrt()) / 4.0;
+        let curve = |n: f64| 1.0 - k * ((n - nc) / half).powi(2);
+        let mut said = Vec::new();
+        let mut vertices = Vec::new();
+        for _ in 0..400 {
+            let points: Vec<(f64, f64)> = (0..400)
+                .map(|i| 30_000.0 + 50.0 * i as f64)
+                .map(|n| (n, curve(n) + sigma * rng.normal()))
+                .collect();
+            let (peak_std, n1_std) = hump_scatter(&points, nc, n1, curve(nc)).unwrap();
+            said.push((peak_std, n1_std));
+            let top: Vec<(f64, f64)> = points
+                .iter()
+                .filter(|p| (p.0 - nc).abs() <= half)
+                .map(|p| ((p.0 - nc) / half, p.1))
+                .collect();
+            let (c, _, _) = polyfit(&top, 3).unwrap();
+            vertices.push(nc - c[1] / (2.0 * c[2]) * half);
+        }
+        let mean = vertices.iter().sum::<f64>() / vertices.len() as f64;
+        let spread = (vertices.iter().map(|v| (v - mean).powi(2)).sum::<f64>()
+            / (vertices.len() - 1) as f64)
+            .sqrt();
+        let mean_said = said.iter().map(|s| s.0).sum::<f64>() / said.len() as f64;
+        assert!(
+            (mean_said / spread - 1.0).abs() < 0.15,
+            "peak: said {mean_said:.1} rpm, spread {spread:.1} rpm"
+        );
+        // 41 points within 1000 rpm of N1 give the line's level to sigma / sqrt(41); the
+        // half-power level (from the 81 points of the top) adds sigma^2 / 81 / 2; the slope
+        // there is 2 k (2 half) / half^2
+        let slope = 2.0 * k * (nc - n1) / half.powi(2);
+        let by_hand = sigma * (1.0 / 41.0 + 1.0 / 162.0f64).sqrt() / slope;
+        let mean_n1 = said.iter().map(|s| s.1).sum::<f64>() / said.len() as f64;
+        println!(
+            "peak {mean_said:.1} vs spread {spread:.1} rpm; half-power {mean_n1:.1} vs {by_hand:.1} rpm"
+        );
+        assert!(
+            (mean_n1 / by_hand - 1.0).abs() < 0.1,
+            "half-power speed: said {mean_n1:.1} rpm, by hand {by_hand:.1} rpm"
+        );
+    }
 
     #[test]
     fn octave_bands_cover_the_band_once() {

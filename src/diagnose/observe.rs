@@ -112,8 +112,14 @@ impl Session {
                 let a = HammerAnalysis::new(config, *excitation_mm, *response_mm)?;
                 let band = config.processing.hammer.band_hz;
                 let mut r = a.repredicted(results);
-                r.comparison = paired_by_order(&r.modes, &a.predicted_hz(), band);
-                Ok(hammer_gap(&r, band, &a.predicted_damping_ratios()))
+                // the model's modes a little past the band too: a measured mode near the
+                // band's top stays paired while a model with an effect moves its own out
+                let (hz, zeta): (Vec<f64>, Vec<f64>) = a
+                    .predicted_modes_to(PAIRING_REACH * band[1])
+                    .into_iter()
+                    .unzip();
+                r.comparison = paired_by_order(&r.modes, &hz, band);
+                Ok(hammer_gap(&r, band, &zeta))
             }
             Measurement::Runup(r) => Ok(runup_gap(&match scope {
                 Scope::All => RunupAnalysis::repredicted(config, r)?,
@@ -160,6 +166,10 @@ pub fn observe_with(
         })
         .collect()
 }
+
+/// How far past the hammer band's top the model's modes are paired with measured ones (the
+/// hammer analysis keeps the model's modes to four times the top).
+const PAIRING_REACH: f64 = 1.5;
 
 /// Which observables an evaluation of a model forms.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
