@@ -115,8 +115,14 @@ impl Candidate {
             Candidate {
                 name: "overhung_disk",
                 params: vec![
-                    p("mass_g", 0.1, 100.0, true, &[3.0, 15.0, 50.0]),
-                    p("transverse_inertia_kg_m2", 0.0, 1e-4, false, &[1e-6]),
+                    p("mass_g", 0.1, 100.0, true, &[3.0, 10.0, 30.0, 60.0]),
+                    p(
+                        "transverse_inertia_kg_m2",
+                        0.0,
+                        1e-4,
+                        false,
+                        &[2e-7, 1e-6, 4e-6],
+                    ),
                 ],
                 variants: vec![End::Start, End::End],
                 counted_params: 3,

@@ -4,8 +4,10 @@
 //! results structs: no I/O.
 //!
 //! Observables and their uncertainty (one standard deviation of the measurement):
-//! - `free_free.mode<n>.freq_hz` and `.damping_ratio`: a free-free mode (hammer tests), with
-//!   the modal fit's standard deviations; the predicted damping is half the modal loss factor;
+//! - `free_free.mode<n>.freq_hz` and `.damping_ratio`: the n-th measured free-free mode in
+//!   the band (hammer tests) against the model's mode paired with it (in order, a model mode
+//!   the test did not show skipped: `observe`), with the modal fit's standard deviations; the
+//!   predicted damping is half the modal loss factor;
 //! - `frf.<lo>-<hi>_hz.level_db`: the median |H1| level over an octave band against the
 //!   model's, with the random error of |H1| from the coherence, `sqrt(1 - g^2) / (g sqrt(2 n))`
 //!   for `n` hits averaged, carried to the median;

@@ -114,11 +114,9 @@ impl Session {
                 let mut r = a.repredicted(results);
                 // the model's modes a little past the band too: a measured mode near the
                 // band's top stays paired while a model with an effect moves its own out
-                let (hz, zeta): (Vec<f64>, Vec<f64>) = a
-                    .predicted_modes_to(PAIRING_REACH * band[1])
-                    .into_iter()
-                    .unzip();
-                r.comparison = paired_by_order(&r.modes, &hz, band);
+                let predicted = a.predicted_modes_to(PAIRING_REACH * band[1]);
+                let (comparison, zeta) = paired_in_order(&r.modes, &predicted, band);
+                r.comparison = comparison;
                 Ok(hammer_gap(&r, band, &zeta))
             }
             Measurement::Runup(r) => Ok(runup_gap(&match scope {
@@ -181,30 +179,71 @@ pub enum Scope {
     Fitted,
 }
 
-/// Measured modes paired with predicted ones by their order in the band (the n-th measured
-/// with the n-th predicted), not by nearness: an effect that moves a mode by more than the
-/// comparison's 15 % window still pairs it with its own prediction.
-fn paired_by_order(
+/// Measured modes paired with predicted ones in order (the n-th measured mode never with a
+/// lower predicted one than the (n-1)-th's), the predicted modes free to go unpaired: the
+/// order-preserving assignment of least total `ln(f_measured / f_predicted)^2` (dynamic
+/// programming). Order, not nearness, is what survives an effect that moves a mode by more
+/// than the comparison's 15 % window; the skips let a mode the hammer test did not show (a
+/// heavy disk adds a low mode, and one of the others may sit at a node of the excitation)
+/// leave the next measured mode paired with its own prediction. Each comparison's `mode` is
+/// the measured mode's order in the band, and with it goes the predicted damping ratio of
+/// its pair. A measured mode is left out only when fewer predictions are at hand.
+fn paired_in_order(
     measured: &[crate::dsp::modal::ModeEstimate],
-    predicted_hz: &[f64],
+    predicted: &[(f64, f64)],
     band_hz: [f64; 2],
-) -> Vec<crate::compare::ModeComparison> {
+) -> (Vec<crate::compare::ModeComparison>, Vec<f64>) {
+    // the cost of a measured mode left unpaired: more than any pair worth making
+    const LEFT_OUT: f64 = 1.0;
     let mut m: Vec<&crate::dsp::modal::ModeEstimate> = measured
         .iter()
-        .filter(|e| e.freq_hz >= band_hz[0] && e.freq_hz <= band_hz[1])
+        .filter(|e| e.freq_hz >= band_hz[0] && e.freq_hz <= band_hz[1] && e.freq_hz > 0.0)
         .collect();
     m.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
-    predicted_hz
+    let (nm, np) = (m.len(), predicted.len());
+    let pair = |i: usize, j: usize| (m[i].freq_hz / predicted[j].0).ln().powi(2);
+    // cost[i][j]: the first i measured modes placed among the first j predicted ones
+    let mut cost = vec![vec![0.0; np + 1]; nm + 1];
+    for i in 1..=nm {
+        cost[i][0] = i as f64 * LEFT_OUT;
+        for j in 1..=np {
+            cost[i][j] = cost[i][j - 1]
+                .min(cost[i - 1][j - 1] + pair(i - 1, j - 1))
+                .min(cost[i - 1][j] + LEFT_OUT);
+        }
+    }
+    // back through the table
+    let mut pairs = vec![None; nm];
+    let (mut i, mut j) = (nm, np);
+    while i > 0 {
+        if j > 0 && cost[i][j] == cost[i][j - 1] {
+            j -= 1;
+        } else if j > 0 && cost[i][j] == cost[i - 1][j - 1] + pair(i - 1, j - 1) {
+            pairs[i - 1] = Some(j - 1);
+            i -= 1;
+            j -= 1;
+        } else {
+            i -= 1;
+        }
+    }
+    pairs
         .iter()
         .enumerate()
-        .map(|(i, &p)| crate::compare::ModeComparison {
-            mode: i + 1,
-            measured_hz: m.get(i).map(|e| e.freq_hz),
-            predicted_hz: p,
-            error_pct: m.get(i).map(|e| (e.freq_hz - p) / e.freq_hz * 100.0),
-            measured_damping_ratio: m.get(i).map(|e| e.damping_ratio),
+        .filter_map(|(i, p)| p.map(|j| (i, j)))
+        .map(|(i, j)| {
+            let (p, zeta) = predicted[j];
+            (
+                crate::compare::ModeComparison {
+                    mode: i + 1,
+                    measured_hz: Some(m[i].freq_hz),
+                    predicted_hz: p,
+                    error_pct: Some((m[i].freq_hz - p) / m[i].freq_hz * 100.0),
+                    measured_damping_ratio: Some(m[i].damping_ratio),
+                },
+                zeta,
+            )
         })
-        .collect()
+        .unzip()
 }
 
 /// Whether an observable enters the fit (and the evidence). The FRF band levels do not (the
