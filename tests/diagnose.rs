@@ -5,7 +5,8 @@
 
 mod common;
 
-use spinrig::diagnose::gap::{GapItem, hammer_gap, locate, runup_gap};
+use spinrig::diagnose::gap::{GapItem, locate, runup_gap};
+use spinrig::diagnose::observe::{Scope, Session};
 use spinrig::replay::{ReplayOptions, replay_mcap};
 use std::ffi::OsStr;
 use std::path::Path;
@@ -44,7 +45,8 @@ fn analysed(path: &Path) -> spinrig::replay::ReplayReport {
     replay_mcap(path, &options, |_| {}).unwrap()
 }
 
-/// The gap of a hammer session against the free-free rig's model, with `effect` added if any.
+/// The gap of a hammer session against the free-free rig's model, with `effect` added if any
+/// (what the diagnosis forms: `Session::observe`).
 fn hammer_gap_against(r: &spinrig::replay::ReplayReport, effect: Option<&str>) -> Vec<GapItem> {
     let path = common::config_path("free-free.toml");
     let text = std::fs::read_to_string(&path).unwrap();
@@ -55,18 +57,10 @@ fn hammer_gap_against(r: &spinrig::replay::ReplayReport, effect: Option<&str>) -
             .apply(&mut cfg, spinrig::record::TestKind::Hammer)
             .unwrap();
     }
-    let point = |k: &str| r.session[k].parse::<f64>().unwrap();
-    let model = spinrig::analysis::HammerAnalysis::new(
-        &cfg,
-        point("excitation_point_mm"),
-        point("response_point_mm"),
-    )
-    .unwrap();
-    hammer_gap(
-        &model.repredicted(r.hammer.as_ref().unwrap()),
-        [200.0, 6500.0],
-        &model.predicted_damping_ratios(),
-    )
+    Session::from_replay(r, "hammer")
+        .unwrap()
+        .observe(&cfg, Scope::All)
+        .unwrap()
 }
 
 fn show(label: &str, items: &[GapItem]) {

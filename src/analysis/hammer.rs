@@ -114,17 +114,9 @@ impl HammerAnalysis {
             .collect()
     }
 
-    /// Predicted damping ratios of the modes of `predicted_hz`, in the same order: half the
-    /// modal loss factor (hysteretic damping of the materials).
-    pub fn predicted_damping_ratios(&self) -> Vec<f64> {
-        self.predicted_modes_to(self.band_hz[1])
-            .into_iter()
-            .map(|(_, zeta)| zeta)
-            .collect()
-    }
-
     /// Predicted free-free modes from the band's bottom to `max_hz` (which may lie above the
-    /// band, up to the modes the model keeps): natural frequency and damping ratio.
+    /// band, up to the modes the model keeps): natural frequency and damping ratio (half the
+    /// modal loss factor: hysteretic damping of the materials).
     pub fn predicted_modes_to(&self, max_hz: f64) -> Vec<(f64, f64)> {
         let m = &self.modes;
         (m.rigid_count..m.freqs_hz.len())
