@@ -261,6 +261,44 @@ fn diagnose_names_stiffer_o_rings_fits_their_scale_and_finds_no_gap_on_the_model
     }
 }
 
+/// Chi-square of 13 degrees of freedom with an upper tail of 1e-3 (from tables).
+const CHI2_13_P001: f64 = 34.528;
+
+#[test]
+fn diagnose_finds_o_rings_five_percent_stiffer_that_no_observable_shows_alone() {
+    // the critical speed moves by 2.6 sigma, the rest by less, the chi-square is one the
+    // noise allows: only the fit against the candidate (the likelihood-ratio test) sees it
+    let dir = tempfile::tempdir().unwrap();
+    let (hammer, stiff) = (
+        dir.path().join("hammer.mcap"),
+        dir.path().join("stiff.mcap"),
+    );
+    simulate_hammer(&hammer, None);
+    simulate_runup(&stiff, Some("support_stiffness:scale=1.05"));
+    let d = diagnose_json(&[&hammer, &stiff]);
+    println!("O-rings 5 % stiffer: {}", d["verdict"]);
+    let significant = d["gap"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|g| g["fitted"] == true && g["significant"] == true)
+        .count();
+    assert_eq!(significant, 0, "{}", d["location"]);
+    let chi2 = d["nominal_chi2"].as_f64().unwrap();
+    assert_eq!(d["observables"], 13);
+    assert!(chi2 < CHI2_13_P001, "{chi2}");
+    assert_eq!(d["gap_present"], true);
+    assert_eq!(
+        d["verdict"]["effect"], "support_stiffness",
+        "{}",
+        d["verdict"]
+    );
+    let p = &d["candidates"][0]["parameters"]["scale"];
+    let (scale, std) = (p["value"].as_f64().unwrap(), p["std"].as_f64().unwrap());
+    println!("  scale {scale:.4} +/- {std:.4}, nominal chi2 {chi2:.1}");
+    assert!((scale - 1.05).abs() < 3.0 * std, "{scale} +/- {std}");
+}
+
 #[test]
 fn diagnose_finds_an_added_mass_and_declares_it_confounded_with_a_disk_at_that_end() {
     let dir = tempfile::tempdir().unwrap();

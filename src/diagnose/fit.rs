@@ -16,6 +16,11 @@
 //!   against the nominal model's `chi2` (k = 0): `delta_aicc` is what a candidate gains; more
 //!   than `EXPLAINS_DELTA_AICC` with a residual chi-square that the noise allows
 //!   (`p > MIN_P`) explains the gap.
+//! - A gap is there when a fitted observable is beyond 3 sigma, when the nominal chi-square
+//!   has `p < MIN_P`, or when a candidate explains it: that gain is the likelihood-ratio test
+//!   against the candidate, which sees a small effect spread over many observables that
+//!   neither of the first two tests sees. The candidates are fitted unless the nominal
+//!   chi-square is under the least gain that explains.
 //! - Identifiability: explaining candidates within `CONFOUNDED_DELTA_AICC` of the best cannot
 //!   be told apart from these data: the verdict is `ambiguous`, names them, and the test that
 //!   would separate them (`separate::suggest`).
@@ -230,6 +235,10 @@ impl FitOutcome {
 /// there are a few tens in chi-square.
 const RELINEARISE_SHARE: f64 = 4.0;
 const RELINEARISE_MARGIN: f64 = 50.0;
+/// ... and when it lowers the nominal chi-square by more than this: an effect that moves the
+/// observables by less is small, the nuisance linearised about it is the nominal one's to
+/// within its own second order, and it stays far from explaining the gap.
+const RELINEARISE_MIN_GAIN: f64 = 0.5 * EXPLAINS_DELTA_AICC;
 
 /// Starts refined by least squares: a landscape with the unbalance fitted anew for every model
 /// is not convex, so the two best local minima of the start grid are followed, whatever their
@@ -505,9 +514,17 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
             })
             .collect::<Vec<_>>(),
     );
-    // the gap's keys: the fitted observables significant against the nominal model
+    // the gap's keys: the fitted observables significant against the nominal model, or all of
+    // them when none is alone (a gap shown only by the chi-square or by a candidate's gain)
     let significant = base.significant();
-    let gap_present = significant.iter().any(|&b| b) || chi2_p_value(nominal_chi2, n) < MIN_P;
+    let any_significant = significant.iter().any(|&b| b);
+    let omnibus_p = chi2_p_value(nominal_chi2, n);
+    let omnibus = any_significant || omnibus_p < MIN_P;
+    let gap_keys = if any_significant {
+        significant.clone()
+    } else {
+        all.clone()
+    };
     let aicc0 = aicc(nominal_chi2, n, 0);
     // the bearing-stiffness fit starts from the model's own (a free rotor has none: the
     // candidate acts on no session there, and the start does not matter)
@@ -525,10 +542,15 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
     };
     let everyone = vec![true; sessions.len()];
     let mut candidates = Vec::new();
-    if gap_present {
-        // sessions holding the gap (every session when only the chi-square says there is
-        // one): a candidate acting on none of them cannot close it
-        let any_significant = significant.iter().any(|&b| b);
+    // the candidates are fitted also when no observable leaves the model alone and the
+    // chi-square allows the nominal model: a fit's gain against the nominal model is the
+    // likelihood-ratio test against that alternative, more powerful than the omnibus test
+    // when a small effect spreads over many observables. Unless the nominal chi-square is
+    // less than the least gain that explains: no fit can gain more than there is.
+    let least_explaining_gain = aicc(0.0, n, 1) + EXPLAINS_DELTA_AICC;
+    if omnibus || nominal_chi2 > least_explaining_gain {
+        // sessions holding the gap (every session when no observable alone shows one): a
+        // candidate acting on none of them cannot close it
         let gap_sessions: Vec<bool> = (0..sessions.len())
             .map(|s| {
                 !any_significant
@@ -552,7 +574,7 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
                     c,
                     sessions,
                     base,
-                    &significant,
+                    &gap_keys,
                     nominal_chi2,
                     n,
                 ));
@@ -569,11 +591,13 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
             .map(|(_, j)| j.chi2)
             .fold(f64::INFINITY, f64::min);
         for (c, joint) in joints {
-            let joint = if joint.chi2 <= RELINEARISE_SHARE * best_chi2 + RELINEARISE_MARGIN {
-                relinearised(&mut ev, c, joint)
-            } else {
-                joint
-            };
+            let strong = nominal_chi2 - joint.chi2 > RELINEARISE_MIN_GAIN;
+            let joint =
+                if strong && joint.chi2 <= RELINEARISE_SHARE * best_chi2 + RELINEARISE_MARGIN {
+                    relinearised(&mut ev, c, joint)
+                } else {
+                    joint
+                };
             let k = c.counted_params;
             let a = aicc(joint.deviance(), n, k);
             let p_value = chi2_p_value(joint.chi2, n.saturating_sub(k));
@@ -587,8 +611,8 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
                     .map(|(p, (&value, &std))| (p.name.to_string(), ParameterValue { value, std }))
                     .collect(),
                 effect_spec: effect_spec(&joint.effect),
-                gap_before_pct: gap_pct(base, &base.predicted, &significant),
-                gap_after_pct: gap_pct(base, &joint.predicted, &significant),
+                gap_before_pct: gap_pct(base, &base.predicted, &gap_keys),
+                gap_after_pct: gap_pct(base, &joint.predicted, &gap_keys),
                 heldout_gap_before_pct: None,
                 heldout_gap_after_pct: None,
                 fitted_on: sessions.iter().map(|s| s.label.clone()).collect(),
@@ -619,7 +643,14 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
         }
     }
     candidates.sort_by(|a, b| a.evidence.aicc.total_cmp(&b.evidence.aicc));
-    let verdict = verdict(sessions, nominal_chi2, &candidates, gap_present, &location);
+    let gap_present = omnibus || candidates.iter().any(|c| c.explains);
+    let verdict = verdict(
+        sessions,
+        (nominal_chi2, omnibus_p),
+        &candidates,
+        gap_present,
+        &location,
+    );
     let gap_after = match candidates
         .iter()
         .find(|c| verdict.best.as_deref() == Some(c.effect))
@@ -752,9 +783,11 @@ fn validate(
     report.heldout_gap_after_pct = gap_pct(base, &held, &held_mask);
 }
 
+/// The verdict from the ranked candidates; `nominal` is the nominal model's chi-square and
+/// its p-value.
 fn verdict(
     sessions: &[Session],
-    nominal_chi2: f64,
+    (nominal_chi2, nominal_p): (f64, f64),
     candidates: &[CandidateReport],
     gap_present: bool,
     location: &GapLocation,
@@ -768,8 +801,10 @@ fn verdict(
     };
     if !gap_present {
         return none(
-            None,
-            "no gap: every fitted observable is within 3 sigma of the model (measurement, model accuracy and material and machining tolerances)".into(),
+            candidates.first().map(|b| b.effect.to_string()),
+            format!(
+                "no gap: every fitted observable is within 3 sigma of the model (measurement, model accuracy and material and machining tolerances), chi2 {nominal_chi2:.1} (p = {nominal_p:.1e}), and no candidate gains more than {EXPLAINS_DELTA_AICC} in AICc"
+            ),
         );
     }
     let explaining: Vec<&CandidateReport> = candidates.iter().filter(|c| c.explains).collect();
@@ -810,13 +845,21 @@ fn verdict(
             suggested_test: Some(suggested),
         };
     }
+    // a gap that no observable shows alone and the chi-square allows is shown by the fit
+    let joint_only = if location.observables.is_empty() && nominal_p >= MIN_P {
+        format!(
+            " (no observable alone is beyond 3 sigma and the nominal chi2 has p = {nominal_p:.1e}: the gap shows only against this alternative)"
+        )
+    } else {
+        String::new()
+    };
     Verdict {
         effect: best.effect.to_string(),
         best: Some(best.effect.to_string()),
         confounded_with: Vec::new(),
         suggested_test: None,
         explanation: format!(
-            "{} ({}) explains the gap: chi2 {:.1} -> {:.1} for {} observables, AICc gain {:.1}, the next candidate {:.1} behind",
+            "{} ({}) explains the gap{joint_only}: chi2 {:.1} -> {:.1} for {} observables, AICc gain {:.1}, the next candidate {:.1} behind",
             best.effect,
             best.effect_spec,
             nominal_chi2,

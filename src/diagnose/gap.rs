@@ -323,19 +323,41 @@ fn polyfit(points: &[(f64, f64)], terms: usize) -> Option<(Vec<f64>, DMatrix<f64
 /// Amplification factor of an amplitude curve's peak near `near_rpm` from the lower
 /// half-power speed alone, `N_c / (2 (N_c - N_1))`: above a rigid-body critical on soft
 /// supports the response levels off near the half-power level, so whether it crosses it again
-/// is the noise's choice, while the rise to the peak is always there.
+/// is the noise's choice, while the rise to the peak is always there. The peak's speed and
+/// height are the parabola's through the highest point and its neighbours and the crossing is
+/// interpolated, so that it is continuous in the model's parameters, as a fit needs (with the
+/// highest grid point alone it jumped by 0.5 sigma as the peak moved by a step, and a fit of
+/// O-rings 5 % stiffer stopped at the nominal model).
 pub fn amplification_factor(curve: &[(f64, f64)], near_rpm: f64) -> Option<f64> {
-    let (i, &(nc, a)) = curve
+    let (i, _) = curve
         .iter()
         .enumerate()
         .filter(|(_, p)| (p.0 - near_rpm).abs() < 0.1 * near_rpm)
         .max_by(|x, y| x.1.1.total_cmp(&y.1.1))?;
+    let (nc, a) = refined_peak(curve, i);
     let half = a / std::f64::consts::SQRT_2;
     let n1 = (1..=i).rev().find(|&j| curve[j - 1].1 < half).map(|j| {
         let ((s0, a0), (s1, a1)) = (curve[j - 1], curve[j]);
         s0 + (half - a0) / (a1 - a0) * (s1 - s0)
     })?;
     lower_side_af(nc, n1)
+}
+
+/// Speed and height of the vertex of the parabola through curve point `i` and its neighbours
+/// (the point itself at an end of the curve, on uneven steps or where the three do not bend
+/// down); the vertex kept within one step of the point.
+fn refined_peak(curve: &[(f64, f64)], i: usize) -> (f64, f64) {
+    let here = curve[i];
+    if i == 0 || i + 1 >= curve.len() {
+        return here;
+    }
+    let ((s0, a0), (s1, a1), (s2, a2)) = (curve[i - 1], here, curve[i + 1]);
+    let denom = a0 - 2.0 * a1 + a2;
+    if denom >= 0.0 || (s2 - s1 - (s1 - s0)).abs() > 1e-6 * s1 {
+        return here;
+    }
+    let shift = (0.5 * (a0 - a2) / denom).clamp(-1.0, 1.0);
+    (s1 + shift * (s2 - s1), a1 - 0.25 * (a0 - a2) * shift)
 }
 
 /// `N_c / (2 (N_c - N_1))`.
@@ -359,17 +381,7 @@ pub fn peak_near(curve: &[(f64, f64)], near_rpm: f64) -> Option<f64> {
         .enumerate()
         .filter(|(_, p)| (p.0 - near_rpm).abs() <= PEAK_WINDOW_SHARE * near_rpm)
         .max_by(|x, y| x.1.1.total_cmp(&y.1.1))?;
-    let at = curve[i].0;
-    if i == 0 || i + 1 >= curve.len() {
-        return Some(at);
-    }
-    let ((s0, a0), (s1, a1), (s2, a2)) = (curve[i - 1], curve[i], curve[i + 1]);
-    let denom = a0 - 2.0 * a1 + a2;
-    if denom >= 0.0 || (s2 - s1 - (s1 - s0)).abs() > 1e-6 * s1 {
-        return Some(at);
-    }
-    let shift = 0.5 * (a0 - a2) / denom;
-    Some(s1 + shift.clamp(-1.0, 1.0) * (s2 - s1))
+    Some(refined_peak(curve, i).0)
 }
 
 /// Speed ranges of the 1X comparison, rpm.
@@ -662,21 +674,26 @@ mod tests {
         assert_eq!(b.len(), 5, "{b:?}");
     }
 
+    /// The unbalance-like response `r^2 / |1 - r^2 + 2 j zeta r|` (`r` the speed over `nc_rpm`)
+    /// every 40 rpm to 80 krpm.
+    fn sdof_curve(nc_rpm: f64, zeta: f64) -> Vec<(f64, f64)> {
+        (1..2000)
+            .map(|i| {
+                let s = i as f64 * 40.0;
+                let r = s / nc_rpm;
+                (
+                    s,
+                    r * r / ((1.0 - r * r).powi(2) + (2.0 * zeta * r).powi(2)).sqrt(),
+                )
+            })
+            .collect()
+    }
+
     #[test]
     fn amplification_factor_of_an_sdof_curve_is_its_closed_form_lower_side_value() {
         for zeta in [0.05, 0.1] {
             let nc = 40_000.0;
-            let curve: Vec<(f64, f64)> = (1..2000)
-                .map(|i| {
-                    let s = i as f64 * 40.0;
-                    let r = s / nc;
-                    // unbalance-like response r^2 / |1 - r^2 + 2 j zeta r|
-                    (
-                        s,
-                        r * r / ((1.0 - r * r).powi(2) + (2.0 * zeta * r).powi(2)).sqrt(),
-                    )
-                })
-                .collect();
+            let curve = sdof_curve(nc, zeta);
             // closed form: peak at r_p = 1 / sqrt(1 - 2 zeta^2), height 1 / (2 zeta sqrt(1 -
             // zeta^2)); the lower half-power point solves r^4 = h^2 ((1 - r^2)^2 + 4 zeta^2 r^2),
             // a quadratic in r^2
@@ -693,6 +710,28 @@ mod tests {
             // the lower side reads a little above 1 / (2 zeta): the rise is the steeper side
             assert!(af > 1.0 / (2.0 * zeta) && af < 1.2 / (2.0 * zeta), "{af}");
         }
+    }
+
+    #[test]
+    fn amplification_factor_stays_put_as_a_peak_moves_between_curve_points() {
+        // an SDOF curve's AF depends on its damping only: as its peak slides across one step
+        // of the curve the estimate must not jump (the highest grid point alone spread it over
+        // 1 % here; on the rig it jumped by 0.5 sigma and stalled a fit)
+        let zeta: f64 = 0.1;
+        let rp = 1.0 / (1.0 - 2.0 * zeta * zeta).sqrt();
+        let afs: Vec<f64> = (0..20)
+            .map(|k| {
+                let nc = 40_000.0 + 2.0 * k as f64;
+                amplification_factor(&sdof_curve(nc, zeta), nc * rp).unwrap()
+            })
+            .collect();
+        let (lo, hi) = afs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+                (a.min(x), b.max(x))
+            });
+        println!("AF over one step: {lo:.5} to {hi:.5}");
+        assert!((hi - lo) / lo < 2e-4, "{lo} {hi}");
     }
 
     #[test]

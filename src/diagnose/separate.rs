@@ -5,7 +5,9 @@
 //! Tests considered: a hammer test on the free-free rotor (its elastic modes in the hammer
 //! band), a spin-up with the machine energised (the critical speeds of the design unbalance
 //! and their amplification factors), a coast-down with the machine not energised (the same,
-//! without magnetic pull), and a spin-up with the O-rings 20 K warmer.
+//! without magnetic pull), and a spin-up with the O-rings 20 K warmer. A test of a kind the
+//! sessions already hold (a hammer test, a spin-up) is not suggested: it is in the data that
+//! could not tell the candidates apart.
 
 use super::fit::CandidateReport;
 use super::observe::{Session, model_std_rel};
@@ -129,13 +131,22 @@ pub fn suggest(sessions: &[Session], confounded: &[&CandidateReport]) -> String 
         .iter()
         .filter_map(|c| c.fitted_effect.as_ref().map(|e| (c.effect, e)))
         .collect();
+    // a test of a kind the sessions already hold is not suggested: its data are in the fit,
+    // and they did not tell the candidates apart
+    let held = |kind: TestKind| sessions.iter().any(|s| s.test() == kind);
     let mut scores = Vec::new();
     for test in [
         Test::FreeFree,
         Test::NotEnergised,
         Test::Warmer,
         Test::Energised,
-    ] {
+    ]
+    .into_iter()
+    .filter(|t| match t {
+        Test::FreeFree => !held(TestKind::Hammer),
+        Test::Energised => !held(TestKind::Runup),
+        Test::NotEnergised | Test::Warmer => true,
+    }) {
         let predictions: Option<Vec<Vec<(String, f64)>>> = effects
             .iter()
             .map(|(_, e)| predict(config, e, test))
