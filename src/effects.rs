@@ -180,6 +180,12 @@ impl Effect {
         10f64.powf(-WLF_C1 * delta_c / (WLF_C2_K + delta_c))
     }
 
+    /// The temperature shift, K, whose WLF shift factor is `10^log10_shift` (the inverse of
+    /// `wlf_shift`; `None` beyond the law's asymptote, `log10_shift <= -C1`).
+    pub fn wlf_delta_c(log10_shift: f64) -> Option<f64> {
+        (log10_shift > -WLF_C1).then(|| -log10_shift * WLF_C2_K / (WLF_C1 + log10_shift))
+    }
+
     /// Changes `config` as the effect says, for a session of kind `test`. An effect with no
     /// meaning for the config (a support effect on a free rotor, the magnetic pull at
     /// standstill) leaves it unchanged and says so in the returned flag.
@@ -286,6 +292,17 @@ impl fmt::Display for Effect {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wlf_delta_c_inverts_the_shift_law() {
+        // 10 K above the reference: log10 a_T = -8.86 * 10 / 111.6 = -0.7939
+        assert!((Effect::wlf_shift(10.0).log10() + 0.793_907).abs() < 1e-6);
+        for dt in [-15.0, -3.0, 0.0, 8.05, 45.0] {
+            let back = Effect::wlf_delta_c(Effect::wlf_shift(dt).log10()).unwrap();
+            assert!((back - dt).abs() < 1e-9, "{dt} {back}");
+        }
+        assert_eq!(Effect::wlf_delta_c(-WLF_C1), None);
+    }
 
     #[test]
     fn parse_names_the_bad_parameter() {

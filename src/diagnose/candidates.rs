@@ -5,7 +5,7 @@
 //! |---|---|---|
 //! | `active_part_stiffness` | `scale` 0.3-3 (log) | |
 //! | `added_mass` | `mass_g` 0.1-50 (log), `position_mm` on the shaft | |
-//! | `support_temperature` | `delta_c` -20-60 | WLF constants (`effects`) |
+//! | `support_temperature` | `delta_c` -20-60 (starts even in the WLF shift's log) | WLF constants (`effects`) |
 //! | `support_stiffness` | `scale` 0.3-3 (log) | |
 //! | `magnetic_pull` | `stiffness_n_m` 0-5e5 | |
 //! | `bearing_stiffness` | `stiffness_n_m` 1e5-1e9 (log) | |
@@ -42,6 +42,22 @@ fn p(name: &'static str, lo: f64, hi: f64, log: bool, starts: &[f64]) -> Paramet
     }
 }
 
+/// Starts of `support_temperature`, -15 to 45 K: even steps of 0.2 in the logarithm of the
+/// WLF shift factor, the quantity the mounts' response follows (even steps of temperature
+/// were 4 K apart where a basin 2 K wide lay: O-rings 8 K warmer cost 132 and 162 on the
+/// grid's 6 and 10 K, 7.5 at the basin's bottom, and the fit ended at 1 K).
+fn temperature_starts() -> Vec<f64> {
+    const STEP: f64 = 0.2;
+    let (hi, lo) = (
+        Effect::wlf_shift(-15.0).log10(),
+        Effect::wlf_shift(45.0).log10(),
+    );
+    let n = ((hi - lo) / STEP).ceil() as usize;
+    (0..=n)
+        .filter_map(|i| Effect::wlf_delta_c(hi - (hi - lo) * i as f64 / n as f64))
+        .collect()
+}
+
 impl Candidate {
     /// The library's candidates for a shaft `shaft_length_mm` long whose bearings' ball
     /// stiffness is `ball_stiffness_n_m` in the model (the fit starts there).
@@ -74,13 +90,7 @@ impl Candidate {
             ),
             one(
                 "support_temperature",
-                vec![p(
-                    "delta_c",
-                    -20.0,
-                    60.0,
-                    false,
-                    &[-15.0, -8.0, -3.0, 2.0, 6.0, 10.0, 15.0, 22.0, 32.0, 45.0],
-                )],
+                vec![p("delta_c", -20.0, 60.0, false, &temperature_starts())],
             ),
             one(
                 "support_stiffness",
