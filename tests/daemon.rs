@@ -809,7 +809,9 @@ fn a_can_interface_missing_at_start_is_reported_to_systemd_and_retried() {
         .matches("still not available")
         .count();
     println!("{attempts} further attempts to open it in 3 s");
-    assert!(attempts >= 5, "retried every 0.2 s: {attempts}");
+    // retried, and more than once (how many fit in 3 s depends on the machine's load: 4 on
+    // two loaded cores, about 14 on a quiet one; the period is not timed here)
+    assert!(attempts >= 2, "retried every 0.2 s: {attempts}");
     assert!(
         seen.iter()
             .any(|m| m.starts_with("STATUS=source failed: CAN interface 'spinrig-test0'")),
