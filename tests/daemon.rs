@@ -810,7 +810,7 @@ fn a_can_interface_missing_at_start_is_reported_to_systemd_and_retried() {
         .count();
     println!("{attempts} further attempts to open it in 3 s");
     // retried, and more than once (how many fit in 3 s depends on the machine's load: 4 on
-    // two loaded cores, about 14 on a quiet one; the period is not timed here)
+    // two loaded cores, at most 15 by the period; the period is not timed here)
     assert!(attempts >= 2, "retried every 0.2 s: {attempts}");
     assert!(
         seen.iter()
