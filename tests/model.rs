@@ -96,12 +96,9 @@ fn the_three_active_part_models_order_as_the_seed_found() {
     assert!((freqs[0].2 - freqs[2].2).abs() < 1e-12 && (freqs[1].2 - freqs[2].2).abs() < 1e-12);
 }
 
-#[test]
-fn mounts_with_three_branches_reproduce_their_complex_stiffness() {
-    // the prototype on three-branch mounts: the condensed dynamic stiffness at the bearing
-    // equals eq 4.12 with three branches
-    let cfg = load("etc-prototype.toml");
-    let mw = MaxwellWiechert {
+/// O-ring mounts of three Maxwell branches (the prototype's have two).
+fn three_branch_mounts() -> MaxwellWiechert {
+    MaxwellWiechert {
         k0_n_m: 2.0e5,
         branches: vec![
             MaxwellBranch {
@@ -117,7 +114,15 @@ fn mounts_with_three_branches_reproduce_their_complex_stiffness() {
                 damping_ns_m: 3.0e3,
             },
         ],
-    };
+    }
+}
+
+#[test]
+fn mounts_with_three_branches_reproduce_their_complex_stiffness() {
+    // the prototype on three-branch mounts: the condensed dynamic stiffness at the bearing
+    // equals eq 4.12 with three branches
+    let cfg = load("etc-prototype.toml");
+    let mw = three_branch_mounts();
     let model = RigModel::build_with_orings(&cfg, &[mw.clone(), mw.clone()]).unwrap();
     let sr = model.supported.as_ref().unwrap();
     assert_eq!(sr.full.internal_state_count(), 6);
@@ -151,13 +156,13 @@ fn free_free_accelerance_is_the_direct_solution_and_has_the_mass_line() {
     let rotor = m.free_rotor();
     let all = FreeFreeModes::of(&rotor).unwrap();
     // the modes to 26 kHz (four times the hammer band's top) and the others' flexibility
-    let kept = FreeFreeModes::up_to(&rotor, 26_000.0).unwrap();
-    assert!(kept.freqs_hz.len() < all.freqs_hz.len() / 4);
     let mats = rotor.matrices();
     let (i, j) = (
         2 * rotor.node_at(0.0).unwrap(),
         2 * rotor.node_at(0.093).unwrap(),
     );
+    let kept = FreeFreeModes::up_to(&rotor, 26_000.0, &[i, j]).unwrap();
+    assert!(kept.freqs_hz.len() < all.freqs_hz.len() / 4);
     // direct: A = -w^2 e_i^T (K + j K'' - w^2 M)^-1 e_j, solved on the full matrices
     let freqs = [700.0, 2500.0, 2967.0, 4000.0, 6500.0, 8000.0];
     let modal = all.accelerance(i, j, &freqs);
@@ -213,6 +218,49 @@ fn free_free_accelerance_is_the_direct_solution_and_has_the_mass_line() {
         mass * 1e3
     );
     assert!((a.re / rigid - 1.0).abs() < 1e-3 && a.im.abs() < 1e-3 * rigid.abs());
+}
+
+#[test]
+fn the_dynamic_stiffness_projects_exactly_and_its_solver_solves_it() {
+    // three-branch mounts (six states): the reduced system's dynamic stiffness is the full
+    // one's projection V^T D V (the mount states' terms included), and the harmonic solver
+    // solves D x = b to rounding, forward, backward and synchronous, standing and at speed
+    let cfg = load("etc-prototype.toml");
+    let mw = three_branch_mounts();
+    let model = RigModel::build_with_orings(&cfg, &[mw.clone(), mw]).unwrap();
+    let sr = model.supported.as_ref().unwrap();
+    let v = sr.basis.map(|x| C64::new(x, 0.0));
+    for (f_hz, rpm) in [
+        (700.0, 0.0),
+        (-2500.0, 60e3),
+        (1000.0, 60e3),
+        (2500.0, 150e3),
+    ] {
+        let (w, speed) = (2.0 * PI * f_hz, rpm * RPM);
+        let projected = v.adjoint() * sr.full.dynamic_stiffness(w, speed) * &v;
+        let reduced = sr.reduced.dynamic_stiffness(w, speed);
+        let err = (&reduced - &projected).norm() / projected.norm();
+        assert!(
+            err < 1e-9,
+            "{f_hz} Hz, {rpm} rpm: projection off by {err:.1e}"
+        );
+        for system in [&sr.full, &sr.reduced] {
+            let d = system.dynamic_stiffness(w, speed);
+            let n = d.nrows();
+            let b = DVector::from_fn(n, |i, _| C64::new(1.0 + i as f64, 0.5 - (i % 3) as f64));
+            let mut solver = system.harmonic_solver();
+            solver.factor(w, speed).unwrap();
+            let mut x = b.clone();
+            solver.solve(x.as_mut_slice());
+            // the normwise backward error (the full system spans many decades of stiffness:
+            // what partial pivoting bounds is the residual against |D| |x|)
+            let backward = (&d * &x - &b).norm() / (d.norm() * x.norm() + b.norm());
+            assert!(
+                backward < 1e-13,
+                "{n} DOFs, {f_hz} Hz: backward error {backward:.1e}"
+            );
+        }
+    }
 }
 
 #[test]

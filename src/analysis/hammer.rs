@@ -77,8 +77,12 @@ impl HammerAnalysis {
         };
         let (exc_dof, resp_dof) = (2 * node(excitation_mm)?, 2 * node(response_mm)?);
         let p = &config.processing.hammer;
-        let modes = FreeFreeModes::up_to(&rotor, MODES_UP_TO_BAND_TOPS * p.band_hz[1])
-            .map_err(|e| e.to_string())?;
+        let modes = FreeFreeModes::up_to(
+            &rotor,
+            MODES_UP_TO_BAND_TOPS * p.band_hz[1],
+            &[exc_dof, resp_dof],
+        )
+        .map_err(|e| e.to_string())?;
         Ok(Self {
             processor: HammerProcessor::new(
                 p,

@@ -186,6 +186,9 @@ struct Evaluator<'a> {
     sessions: &'a [Session],
     base: &'a Baseline,
     evaluations: usize,
+    /// Predictions already made, by effects and sessions (exact parameters: a fit ends where
+    /// its last step was evaluated, and a start grid holds the nominal model).
+    memo: std::collections::HashMap<String, Option<(DVector<f64>, bool)>>,
 }
 
 impl Evaluator<'_> {
@@ -193,10 +196,19 @@ impl Evaluator<'_> {
     /// the nominal prediction), and whether any session's model changed; `None` if a model
     /// fails or loses an observable.
     fn predict(&mut self, effects: &[Effect], which: &[bool]) -> Option<(DVector<f64>, bool)> {
-        let changed = observe_with(self.sessions, effects, which, Scope::Fitted).ok()?;
-        let evaluated = changed.iter().filter(|c| c.is_some()).count();
-        self.evaluations += evaluated;
-        Some((self.base.predicted_with(&changed)?, evaluated > 0))
+        // Debug formatting of an f64 round-trips: equal keys are equal parameters
+        let key = format!("{effects:?}{which:?}");
+        if let Some(known) = self.memo.get(&key) {
+            return known.clone();
+        }
+        let predicted = (|| {
+            let changed = observe_with(self.sessions, effects, which, Scope::Fitted).ok()?;
+            let evaluated = changed.iter().filter(|c| c.is_some()).count();
+            self.evaluations += evaluated;
+            Some((self.base.predicted_with(&changed)?, evaluated > 0))
+        })();
+        self.memo.insert(key, predicted.clone());
+        predicted
     }
 
     /// Full item lists with `effects` on every session (for the report; the nominal lists
@@ -539,6 +551,7 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
         sessions,
         base,
         evaluations: 0,
+        memo: Default::default(),
     };
     let everyone = vec![true; sessions.len()];
     let mut candidates = Vec::new();

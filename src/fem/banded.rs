@@ -1,26 +1,33 @@
 //! The lowest eigenpairs of a sparse symmetric pencil `K x = mu M x`: the DOFs ordered for a
 //! narrow band (reverse Cuthill-McKee), Sturm-sequence bisection on band `LDL^T` factors of
-//! `K - sigma M`, then inverse iteration for the vectors.
+//! `K - sigma M`, then inverse iteration for the vectors; band solves of `K - sigma M` too.
 //!
 //! A beam model couples each node only to its neighbours, so its matrices are banded once the
 //! DOFs run along the shaft; a bearing mass joined to one node fits into the band next to it.
 //! Each factorisation then costs `n b^2` instead of the dense solver's `n^3`, and only the modes
 //! asked for are computed. By Sylvester's law of inertia, the number of negative pivots of
 //! `K - sigma M = L D L^T` is the number of eigenvalues below `sigma` (M positive definite), so
-//! bisection on that count brackets every eigenvalue and misses none. Eigenvalues closer than
-//! the bisection's resolution (the two rigid-body modes of a free rotor) are solved together
-//! by block inverse iteration. Every pair is checked against its residual and the set against
-//! M-orthonormality; when a check fails, or the band is too wide to gain anything, the dense
-//! solver answers instead.
+//! bisection on that count brackets every eigenvalue and misses none. A lone eigenvalue's
+//! bracket is narrowed to 5 %, and its iteration's shift then moves to the Rayleigh quotient,
+//! which converges in a few sweeps; when a neighbour just outside the bracket draws the
+//! iteration away, the bracket is narrowed to 0.1 % and the eigenvalue solved again.
+//! Eigenvalues closer than the bisection's resolution (the two rigid-body modes of a free
+//! rotor) are solved together by block inverse iteration. Every pair is checked against its
+//! residual and its bracket, and the set against M-orthonormality; when a check fails, or the
+//! band is too wide to gain anything, the dense solver answers instead.
 
 use super::FemError;
 use super::eigen::{SymmetricModes, symmetric_generalized};
+use super::products::mul_vec;
 use nalgebra::{DMatrix, DVector};
 
 /// Relative width to which bisection brackets a lone eigenvalue before inverse iteration
 /// (about the shift, the iteration then gains this over the relative gap to the next
-/// eigenvalue per sweep).
-const SINGLE_REL: f64 = 1e-3;
+/// eigenvalue per sweep, until the shift moves to the Rayleigh quotient).
+const SINGLE_REL: f64 = 0.05;
+/// The width a lone eigenvalue's bracket is narrowed to when the iteration in the wider one
+/// was drawn to a neighbour just outside it.
+const SINGLE_REL_FINE: f64 = 1e-3;
 /// Relative width below which eigenvalues that bisection has not split are one cluster.
 const BRACKET_REL: f64 = 1e-9;
 /// Relative residual `|K x - mu M x| / |K x|` at which the iteration stops.
@@ -28,6 +35,9 @@ const RESIDUAL_REL: f64 = 1e-11;
 /// Largest relative residual of a pair accepted once the iteration stops gaining (rounding
 /// sets a floor a little above `RESIDUAL_REL` for some modes).
 const RESIDUAL_STALLED_REL: f64 = 1e-8;
+/// Sweeps after which the shift of a lone eigenvalue's iteration moves to its Rayleigh
+/// quotient (one factorisation each; the iteration then converges in a sweep or two).
+const RAYLEIGH_SWEEPS: [usize; 2] = [1, 3];
 /// Inverse-iteration sweeps per bracket at most.
 const MAX_SWEEPS: usize = 40;
 /// The band is used only when it is at most this share of the order.
@@ -64,35 +74,58 @@ pub fn lowest_modes(
     }
 }
 
-/// `(K - sigma M)^-1`, from band factors (from a dense LU when the band is too wide or a
-/// pivot vanishes).
-pub fn shifted_inverse(
+/// Whether the symmetric matrix `a` is positive definite: every pivot of its band `LDL^T`
+/// positive (its dense Cholesky factor's existence when the band is too wide).
+pub fn positive_definite(a: &DMatrix<f64>) -> bool {
+    match BandPencil::new(a, a) {
+        Some(mut p) => p.factor(0.0) == Some(0),
+        None => a.clone().cholesky().is_some(),
+    }
+}
+
+/// Solutions `x` of `(K - sigma M) x = b` for each `b` of `rhs`, from band factors (from a
+/// dense LU when the band is too wide or a pivot vanishes).
+pub fn shifted_solve(
     k: &DMatrix<f64>,
     m: &DMatrix<f64>,
     sigma: f64,
-) -> Result<DMatrix<f64>, FemError> {
-    let n = m.nrows();
+    rhs: &[DVector<f64>],
+) -> Result<Vec<DVector<f64>>, FemError> {
     if let Some(mut p) = BandPencil::new(k, m)
         && p.factor(sigma).is_some()
     {
-        let mut out = DMatrix::zeros(n, n);
-        let mut x = vec![0.0; n];
-        for (new, &old) in p.order.iter().enumerate() {
-            x.iter_mut().for_each(|v| *v = 0.0);
-            x[new] = 1.0;
-            p.solve(&mut x);
-            for (r, &o) in p.order.iter().enumerate() {
-                out[(o, old)] = x[r];
-            }
-        }
-        if out.iter().all(|v| v.is_finite()) {
-            return Ok(out);
+        let mut x = vec![0.0; p.n];
+        let solved: Vec<DVector<f64>> = rhs
+            .iter()
+            .map(|b| {
+                for (new, &old) in p.order.iter().enumerate() {
+                    x[new] = b[old];
+                }
+                p.solve(&mut x);
+                let mut out = DVector::zeros(p.n);
+                for (new, &old) in p.order.iter().enumerate() {
+                    out[old] = x[new];
+                }
+                out
+            })
+            .collect();
+        // no pivoting: kept only when every solution satisfies its equations
+        let accurate = solved.iter().zip(rhs).all(|(x, b)| {
+            let r = mul_vec(k, x) - mul_vec(m, x) * sigma - b;
+            let scale = b.norm().max(p.k_bound * x.norm());
+            r.iter().all(|v| v.is_finite()) && r.norm() <= RESIDUAL_STALLED_REL * scale
+        });
+        if accurate {
+            return Ok(solved);
         }
     }
-    (k - m * sigma)
-        .lu()
-        .try_inverse()
-        .ok_or_else(|| FemError::Numerical(format!("K - {sigma:e} M is singular")))
+    let lu = (k - m * sigma).lu();
+    rhs.iter()
+        .map(|b| {
+            lu.solve(b)
+                .ok_or_else(|| FemError::Numerical(format!("K - {sigma:e} M is singular")))
+        })
+        .collect()
 }
 
 fn dense_lowest(
@@ -134,7 +167,7 @@ struct BandPencil {
 impl BandPencil {
     fn new(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Option<Self> {
         let n = m.nrows();
-        if n < 8 {
+        if n < 8 || m.ncols() != n || k.shape() != (n, n) {
             return None;
         }
         let order = reverse_cuthill_mckee(k, m);
@@ -143,13 +176,7 @@ impl BandPencil {
             position[old] = new;
         }
         let mut b = 0;
-        for i in 0..n {
-            for j in 0..i {
-                if k[(i, j)] != 0.0 || m[(i, j)] != 0.0 || k[(j, i)] != 0.0 || m[(j, i)] != 0.0 {
-                    b = b.max(position[i].abs_diff(position[j]));
-                }
-            }
-        }
+        for_each_nonzero(k, m, |i, j| b = b.max(position[i].abs_diff(position[j])));
         if b as f64 > MAX_BAND_SHARE * n as f64 {
             return None;
         }
@@ -294,11 +321,38 @@ impl BandPencil {
             });
         }
         let mut brackets = Vec::new();
-        self.bisect(lo, 0, hi, count_hi, resolution, &mut brackets)?;
+        self.bisect(
+            (lo, 0),
+            (hi, count_hi),
+            resolution,
+            SINGLE_REL,
+            &mut brackets,
+        )?;
         let mut values = Vec::with_capacity(count_hi);
         let mut vectors: Vec<DVector<f64>> = Vec::with_capacity(count_hi);
         for (a, c, bnd) in brackets {
-            self.vectors_in(a, bnd, c, &mut values, &mut vectors)?;
+            if self
+                .vectors_in(a, bnd, c, &mut values, &mut vectors)
+                .is_some()
+            {
+                continue;
+            }
+            // a neighbour close outside drew the iteration away: narrower brackets
+            if c > 1 || bnd - a <= SINGLE_REL_FINE * a.abs().max(bnd.abs()) {
+                return None;
+            }
+            let below = self.count_below(a)?;
+            let mut fine = Vec::new();
+            self.bisect(
+                (a, below),
+                (bnd, below + c),
+                resolution,
+                SINGLE_REL_FINE,
+                &mut fine,
+            )?;
+            for (fa, fc, fb) in fine {
+                self.vectors_in(fa, fb, fc, &mut values, &mut vectors)?;
+            }
         }
         // M-orthonormality of the whole set (close pairs from separate brackets included)
         let mut mx = vec![0.0; n];
@@ -358,14 +412,14 @@ impl BandPencil {
     }
 
     /// Splits `[a, b)` (counts `ca`, `cb` below its ends) into brackets that each hold one
-    /// eigenvalue, or a cluster narrower than `resolution`: `(start, count, end)`.
+    /// eigenvalue no wider than `single_rel` of its ends' size, or a cluster narrower than
+    /// `resolution`: `(start, count, end)`.
     fn bisect(
         &mut self,
-        a: f64,
-        ca: usize,
-        b: f64,
-        cb: usize,
+        (a, ca): (f64, usize),
+        (b, cb): (f64, usize),
         resolution: f64,
+        single_rel: f64,
         out: &mut Vec<(f64, usize, f64)>,
     ) -> Option<()> {
         if cb <= ca {
@@ -373,7 +427,7 @@ impl BandPencil {
         }
         let size = a.abs().max(b.abs());
         let narrow = b - a <= resolution.max(BRACKET_REL * size);
-        if narrow || (cb - ca == 1 && b - a <= SINGLE_REL * size) {
+        if narrow || (cb - ca == 1 && b - a <= single_rel * size) {
             out.push((a, cb - ca, b));
             return Some(());
         }
@@ -389,8 +443,8 @@ impl BandPencil {
         if cm < ca || cm > cb {
             return None;
         }
-        self.bisect(a, ca, mid, cm, resolution, out)?;
-        self.bisect(mid, cm, b, cb, resolution, out)
+        self.bisect((a, ca), (mid, cm), resolution, single_rel, out)?;
+        self.bisect((mid, cm), (b, cb), resolution, single_rel, out)
     }
 
     /// The `count` eigenpairs in `[a, b]` by (block) inverse iteration about its middle,
@@ -404,10 +458,11 @@ impl BandPencil {
         vectors: &mut Vec<DVector<f64>>,
     ) -> Option<()> {
         let n = self.n;
-        let shift = 0.5 * (a + b);
+        let mut shift = 0.5 * (a + b);
         if self.factor(shift).is_none() {
             // the shift hit an eigenvalue exactly: move it within the bracket
-            self.factor(a + 0.25 * (b - a))?;
+            shift = a + 0.25 * (b - a);
+            self.factor(shift)?;
         }
         // earlier vectors close in frequency (a separate bracket, nearly the same mode)
         let gap = 1e-3 * shift.abs().max(b - a);
@@ -427,42 +482,59 @@ impl BandPencil {
                     .collect()
             })
             .collect();
-        let mut mx = vec![0.0; n];
         let mut kx = vec![0.0; n];
         let mut rhs = vec![0.0; n];
         let mut accepted = false;
         let mut last = f64::INFINITY;
         let mut mus = vec![0.0; count];
-        for _ in 0..MAX_SWEEPS {
-            for v in block.iter_mut() {
-                self.mul(&self.m, v, &mut rhs);
+        // M times each near vector, and times each block vector (kept with it: every sweep
+        // needs it for the right-hand side, the normalisation and the residual)
+        let near_m: Vec<Vec<f64>> = near
+            .iter()
+            .map(|&e| {
+                let mut y = vec![0.0; n];
+                self.mul(&self.m, vectors[e].as_slice(), &mut y);
+                y
+            })
+            .collect();
+        let mut block_m: Vec<Vec<f64>> = block
+            .iter()
+            .map(|v| {
+                let mut y = vec![0.0; n];
+                self.mul(&self.m, v, &mut y);
+                y
+            })
+            .collect();
+        for sweep in 0..MAX_SWEEPS {
+            for (v, mv) in block.iter_mut().zip(&block_m) {
+                rhs.copy_from_slice(mv);
                 self.solve(&mut rhs);
                 v.copy_from_slice(&rhs);
             }
             // M-orthonormalise against the near earlier vectors and within the block
             for i in 0..count {
-                for &e in &near {
+                for (&e, me) in near.iter().zip(&near_m) {
                     let ev = vectors[e].as_slice();
-                    self.mul(&self.m, ev, &mut mx);
-                    let d: f64 = block[i].iter().zip(&mx).map(|(x, y)| x * y).sum();
+                    let d: f64 = block[i].iter().zip(me).map(|(x, y)| x * y).sum();
                     block[i].iter_mut().zip(ev).for_each(|(x, y)| *x -= d * y);
                 }
                 for j in 0..i {
-                    self.mul(&self.m, &block[j], &mut mx);
-                    let d: f64 = block[i].iter().zip(&mx).map(|(x, y)| x * y).sum();
+                    let d: f64 = block[i].iter().zip(&block_m[j]).map(|(x, y)| x * y).sum();
                     let (head, tail) = block.split_at_mut(i);
                     tail[0]
                         .iter_mut()
                         .zip(&head[j])
                         .for_each(|(x, y)| *x -= d * y);
                 }
-                self.mul(&self.m, &block[i], &mut mx);
-                let nn: f64 = block[i].iter().zip(&mx).map(|(x, y)| x * y).sum();
+                let (bv, bm) = (&block[i], &mut block_m[i]);
+                self.mul(&self.m, bv, bm);
+                let nn: f64 = bv.iter().zip(bm.iter()).map(|(x, y)| x * y).sum();
                 if nn.is_nan() || nn <= 0.0 || nn.is_infinite() {
                     return None;
                 }
                 let s = 1.0 / nn.sqrt();
                 block[i].iter_mut().for_each(|x| *x *= s);
+                block_m[i].iter_mut().for_each(|x| *x *= s);
             }
             // Rayleigh-Ritz within the block (a cluster's vectors are any basis of it)
             if count > 1 {
@@ -470,10 +542,9 @@ impl BandPencil {
                 let mut mr = DMatrix::zeros(count, count);
                 for j in 0..count {
                     self.mul(&self.k, &block[j], &mut kx);
-                    self.mul(&self.m, &block[j], &mut mx);
                     for i in 0..count {
                         kr[(i, j)] = block[i].iter().zip(&kx).map(|(x, y)| x * y).sum();
-                        mr[(i, j)] = block[i].iter().zip(&mx).map(|(x, y)| x * y).sum();
+                        mr[(i, j)] = block[i].iter().zip(&block_m[j]).map(|(x, y)| x * y).sum();
                     }
                 }
                 let small = symmetric_generalized(
@@ -481,38 +552,36 @@ impl BandPencil {
                     &((&mr + mr.transpose()) * 0.5),
                 )
                 .ok()?;
-                let rotated: Vec<Vec<f64>> = (0..count)
-                    .map(|c| {
-                        (0..n)
-                            .map(|r| {
-                                (0..count)
-                                    .map(|i| block[i][r] * small.vectors[(i, c)])
-                                    .sum()
-                            })
-                            .collect()
-                    })
-                    .collect();
-                block = rotated;
+                let rotate = |vs: &[Vec<f64>]| -> Vec<Vec<f64>> {
+                    (0..count)
+                        .map(|c| {
+                            (0..n)
+                                .map(|r| (0..count).map(|i| vs[i][r] * small.vectors[(i, c)]).sum())
+                                .collect()
+                        })
+                        .collect()
+                };
+                block = rotate(&block);
+                block_m = rotate(&block_m);
             }
             // residuals
             let mut worst = 0.0f64;
-            for (c, v) in block.iter().enumerate() {
+            for (c, (v, mx)) in block.iter().zip(&block_m).enumerate() {
                 self.mul(&self.k, v, &mut kx);
-                self.mul(&self.m, v, &mut mx);
                 let xkx: f64 = v.iter().zip(&kx).map(|(x, y)| x * y).sum();
-                let xmx: f64 = v.iter().zip(&mx).map(|(x, y)| x * y).sum();
+                let xmx: f64 = v.iter().zip(mx).map(|(x, y)| x * y).sum();
                 let mu = xkx / xmx;
                 mus[c] = mu;
                 let r: f64 = kx
                     .iter()
-                    .zip(&mx)
+                    .zip(mx)
                     .map(|(k, m)| (k - mu * m).powi(2))
                     .sum::<f64>()
                     .sqrt();
                 // against |K x|, or the stiffness' size for a rigid-body mode (K x = 0)
                 let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
                 let scale = norm(&kx)
-                    .max(mu.abs() * norm(&mx))
+                    .max(mu.abs() * norm(mx))
                     .max(1e-6 * self.k_bound * norm(v));
                 worst = worst.max(if scale > 0.0 { r / scale } else { 0.0 });
             }
@@ -521,6 +590,15 @@ impl BandPencil {
                 break;
             }
             last = worst;
+            // a lone eigenvalue: shift to the Rayleigh quotient (its error is the square of the
+            // vector's), which the bracket still holds, and iterate about it
+            if count == 1 && RAYLEIGH_SWEEPS.contains(&sweep) && mus[0] > a && mus[0] < b {
+                if self.factor(mus[0]).is_some() {
+                    shift = mus[0];
+                } else {
+                    self.factor(shift)?;
+                }
+            }
         }
         if !accepted {
             return None;
@@ -540,17 +618,39 @@ impl BandPencil {
     }
 }
 
+/// Calls `f(i, j)` for every entry `(i, j)` nonzero in `K` or in `M` (both `n x n`), column
+/// by column (the storage's order).
+fn for_each_nonzero(k: &DMatrix<f64>, m: &DMatrix<f64>, mut f: impl FnMut(usize, usize)) {
+    let n = m.nrows();
+    let columns = k
+        .as_slice()
+        .chunks_exact(n)
+        .zip(m.as_slice().chunks_exact(n));
+    for (j, (kc, mc)) in columns.enumerate() {
+        for (i, (&kij, &mij)) in kc.iter().zip(mc).enumerate() {
+            if kij != 0.0 || mij != 0.0 {
+                f(i, j);
+            }
+        }
+    }
+}
+
 /// A DOF order with a narrow band: reverse Cuthill-McKee on the pattern of `K + M`, each
 /// connected part started from a node of least degree.
 fn reverse_cuthill_mckee(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Vec<usize> {
     let n = m.nrows();
-    let adjacency: Vec<Vec<usize>> = (0..n)
-        .map(|i| {
-            (0..n)
-                .filter(|&j| j != i && (k[(i, j)] != 0.0 || m[(i, j)] != 0.0))
-                .collect()
-        })
-        .collect();
+    // the symmetric pattern
+    let mut adjacency: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for_each_nonzero(k, m, |i, j| {
+        if i != j {
+            adjacency[i].push(j);
+            adjacency[j].push(i);
+        }
+    });
+    for a in &mut adjacency {
+        a.sort_unstable();
+        a.dedup();
+    }
     let mut seen = vec![false; n];
     let mut order = Vec::with_capacity(n);
     while order.len() < n {
@@ -600,6 +700,22 @@ mod tests {
             }
         }
         (k, m)
+    }
+
+    #[test]
+    fn a_shifted_solve_satisfies_its_equations() {
+        let (k, m) = chain(40, true);
+        let rhs: Vec<DVector<f64>> = (0..3)
+            .map(|c| DVector::from_fn(40, |i, _| ((i * 5 + c * 11) % 7) as f64 - 3.0))
+            .collect();
+        // below the spectrum and inside it (negative pivots)
+        for sigma in [0.0, 0.37] {
+            let x = shifted_solve(&k, &m, sigma, &rhs).unwrap();
+            for (x, b) in x.iter().zip(&rhs) {
+                let r = (&k * x - &m * x * sigma - b).norm() / b.norm();
+                assert!(r < 1e-10, "sigma {sigma}: residual {r:.1e}");
+            }
+        }
     }
 
     #[test]

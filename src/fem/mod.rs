@@ -5,8 +5,9 @@
 //! through viscoelastic mounts, `system` is the linear system both full and reduced models share,
 //! `campbell` sweeps speed for whirl branches and critical speeds, `response` computes unbalance
 //! responses and receptances, `burst` the centrifugal strength of the active part, `oring` the
-//! O-ring identification, `eigen` the dense eigen-solvers and `banded` the lowest modes of a
-//! banded pencil (what the reduction basis and the hammer analysis ask for). Inputs are SI; the
+//! O-ring identification, `eigen` the dense eigen-solvers, `banded` the lowest modes of a
+//! banded pencil (what the reduction basis and the hammer analysis ask for) and `products` the
+//! products with matrices that are mostly zero. Inputs are SI; the
 //! rig config is translated into them elsewhere.
 
 pub mod banded;
@@ -16,6 +17,7 @@ pub mod eigen;
 pub mod element;
 pub mod modes;
 pub mod oring;
+pub mod products;
 pub mod response;
 pub mod rotor;
 pub mod support;

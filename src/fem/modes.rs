@@ -8,17 +8,19 @@
 //! of the accelerance), so it is exact for the model at every frequency.
 //!
 //! `up_to` keeps the modes below a frequency only (the band solver finds them in a tenth of
-//! the time) and stands in for the rest with their static flexibility, the residual
-//! `R = sum_{r cut} x_r x_r^T / w_r^2`, taken as `(K + s M)^-1` less the kept modes' part
+//! the time) and stands in for the rest with their static flexibility at the DOFs asked for,
+//! the residual `R = sum_{r cut} x_r x_r^T / w_r^2`, its columns taken from `(K + s M)^-1`
+//! less the kept modes' part
 //! (`s` a thousandth of the first flexible mode's `w^2`, so `R` is off by less than
 //! `s / w_cut^2`). Below a quarter of the cut-off the FRF then differs from the complete sum
 //! by under 1e-4 of its size.
 
 use super::FemError;
-use super::banded::{lowest_modes, shifted_inverse};
+use super::banded::{lowest_modes, shifted_solve};
 use super::eigen::{C64, SymmetricModes, symmetric_generalized};
+use super::products::mul_vec;
 use super::rotor::Rotor;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
 /// Modes slower than this are rigid-body modes of the free rotor.
 const RIGID_FREQ_HZ: f64 = 1.0;
@@ -32,9 +34,9 @@ pub struct FreeFreeModes {
     pub shapes: DMatrix<f64>,
     pub modal_loss_factors: Vec<f64>,
     pub rigid_count: usize,
-    /// Static flexibility of the modes left out (m/N, DOF by DOF); `None` when every mode is
-    /// kept.
-    pub residual_flexibility: Option<DMatrix<f64>>,
+    /// Static flexibility of the modes left out (m/N): its column at each DOF asked for;
+    /// `None` when every mode is kept.
+    pub residual_flexibility: Option<Vec<(usize, DVector<f64>)>>,
 }
 
 impl FreeFreeModes {
@@ -45,8 +47,13 @@ impl FreeFreeModes {
         Ok(Self::from_modes(&m, modes, None))
     }
 
-    /// The modes up to `max_freq_hz`, and the residual flexibility of the others.
-    pub fn up_to(rotor: &Rotor, max_freq_hz: f64) -> Result<Self, FemError> {
+    /// The modes up to `max_freq_hz`, and the residual flexibility of the others at
+    /// `residual_dofs` (the DOFs the FRFs asked of it excite or respond at).
+    pub fn up_to(
+        rotor: &Rotor,
+        max_freq_hz: f64,
+        residual_dofs: &[usize],
+    ) -> Result<Self, FemError> {
         let m = rotor.matrices();
         let cut = (2.0 * std::f64::consts::PI * max_freq_hz).powi(2);
         let modes = lowest_modes(&m.stiffness, &m.mass, cut, 0)?;
@@ -61,19 +68,26 @@ impl FreeFreeModes {
             .find(|&mu| mu > rigid_mu)
             .unwrap_or(cut);
         let shift = 1e-3 * first_flexible;
-        let mut residual = shifted_inverse(&m.stiffness, &m.mass, -shift)?;
-        for (r, &mu) in modes.eigenvalues.iter().enumerate() {
-            let x = modes.vectors.column(r);
-            residual.ger(-1.0 / (mu + shift), &x, &x, 1.0);
+        let n = m.mass.nrows();
+        let units: Vec<DVector<f64>> = residual_dofs
+            .iter()
+            .map(|&d| DVector::from_fn(n, |i, _| f64::from(i == d)))
+            .collect();
+        let mut columns = shifted_solve(&m.stiffness, &m.mass, -shift, &units)?;
+        for (col, &d) in columns.iter_mut().zip(residual_dofs) {
+            for (r, &mu) in modes.eigenvalues.iter().enumerate() {
+                let x = modes.vectors.column(r);
+                col.axpy(-x[d] / (mu + shift), &x, 1.0);
+            }
         }
-        let residual = (&residual + residual.transpose()) * 0.5;
+        let residual = residual_dofs.iter().copied().zip(columns).collect();
         Ok(Self::from_modes(&m, modes, Some(residual)))
     }
 
     fn from_modes(
         m: &super::rotor::RotorMatrices,
         modes: SymmetricModes,
-        residual_flexibility: Option<DMatrix<f64>>,
+        residual_flexibility: Option<Vec<(usize, DVector<f64>)>>,
     ) -> Self {
         let freqs_hz: Vec<f64> = modes
             .eigenvalues
@@ -86,8 +100,8 @@ impl FreeFreeModes {
                 if r < rigid_count {
                     return 0.0;
                 }
-                let x = modes.vectors.column(r);
-                (x.transpose() * &m.hysteretic * x)[(0, 0)] / modes.eigenvalues[r]
+                let x = modes.vectors.column(r).into_owned();
+                x.dot(&mul_vec(&m.hysteretic, &x)) / modes.eigenvalues[r]
             })
             .collect();
         Self {
@@ -99,11 +113,23 @@ impl FreeFreeModes {
         }
     }
 
-    /// The left-out modes' static flexibility between two DOFs, m/N (0 when none is left out).
+    /// The left-out modes' static flexibility between two DOFs, m/N: 0 when none is left
+    /// out, NaN when neither DOF was asked for in `up_to` (it is symmetric: either one's
+    /// column holds it, and with both their mean stands).
     pub fn residual(&self, response_dof: usize, excitation_dof: usize) -> f64 {
-        self.residual_flexibility
-            .as_ref()
-            .map_or(0.0, |r| r[(response_dof, excitation_dof)])
+        let Some(columns) = &self.residual_flexibility else {
+            return 0.0;
+        };
+        let at =
+            |col: usize, row: usize| columns.iter().find(|(d, _)| *d == col).map(|(_, c)| c[row]);
+        match (
+            at(excitation_dof, response_dof),
+            at(response_dof, excitation_dof),
+        ) {
+            (Some(a), Some(b)) => 0.5 * (a + b),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => f64::NAN,
+        }
     }
 
     /// Natural frequencies of the flexible modes, ascending.

@@ -35,7 +35,7 @@ impl UnbalanceResponse {
         unbalance: &[Unbalance],
         speeds_rad_s: &[f64],
     ) -> Result<Self, FemError> {
-        let sys = model.system(fidelity);
+        let mut solver = model.system(fidelity).harmonic_solver();
         let n_full = model.full.dof_count();
         let nodes = model.rotor.node_count();
         let mut shaft_displacement_m = Vec::with_capacity(speeds_rad_s.len());
@@ -48,10 +48,9 @@ impl UnbalanceResponse {
             let q = if w == 0.0 {
                 DVector::zeros(n_full)
             } else {
-                let d = sys.dynamic_stiffness(w, w);
-                let x = d.lu().solve(&model.load(fidelity, &f)).ok_or_else(|| {
-                    FemError::Numerical(format!("dynamic stiffness singular at {w} rad/s"))
-                })?;
+                solver.factor(w, w)?;
+                let mut x = model.load(fidelity, &f);
+                solver.solve(x.as_mut_slice());
                 model.to_physical(fidelity, &x)
             };
             shaft_displacement_m.push((0..nodes).map(|i| q[2 * i]).collect());
@@ -96,7 +95,7 @@ pub fn receptance(
     excitation_node: usize,
     freqs_hz: &[f64],
 ) -> Result<Vec<C64>, FemError> {
-    let sys = model.system(fidelity);
+    let mut solver = model.system(fidelity).harmonic_solver();
     let mut f = DVector::<C64>::zeros(model.full.dof_count());
     f[2 * excitation_node] = C64::new(1.0, 0.0);
     let load = model.load(fidelity, &f);
@@ -108,14 +107,10 @@ pub fn receptance(
         .iter()
         .map(|&hz| {
             let w = 2.0 * std::f64::consts::PI * hz;
-            let x = sys
-                .dynamic_stiffness(w, speed_rad_s)
-                .lu()
-                .solve(&load)
-                .ok_or_else(|| {
-                    FemError::Numerical(format!("dynamic stiffness singular at {hz} Hz"))
-                })?;
-            Ok(model.to_physical(fidelity, &x)[2 * response_node] + residual)
+            solver.factor(w, speed_rad_s)?;
+            let mut x = load.clone();
+            solver.solve(x.as_mut_slice());
+            Ok(model.physical_at(fidelity, &x, 2 * response_node) + residual)
         })
         .collect()
 }
@@ -143,10 +138,8 @@ pub fn transmitted_forces(
     speed_rad_s: f64,
 ) -> Result<Vec<C64>, FemError> {
     let n = model.full.dof_count();
-    let lu = model
-        .system(fidelity)
-        .dynamic_stiffness(freq_rad_s, speed_rad_s)
-        .lu();
+    let mut solver = model.system(fidelity).harmonic_solver();
+    solver.factor(freq_rad_s, speed_rad_s)?;
     let mounts: Vec<(usize, C64)> = model
         .supports
         .iter()
@@ -162,11 +155,8 @@ pub fn transmitted_forces(
         .iter()
         .map(|loads| {
             let dofs: Vec<(usize, C64)> = loads.iter().map(|&(node, a)| (2 * node, a)).collect();
-            let x = lu.solve(&model.point_loads(fidelity, &dofs, n)).ok_or_else(|| {
-                FemError::Numerical(format!(
-                    "dynamic stiffness singular at {freq_rad_s} rad/s, speed {speed_rad_s} rad/s"
-                ))
-            })?;
+            let mut x = model.point_loads(fidelity, &dofs, n);
+            solver.solve(x.as_mut_slice());
             Ok(mounts
                 .iter()
                 .map(|&(dof, k)| k * model.physical_at(fidelity, &x, dof))

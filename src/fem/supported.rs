@@ -11,8 +11,9 @@
 //! projected; each speed then needs only a small state-space eigen-solve.
 
 use super::FemError;
-use super::banded::lowest_modes;
+use super::banded::{lowest_modes, shifted_solve};
 use super::eigen::{C64, real_mul, real_tr_mul, symmetric_generalized};
+use super::products::{congruence, mul_vec};
 use super::rotor::{PointMass, Rotor, RotorMatrices};
 use super::support::Support;
 use super::system::{LinearSystem, SystemMatrices};
@@ -54,8 +55,6 @@ pub struct SupportedRotor {
     pub basis: DMatrix<f64>,
     /// Standstill modes kept in the basis (the rest are attachment vectors).
     pub kept_modes: usize,
-    /// LU factors of the full stiffness (mounts at their instantaneous stiffness).
-    stiffness_lu: nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
 }
 
 impl SupportedRotor {
@@ -77,14 +76,7 @@ impl SupportedRotor {
         }
         let rotor_matrices = rotor.matrices();
         let full = LinearSystem::new(assemble(&rotor, &rotor_matrices, &supports))?;
-        let stiffness_lu = full.matrices.stiffness.clone().lu();
-        let (basis, kept_modes) = ritz_basis(
-            &full,
-            &stiffness_lu,
-            supports.len(),
-            rotor.dof_count(),
-            options,
-        )?;
+        let (basis, kept_modes) = ritz_basis(&full, supports.len(), rotor.dof_count(), options)?;
         let reduced = full.project(&basis)?;
         Ok(Self {
             rotor,
@@ -94,7 +86,6 @@ impl SupportedRotor {
             reduced,
             basis,
             kept_modes,
-            stiffness_lu,
         })
     }
 
@@ -166,10 +157,9 @@ impl SupportedRotor {
         let n = self.full.dof_count();
         let mut e = DVector::zeros(n);
         e[dof] = 1.0;
-        let full = self
-            .stiffness_lu
-            .solve(&e)
-            .ok_or_else(|| FemError::Numerical("supported stiffness matrix is singular".into()))?;
+        let m = &self.full.matrices;
+        let full =
+            shifted_solve(&m.stiffness, &m.mass, 0.0, std::slice::from_ref(&e))?.swap_remove(0);
         let projected = self.basis.tr_mul(&e);
         let reduced = self
             .reduced
@@ -278,7 +268,6 @@ fn assemble(rotor: &Rotor, rm: &RotorMatrices, supports: &[Support]) -> SystemMa
 
 fn ritz_basis(
     full: &LinearSystem,
-    stiffness_lu: &nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
     supports: usize,
     shaft_dofs: usize,
     options: ReductionOptions,
@@ -293,30 +282,33 @@ fn ritz_basis(
         .map(|j| modes.vectors.column(j).into_owned())
         .collect();
     // attachment vectors: static deflection under a unit force at each bearing mass
-    for i in 0..supports {
-        let mut f = DVector::zeros(n);
-        f[shaft_dofs + i] = 1.0;
-        let mut x = stiffness_lu
-            .solve(&f)
-            .ok_or_else(|| FemError::Numerical("supported stiffness matrix is singular".into()))?;
-        // M-orthogonalise against what is kept; drop it if nothing new is left
-        let start = x.dot(&(m * &x)).sqrt();
-        for c in &columns {
-            let proj = c.dot(&(m * &x)) / c.dot(&(m * c));
-            x -= c * proj;
+    let unit_forces: Vec<DVector<f64>> = (0..supports)
+        .map(|i| {
+            let mut f = DVector::zeros(n);
+            f[shaft_dofs + i] = 1.0;
+            f
+        })
+        .collect();
+    for mut x in shifted_solve(k, m, 0.0, &unit_forces)? {
+        // M-orthogonalise against what is kept (the columns are M-orthonormal; twice, which
+        // is enough for the cancellation of a vector the modes nearly span); drop it if
+        // nothing new is left
+        let mut mx = mul_vec(m, &x);
+        let start = x.dot(&mx).sqrt();
+        for _ in 0..2 {
+            let projections: Vec<f64> = columns.iter().map(|c| c.dot(&mx)).collect();
+            for (c, p) in columns.iter().zip(projections) {
+                x.axpy(-p, c, 1.0);
+            }
+            mx = mul_vec(m, &x);
         }
-        let left = x.dot(&(m * &x)).sqrt();
+        let left = x.dot(&mx).sqrt();
         if left > 1e-8 * start {
             columns.push(x / left);
         }
     }
     let v = DMatrix::from_columns(&columns);
     // Rayleigh-Ritz: M-orthonormal Ritz vectors of the subspace
-    let kr = v.transpose() * k * &v;
-    let mr = v.transpose() * m * &v;
-    let ritz = symmetric_generalized(
-        &((&kr + kr.transpose()) * 0.5),
-        &((&mr + mr.transpose()) * 0.5),
-    )?;
+    let ritz = symmetric_generalized(&congruence(k, &v), &congruence(m, &v))?;
     Ok((v * ritz.vectors, kept))
 }

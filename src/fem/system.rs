@@ -40,10 +40,170 @@ pub struct SystemMatrices {
 #[derive(Clone, Debug)]
 pub struct LinearSystem {
     pub matrices: SystemMatrices,
-    mass_cholesky: nalgebra::Cholesky<f64, nalgebra::Dyn>,
     /// What the state matrix needs, formed at its first use: a full-size system that only
     /// ever gives frequency responses (an unbalance sweep) never pays for the inverse.
     state_parts: std::sync::OnceLock<StateParts>,
+    /// The mount-state terms of the dynamic stiffness, formed at its first use.
+    state_terms: std::sync::OnceLock<StateTerms>,
+}
+
+/// `Kqz diag(1 / (j w + R)) Bzq` as a sum of rank-one terms `h(w) r l^T`: the states that act
+/// on the same DOFs (the branches of one mount) share one term, so a frequency costs one
+/// outer product per mount instead of one per branch. Exact for any `Kqz` and `Bzq`: a
+/// state whose column and row are not parallel to another's gets its own term.
+#[derive(Clone, Debug)]
+struct StateTerms {
+    groups: Vec<StateGroup>,
+}
+
+#[derive(Clone, Debug)]
+struct StateGroup {
+    /// Unit column direction (`Kqz` side).
+    right: Vec<f64>,
+    /// Unit row direction (`Bzq` side).
+    left: Vec<f64>,
+    /// `(state, |Kqz col| |Bzq row|)`.
+    states: Vec<(usize, f64)>,
+}
+
+impl StateTerms {
+    fn of(m: &SystemMatrices) -> Self {
+        let unit = |v: Vec<f64>| -> (Vec<f64>, f64) {
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            match norm > 0.0 {
+                true => (v.into_iter().map(|x| x / norm).collect(), norm),
+                false => (v, 0.0),
+            }
+        };
+        let parallel = |a: &[f64], b: &[f64]| {
+            let dot: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+            (dot - 1.0).abs() <= 1e-12
+        };
+        let mut groups: Vec<StateGroup> = Vec::new();
+        for z in 0..m.relaxation_per_s.len() {
+            let (right, kn) = unit(m.state_coupling.column(z).iter().copied().collect());
+            let (left, bn) = unit(m.state_input.row(z).iter().copied().collect());
+            if kn == 0.0 || bn == 0.0 {
+                continue;
+            }
+            match groups
+                .iter_mut()
+                .find(|g| parallel(&g.right, &right) && parallel(&g.left, &left))
+            {
+                Some(g) => g.states.push((z, kn * bn)),
+                None => groups.push(StateGroup {
+                    right,
+                    left,
+                    states: vec![(z, kn * bn)],
+                }),
+            }
+        }
+        Self { groups }
+    }
+}
+
+/// LU factors (partial pivoting) of a system's dynamic stiffness, in reused buffers.
+pub struct HarmonicSolver<'a> {
+    system: &'a LinearSystem,
+    n: usize,
+    /// The dynamic stiffness as assembled (column-major).
+    assembled: Vec<C64>,
+    /// Column-major `L` (unit diagonal, below) and `U` (on and above), real and imaginary
+    /// parts apart so that the elimination's inner loops vectorise.
+    re: Vec<f64>,
+    im: Vec<f64>,
+    /// Row swapped with row `k` at step `k`.
+    pivots: Vec<usize>,
+}
+
+impl HarmonicSolver<'_> {
+    /// Factors the dynamic stiffness at `freq_rad_s` and spin speed `speed_rad_s`.
+    pub fn factor(&mut self, freq_rad_s: f64, speed_rad_s: f64) -> Result<(), FemError> {
+        let n = self.n;
+        self.system
+            .fill_dynamic_stiffness(freq_rad_s, speed_rad_s, &mut self.assembled);
+        for (k, d) in self.assembled.iter().enumerate() {
+            self.re[k] = d.re;
+            self.im[k] = d.im;
+        }
+        let (re, im) = (&mut self.re, &mut self.im);
+        for k in 0..n {
+            let mut p = k;
+            let mut size = -1.0;
+            for i in k..n {
+                let s = re[k * n + i].powi(2) + im[k * n + i].powi(2);
+                if s > size {
+                    (p, size) = (i, s);
+                }
+            }
+            if size == 0.0 || !size.is_finite() {
+                return Err(FemError::Numerical(format!(
+                    "dynamic stiffness singular at {freq_rad_s} rad/s, speed {speed_rad_s} rad/s"
+                )));
+            }
+            self.pivots[k] = p;
+            if p != k {
+                for j in 0..n {
+                    re.swap(j * n + k, j * n + p);
+                    im.swap(j * n + k, j * n + p);
+                }
+            }
+            // column k below the pivot divided by it
+            let (pr, pi) = (re[k * n + k], im[k * n + k]);
+            let (ir, ii) = (pr / size, -pi / size);
+            for i in k + 1..n {
+                let (xr, xi) = (re[k * n + i], im[k * n + i]);
+                re[k * n + i] = xr * ir - xi * ii;
+                im[k * n + i] = xr * ii + xi * ir;
+            }
+            // the trailing columns less column k times row k
+            let (re_head, re_tail) = re.split_at_mut((k + 1) * n);
+            let (im_head, im_tail) = im.split_at_mut((k + 1) * n);
+            let (lr, li) = (
+                &re_head[k * n + k + 1..(k + 1) * n],
+                &im_head[k * n + k + 1..(k + 1) * n],
+            );
+            for (cr, ci) in re_tail.chunks_exact_mut(n).zip(im_tail.chunks_exact_mut(n)) {
+                let (ar, ai) = (cr[k], ci[k]);
+                if ar == 0.0 && ai == 0.0 {
+                    continue;
+                }
+                for (((xr, xi), &l_r), &l_i) in cr[k + 1..]
+                    .iter_mut()
+                    .zip(ci[k + 1..].iter_mut())
+                    .zip(lr)
+                    .zip(li)
+                {
+                    *xr -= l_r * ar - l_i * ai;
+                    *xi -= l_r * ai + l_i * ar;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Solves `D x = b` in place with the last factors.
+    pub fn solve(&self, b: &mut [C64]) {
+        let n = self.n;
+        for k in 0..n {
+            b.swap(k, self.pivots[k]);
+        }
+        for k in 0..n {
+            let bk = b[k];
+            let (lr, li) = (&self.re[k * n..(k + 1) * n], &self.im[k * n..(k + 1) * n]);
+            for ((x, &r), &i) in b.iter_mut().zip(lr).zip(li).skip(k + 1) {
+                *x -= C64::new(r, i) * bk;
+            }
+        }
+        for k in (0..n).rev() {
+            b[k] /= C64::new(self.re[k * n + k], self.im[k * n + k]);
+            let bk = b[k];
+            let (ur, ui) = (&self.re[k * n..k * n + k], &self.im[k * n..k * n + k]);
+            for ((x, &r), &i) in b.iter_mut().zip(ur).zip(ui) {
+                *x -= C64::new(r, i) * bk;
+            }
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -116,20 +276,31 @@ pub fn mac(a: &DVector<C64>, b: &DVector<C64>) -> f64 {
 
 impl LinearSystem {
     pub fn new(matrices: SystemMatrices) -> Result<Self, FemError> {
-        let mass_cholesky =
-            matrices.mass.clone().cholesky().ok_or_else(|| {
-                FemError::Numerical("mass matrix is not positive definite".into())
-            })?;
+        // checked on the band factors (the mass' inverse is formed only if the state matrix
+        // is asked for)
+        if !super::banded::positive_definite(&matrices.mass) {
+            return Err(FemError::Numerical(
+                "mass matrix is not positive definite".into(),
+            ));
+        }
         Ok(Self {
             matrices,
-            mass_cholesky,
             state_parts: std::sync::OnceLock::new(),
+            state_terms: std::sync::OnceLock::new(),
         })
     }
 
     fn state_parts(&self) -> &StateParts {
         self.state_parts.get_or_init(|| {
-            let mass_inv = self.mass_cholesky.inverse();
+            // positive definite (checked in `new`); an LU stands in should rounding make the
+            // Cholesky factorisation fail, and NaN, which no eigen-solve accepts, if both do
+            let mass = &self.matrices.mass;
+            let mass_inv = mass
+                .clone()
+                .cholesky()
+                .map(|c| c.inverse())
+                .or_else(|| mass.clone().try_inverse())
+                .unwrap_or_else(|| DMatrix::from_element(mass.nrows(), mass.ncols(), f64::NAN));
             let mass_inv_hysteretic = &mass_inv * &self.matrices.hysteretic;
             let stiffness_scale = (&mass_inv * &self.matrices.stiffness).norm()
                 / (self.matrices.mass.nrows() as f64).sqrt();
@@ -237,43 +408,71 @@ impl LinearSystem {
     /// Dynamic stiffness `D` such that `D q = f` for harmonic motion `e^{j w t}` at spin speed
     /// `speed_rad_s`, with the mount states condensed and the hysteretic sign of `w - Omega`.
     pub fn dynamic_stiffness(&self, freq_rad_s: f64, speed_rad_s: f64) -> DMatrix<C64> {
+        let n = self.dof_count();
+        let mut d = DMatrix::<C64>::zeros(n, n);
+        self.fill_dynamic_stiffness(freq_rad_s, speed_rad_s, d.as_mut_slice());
+        d
+    }
+
+    /// `dynamic_stiffness` into `out` (column-major, `n x n`).
+    fn fill_dynamic_stiffness(&self, freq_rad_s: f64, speed_rad_s: f64, out: &mut [C64]) {
         let m = &self.matrices;
         let w = freq_rad_s;
         let sign = (w - speed_rad_s).signum() * f64::from(w != speed_rad_s);
+        let (w2, wo) = (w * w, w * speed_rad_s);
+        let parts = (
+            m.stiffness.as_slice(),
+            m.mass.as_slice(),
+            m.gyroscopic.as_slice(),
+            m.damping.as_slice(),
+            m.hysteretic.as_slice(),
+        );
+        for (k, d) in out.iter_mut().enumerate() {
+            *d = C64::new(
+                parts.0[k] - w2 * parts.1[k] + wo * parts.2[k],
+                w * parts.3[k] + sign * parts.4[k],
+            );
+        }
+        // - Kqz (j w + R)^-1 Bzq, one rank-one term per group of states on the same DOFs
         let n = self.dof_count();
-        let mut d = DMatrix::<C64>::from_fn(n, n, |i, j| {
-            C64::new(
-                m.stiffness[(i, j)] - w * w * m.mass[(i, j)]
-                    + w * speed_rad_s * m.gyroscopic[(i, j)],
-                w * m.damping[(i, j)] + sign * m.hysteretic[(i, j)],
-            )
-        });
-        // - Kqz (j w + R)^-1 Bzq
-        for z in 0..self.internal_state_count() {
-            let g = C64::new(1.0, 0.0) / C64::new(m.relaxation_per_s[z], w);
-            for i in 0..n {
-                let kiz = m.state_coupling[(i, z)];
-                if kiz == 0.0 {
+        let terms = self.state_terms.get_or_init(|| StateTerms::of(m));
+        for g in &terms.groups {
+            let h: C64 = g
+                .states
+                .iter()
+                .map(|&(z, c)| C64::new(c, 0.0) / C64::new(m.relaxation_per_s[z], w))
+                .sum();
+            for (j, &uj) in g.left.iter().enumerate() {
+                if uj == 0.0 {
                     continue;
                 }
-                for j in 0..n {
-                    let bzj = m.state_input[(z, j)];
-                    if bzj != 0.0 {
-                        d[(i, j)] -= g * (kiz * bzj);
-                    }
+                let col = &mut out[j * n..(j + 1) * n];
+                let huj = h * uj;
+                for (d, &ri) in col.iter_mut().zip(&g.right) {
+                    *d -= huj * ri;
                 }
             }
         }
-        d
+    }
+
+    /// A workspace that factors the dynamic stiffness at one frequency and speed after another
+    /// and solves with it, allocating once.
+    pub fn harmonic_solver(&self) -> HarmonicSolver<'_> {
+        let n = self.dof_count();
+        HarmonicSolver {
+            system: self,
+            n,
+            assembled: vec![C64::new(0.0, 0.0); n * n],
+            re: vec![0.0; n * n],
+            im: vec![0.0; n * n],
+            pivots: vec![0; n],
+        }
     }
 
     /// The system projected onto the columns of `basis` (DOFs x reduced DOFs).
     pub fn project(&self, basis: &DMatrix<f64>) -> Result<LinearSystem, FemError> {
         let m = &self.matrices;
-        let p = |a: &DMatrix<f64>| {
-            let r = basis.transpose() * a * basis;
-            (&r + r.transpose()) * 0.5
-        };
+        let p = |a: &DMatrix<f64>| super::products::congruence(a, basis);
         LinearSystem::new(SystemMatrices {
             mass: p(&m.mass),
             stiffness: p(&m.stiffness),

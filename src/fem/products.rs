@@ -1,0 +1,73 @@
+//! Products with the model's matrices that are held dense but are mostly zero (a beam couples
+//! each node to its neighbours only): the congruence `V^T A V` and `A x`, skipping the zeros.
+
+use nalgebra::{DMatrix, DVector};
+
+/// `V^T A V`, symmetrised (the projections of symmetric matrices; assembly leaves asymmetries
+/// of rounding only). `A` is `n x n`, `V` is `n x r`.
+pub fn congruence(a: &DMatrix<f64>, v: &DMatrix<f64>) -> DMatrix<f64> {
+    let (n, r) = v.shape();
+    // rows of V as contiguous slices: vt is r x n, column j = row j of V
+    let vt = v.transpose();
+    // (V^T A)^T columns: for each column i of A, sum over its nonzeros a_ji of v_j
+    let mut va = DMatrix::<f64>::zeros(r, n);
+    for (i, col) in a.as_slice().chunks_exact(n).enumerate() {
+        let out = &mut va.as_mut_slice()[i * r..(i + 1) * r];
+        for (j, &aji) in col.iter().enumerate() {
+            if aji != 0.0 {
+                let row = &vt.as_slice()[j * r..(j + 1) * r];
+                for (o, &x) in out.iter_mut().zip(row) {
+                    *o += aji * x;
+                }
+            }
+        }
+    }
+    // va = V^T A (r x n); V^T A V = va V
+    let p = va * v;
+    (&p + p.transpose()) * 0.5
+}
+
+/// `A x`.
+pub fn mul_vec(a: &DMatrix<f64>, x: &DVector<f64>) -> DVector<f64> {
+    let n = a.nrows();
+    let mut y = DVector::zeros(n);
+    let out = y.as_mut_slice();
+    for (col, &xj) in a.as_slice().chunks_exact(n).zip(x.iter()) {
+        if xj == 0.0 {
+            continue;
+        }
+        for (yi, &aij) in out.iter_mut().zip(col) {
+            *yi += aij * xj;
+        }
+    }
+    y
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sparse_products_equal_the_dense_ones() {
+        // a tridiagonal symmetric matrix with a far coupling, and a full basis
+        let n = 9;
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        for i in 0..n {
+            a[(i, i)] = 2.0 + i as f64;
+            if i + 1 < n {
+                a[(i, i + 1)] = -1.0 - 0.1 * i as f64;
+                a[(i + 1, i)] = a[(i, i + 1)];
+            }
+        }
+        a[(0, 8)] = 0.5;
+        a[(8, 0)] = 0.5;
+        let v = DMatrix::from_fn(n, 3, |i, j| {
+            ((i * 7 + j * 3) % 5) as f64 - 1.5 + 0.1 * j as f64
+        });
+        let dense = v.transpose() * &a * &v;
+        let sparse = congruence(&a, &v);
+        assert!((dense - sparse).norm() < 1e-12);
+        let x = DVector::from_fn(n, |i, _| (i as f64 - 4.0) * 0.3);
+        assert!((&a * &x - mul_vec(&a, &x)).norm() < 1e-12);
+    }
+}
