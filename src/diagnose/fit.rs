@@ -157,17 +157,21 @@ pub fn chi2_p_value(chi2: f64, dof: usize) -> f64 {
 fn erfc(x: f64) -> f64 {
     let z = x.abs();
     let t = 1.0 / (1.0 + 0.5 * z);
-    let r = t
-        * (-z * z - 1.265_512_23
-            + t * (1.000_023_68
-                + t * (0.374_091_96
-                    + t * (0.096_784_18
-                        + t * (-0.186_288_06
-                            + t * (0.278_868_07
-                                + t * (-1.135_203_98
-                                    + t * (1.488_515_87
-                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
-            .exp();
+    // Horner's rule from the highest coefficient (the nested form written out made rustfmt
+    // take half a minute on this file)
+    const COEFFICIENTS: [f64; 9] = [
+        1.000_023_68,
+        0.374_091_96,
+        0.096_784_18,
+        -0.186_288_06,
+        0.278_868_07,
+        -1.135_203_98,
+        1.488_515_87,
+        -0.822_152_23,
+        0.170_872_77,
+    ];
+    let poly = COEFFICIENTS.iter().rev().fold(0.0, |acc, &c| c + t * acc);
+    let r = t * (-z * z - 1.265_512_23 + t * poly).exp();
     if x >= 0.0 { r } else { 2.0 - r }
 }
 
@@ -973,4 +977,28 @@ pub fn table(d: &Diagnosis) -> String {
         let _ = writeln!(o, "suggested test: {t}");
     }
     o
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn erfc_meets_its_tabulated_values_within_the_fits_accuracy() {
+        // erfc to ten digits (Abramowitz and Stegun 7.1; scipy.special.erfc agrees)
+        for (x, exact) in [
+            (0.0, 1.0),
+            (0.5, 0.479_500_122_2),
+            (1.0, 0.157_299_207_1),
+            (2.0, 0.004_677_734_981),
+            (-1.0, 1.842_700_792_9),
+        ] {
+            let rel = (erfc(x) / exact - 1.0).abs();
+            assert!(
+                rel < 1.2e-7,
+                "erfc({x}) = {} vs {exact}: {rel:.1e}",
+                erfc(x)
+            );
+        }
+    }
 }
