@@ -332,3 +332,36 @@ fn diagnose_finds_an_added_mass_and_declares_it_confounded_with_a_disk_at_that_e
     assert!((mass / 5.0 - 1.0).abs() < 0.05, "{mass}");
     assert!((pos - 93.0).abs() < 2.0, "{pos}");
 }
+
+/// A hammer test that no spinrig code made: `tests/fixtures/ross-hammer-end-disk.mcap`, written
+/// by `tests/fixtures/independent_recording.py` from a ROSS model of the free-free rotor with
+/// a 30 g disk (4e-6 kg m^2) lumped at the shaft's end, 1 % random spread on E and density,
+/// its own damping (zeta 5.5e-4) and hits; made by
+/// `independent_recording.py hammer --seed 107 --nuisance 0.01 --hits 3 --added-mass-g 30
+/// --added-mass-mm 93 --added-inertia-kg-m2 4e-6`. The disk adds a low mode at 1683 Hz that
+/// the nominal model has nothing near: it must stay an observable (before, it was dropped,
+/// which left two frequencies for the disk's three parameters, and the verdict was `none`).
+#[test]
+fn diagnose_names_a_heavy_end_disk_in_an_independent_tools_recording() {
+    let file =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/ross-hammer-end-disk.mcap");
+    let d = diagnose_json(&[&file]);
+    println!("30 g end disk (ROSS): {}", d["verdict"]);
+    let mode1 = d["gap"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["observable"] == "free_free.mode1.freq_hz")
+        .expect("the disk's low mode is an observable");
+    let measured_hz = mode1["measured"].as_f64().unwrap();
+    assert!((measured_hz - 1683.0).abs() < 5.0, "{measured_hz}");
+    assert_eq!(d["verdict"]["effect"], "overhung_disk", "{}", d["verdict"]);
+    let best = &d["candidates"][0]["parameters"];
+    let mass_g = best["mass_g"]["value"].as_f64().unwrap();
+    let inertia = best["transverse_inertia_kg_m2"]["value"].as_f64().unwrap();
+    println!("  {mass_g:.2} g, {inertia:.3e} kg m^2");
+    // the 1 % spread of E and density is what the mass absorbs (26.2 g with it; 30.6 g from
+    // the same tool without it)
+    assert!((mass_g / 30.0 - 1.0).abs() < 0.2, "{mass_g}");
+    assert!((inertia / 4e-6 - 1.0).abs() < 0.1, "{inertia}");
+}

@@ -187,7 +187,10 @@ pub enum Scope {
 /// heavy disk adds a low mode, and one of the others may sit at a node of the excitation)
 /// leave the next measured mode paired with its own prediction. Each comparison's `mode` is
 /// the measured mode's order in the band, and with it goes the predicted damping ratio of
-/// its pair. A measured mode is left out only when fewer predictions are at hand.
+/// its pair. A measured mode the assignment leaves out (a model with fewer modes about it:
+/// the nominal model of a rotor with a heavy disk, whose low mode is new) is held against
+/// the model's nearest mode: it stays an observable, and the most telling one, whatever the
+/// model (the fit's observables are the same for every model it evaluates).
 fn paired_in_order(
     measured: &[crate::dsp::modal::ModeEstimate],
     predicted: &[(f64, f64)],
@@ -226,10 +229,11 @@ fn paired_in_order(
             i -= 1;
         }
     }
+    let nearest = |i: usize| (0..np).min_by(|&a, &b| pair(i, a).total_cmp(&pair(i, b)));
     pairs
         .iter()
         .enumerate()
-        .filter_map(|(i, p)| p.map(|j| (i, j)))
+        .filter_map(|(i, p)| p.or_else(|| nearest(i)).map(|j| (i, j)))
         .map(|(i, j)| {
             let (p, zeta) = predicted[j];
             (
@@ -593,5 +597,48 @@ impl Session {
             config,
             measurement,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::paired_in_order;
+    use crate::dsp::modal::ModeEstimate;
+
+    fn measured(freqs_hz: &[f64]) -> Vec<ModeEstimate> {
+        freqs_hz
+            .iter()
+            .map(|&freq_hz| ModeEstimate {
+                freq_hz,
+                damping_ratio: 5e-4,
+                freq_std_hz: 1.0,
+                damping_ratio_std: 1e-5,
+                damping_ratio_windowed: 1e-3,
+            })
+            .collect()
+    }
+
+    fn pairs(measured_hz: &[f64], predicted_hz: &[f64]) -> Vec<(usize, f64)> {
+        let predicted: Vec<(f64, f64)> = predicted_hz.iter().map(|&f| (f, 5e-4)).collect();
+        let (c, _) = paired_in_order(&measured(measured_hz), &predicted, [200.0, 6500.0]);
+        c.iter().map(|m| (m.mode, m.predicted_hz)).collect()
+    }
+
+    #[test]
+    fn a_mode_the_test_did_not_show_is_skipped_and_one_the_model_lacks_is_kept() {
+        // the model's 5155 Hz mode at a node of the excitation: 6400 Hz pairs with its own
+        assert_eq!(
+            pairs(&[2970.0, 6400.0], &[2967.0, 5155.0, 6390.0]),
+            vec![(1, 2967.0), (2, 6390.0)]
+        );
+        // a heavy end disk: a new low mode (1683 Hz, from an independent tool's recording)
+        // that the nominal model has nothing near; it stays an observable, held against the
+        // nearest mode, while the other two pair with their own
+        assert_eq!(
+            pairs(&[1683.0, 2750.0, 4074.0], &[2967.0, 5155.0, 8988.0]),
+            vec![(1, 2967.0), (2, 2967.0), (3, 5155.0)]
+        );
+        // out of the band: not an observable
+        assert_eq!(pairs(&[150.0, 2970.0], &[2967.0]), vec![(1, 2967.0)]);
     }
 }
