@@ -96,6 +96,13 @@ pub struct BlindReport {
     pub median_withheld_shrink: Option<f64>,
     pub no_effect_cases: usize,
     pub none_rate: Option<f64>,
+    /// Cases with two effects (no target): the verdict names the pair (either order), names
+    /// another pair, names one of the two alone, or is `ambiguous` with the pair first.
+    pub two_effect_cases: usize,
+    pub two_effects_pair_named: usize,
+    pub two_effects_other_pair: usize,
+    pub two_effects_one_named: usize,
+    pub two_effects_pair_first_ambiguous: usize,
     pub wall_time_s: f64,
 }
 
@@ -359,15 +366,16 @@ fn run_case(
     let best = d
         .candidates
         .iter()
-        .find(|c| Some(c.effect) == d.verdict.best.as_deref());
-    let parameter_error = match (truth_effect, best.and_then(|b| b.fitted_effect.as_ref())) {
-        (Some(t), Some(f)) if t.name() == f.name() => {
+        .find(|c| Some(c.effect.as_str()) == d.verdict.best.as_deref());
+    let fitted: &[Effect] = best.map_or(&[], |b| b.fitted_effects.as_slice());
+    let parameter_error = match (truth_effect, fitted) {
+        (Some(t), [f]) if t.name() == f.name() => {
             let (a, b) = (first_parameter(t), first_parameter(f));
             Some((b - a).abs() / a.abs().max(f64::MIN_POSITIVE))
         }
         _ => None,
     };
-    let (wb, wa) = withheld_gap(&withheld, best.and_then(|b| b.fitted_effect.as_ref()))?;
+    let (wb, wa) = withheld_gap(&withheld, fitted)?;
     let report = CaseReport {
         case: index,
         class: hidden.class(),
@@ -414,22 +422,22 @@ fn shift_chi2(sessions: &[Session], base: &Baseline, e: &Effect) -> Option<f64> 
 }
 
 /// The withheld sessions' gap (rms error % of their significant observables) against the
-/// nominal model and with `effect` added.
+/// nominal model and with `effects` added (none: the nominal model).
 fn withheld_gap(
     withheld: &[Session],
-    effect: Option<&Effect>,
+    effects: &[Effect],
 ) -> Result<(Option<f64>, Option<f64>), String> {
     let base = Baseline::new(withheld)?;
     let significant = base.significant();
     let Some(before) = gap_pct(&base, &base.predicted, &significant) else {
         return Ok((None, None));
     };
-    let Some(e) = effect else {
+    if effects.is_empty() {
         return Ok((Some(before), Some(before)));
-    };
+    }
     let changed = observe_with(
         withheld,
-        std::slice::from_ref(e),
+        effects,
         &vec![true; withheld.len()],
         Scope::Fitted,
     )?;
@@ -524,8 +532,29 @@ fn score(seed: u64, cases: Vec<CaseReport>, wall_time_s: f64) -> BlindReport {
         .iter()
         .filter(|c| matches!(c.hidden, Hidden::None))
         .collect();
+    let two: Vec<(&CaseReport, [&str; 2])> = cases
+        .iter()
+        .filter_map(|c| match &c.hidden {
+            Hidden::Two(a, b) => Some((c, [a.name(), b.name()])),
+            _ => None,
+        })
+        .collect();
+    let is_pair = |name: &str, truth: &[&str; 2]| {
+        name.split_once('+').is_some_and(|(a, b)| {
+            (a == truth[0] && b == truth[1]) || (a == truth[1] && b == truth[0])
+        })
+    };
+    let count =
+        |f: &dyn Fn(&CaseReport, &[&str; 2]) -> bool| two.iter().filter(|(c, t)| f(c, t)).count();
     BlindReport {
         seed,
+        two_effect_cases: two.len(),
+        two_effects_pair_named: count(&|c, t| is_pair(&c.verdict, t)),
+        two_effects_other_pair: count(&|c, t| c.verdict.contains('+') && !is_pair(&c.verdict, t)),
+        two_effects_one_named: count(&|c, t| t.contains(&c.verdict.as_str())),
+        two_effects_pair_first_ambiguous: count(&|c, t| {
+            c.verdict == "ambiguous" && c.best.as_deref().is_some_and(|b| is_pair(b, t))
+        }),
         identifiable_single: single.len(),
         top1_accuracy: (!single.is_empty()).then(|| hits as f64 / single.len() as f64),
         undeclared_confusions: undeclared,
@@ -617,6 +646,15 @@ impl BlindReport {
                 .map_or(0, |a| (a * self.no_effect_cases as f64).round() as usize),
             self.no_effect_cases,
             pct(self.none_rate)
+        );
+        let _ = writeln!(
+            o,
+            "two effects (no target): {} cases, the pair named {}, another pair {}, one of the two {}, ambiguous with the pair first {}",
+            self.two_effect_cases,
+            self.two_effects_pair_named,
+            self.two_effects_other_pair,
+            self.two_effects_one_named,
+            self.two_effects_pair_first_ambiguous
         );
         o
     }

@@ -365,3 +365,85 @@ fn diagnose_names_a_heavy_end_disk_in_an_independent_tools_recording() {
     assert!((mass_g / 30.0 - 1.0).abs() < 0.2, "{mass_g}");
     assert!((inertia / 4e-6 - 1.0).abs() < 0.1, "{inertia}");
 }
+
+/// Two effects at once, one the hammer test sees and both the run-up: O-rings 30 % stiffer
+/// and 8 g at 5 mm. No single candidate explains both sessions; the pair, fitted together,
+/// does (named, or declared confounded with its double), and its parameters are the truth's.
+#[test]
+fn diagnose_fits_two_effects_together_when_no_single_one_explains() {
+    let dir = tempfile::tempdir().unwrap();
+    let (hammer, runup) = (
+        dir.path().join("hammer.mcap"),
+        dir.path().join("runup.mcap"),
+    );
+    let config = common::config_path("free-free.toml");
+    simulate(
+        &hammer,
+        &[
+            "--config",
+            config.to_str().unwrap(),
+            "--hits",
+            "6",
+            "--effect",
+            "added_mass:mass_g=8,position_mm=5",
+        ],
+    );
+    simulate(
+        &runup,
+        &[
+            "--seed",
+            "21",
+            "--set",
+            RAMP,
+            "--effect",
+            "added_mass:mass_g=8,position_mm=5",
+            "--effect",
+            "support_stiffness:scale=1.3",
+        ],
+    );
+    let d = diagnose_json(&[&hammer, &runup]);
+    println!("8 g at 5 mm and O-rings x1.3: {}", d["verdict"]);
+    // a disk at the far end with some inertia is a near double of the mass at this end on
+    // both tests: the pair named, or declared confounded with it
+    let truth = |name: &str| {
+        name == "added_mass+support_stiffness" || name == "support_stiffness+added_mass"
+    };
+    let v = &d["verdict"];
+    let named = v["effect"].as_str().is_some_and(truth);
+    let declared = v["effect"] == "ambiguous"
+        && v["confounded_with"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|c| c.as_str().is_some_and(truth));
+    assert!(named || declared, "{v}");
+    let best = d["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|c| c["effect"].as_str())
+        .find(|e| truth(e))
+        .unwrap();
+    // no single candidate explains it
+    for c in d["candidates"].as_array().unwrap() {
+        if !c["effect"].as_str().unwrap().contains('+') {
+            assert_eq!(c["explains"], false, "{}", c["effect"]);
+        }
+    }
+    let fit = d["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["effect"] == best)
+        .unwrap();
+    let p = |name: &str| fit["parameters"][name]["value"].as_f64().unwrap();
+    let (mass_g, pos_mm, scale) = (
+        p("added_mass.mass_g"),
+        p("added_mass.position_mm"),
+        p("support_stiffness.scale"),
+    );
+    println!("  {mass_g:.3} g at {pos_mm:.2} mm, O-rings x{scale:.4}");
+    assert!((mass_g / 8.0 - 1.0).abs() < 0.1, "{mass_g}");
+    assert!((pos_mm - 5.0).abs() < 2.0, "{pos_mm}");
+    assert!((scale / 1.3 - 1.0).abs() < 0.03, "{scale}");
+}

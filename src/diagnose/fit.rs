@@ -91,7 +91,8 @@ pub struct Evidence {
 
 #[derive(Clone, Debug, Serialize)]
 pub struct CandidateReport {
-    pub effect: &'static str,
+    /// A library candidate's name, or two joined by `+` (a pair fitted together).
+    pub effect: String,
     pub parameters: BTreeMap<String, ParameterValue>,
     /// The fitted effect in `spinrig simulate --effect` form.
     pub effect_spec: String,
@@ -111,8 +112,9 @@ pub struct CandidateReport {
     /// Acts on the model of at least one session.
     pub acts: bool,
     pub explains: bool,
+    /// The fitted effects (one, two for a pair, none when not fitted).
     #[serde(skip)]
-    pub fitted_effect: Option<Effect>,
+    pub fitted_effects: Vec<Effect>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -436,6 +438,179 @@ fn relinearised(ev: &mut Evaluator<'_>, c: &Candidate, fit: FitOutcome) -> FitOu
     }
 }
 
+/// A single candidate's fit, as a pair fit starts from it.
+#[derive(Clone)]
+struct SingleFit<'a> {
+    candidate: &'a Candidate,
+    x: Vec<f64>,
+    variant: Option<End>,
+}
+
+/// A pair's start: both parts' parameters, and each part's variant.
+type PairStart = (Vec<f64>, Option<End>, Option<End>);
+
+/// Two candidates fitted together on every session (against the nominal covariance): each
+/// part at its own single fit with the other over its start grid (every variant of it: a
+/// single fit's choice of a disk's end was made with the other effect absent), the cheapest
+/// start of each kind refined by least squares over both parts' parameters, the better end
+/// kept. A single fit absorbs what it can of both effects, so the other part's grid is
+/// searched about it before the two move together.
+fn fit_pair(
+    ev: &mut Evaluator<'_>,
+    a: &SingleFit<'_>,
+    b: &SingleFit<'_>,
+) -> Option<(Vec<Effect>, crate::optim::Fit, DVector<f64>)> {
+    let everyone = vec![true; ev.sessions.len()];
+    let all = vec![true; ev.base.keys.len()];
+    let whitener = ev.base.whitener(&all)?;
+    let ka = a.candidate.params.len();
+    let effects_at = |x: &[f64], va: Option<End>, vb: Option<End>| {
+        vec![
+            a.candidate.effect(&x[..ka], va),
+            b.candidate.effect(&x[ka..], vb),
+        ]
+    };
+    let bounds: Vec<Bound> = a
+        .candidate
+        .params
+        .iter()
+        .chain(&b.candidate.params)
+        .map(|p| p.bound)
+        .collect();
+    let variants = |c: &Candidate| -> Vec<Option<End>> {
+        if c.variants.is_empty() {
+            vec![None]
+        } else {
+            c.variants.iter().copied().map(Some).collect()
+        }
+    };
+    let mut starts: Vec<PairStart> = Vec::new();
+    for a_fixed in [true, false] {
+        let mut grid: Vec<PairStart> = Vec::new();
+        if a_fixed {
+            for vb in variants(b.candidate) {
+                for g in b.candidate.start_points() {
+                    grid.push((a.x.iter().chain(&g).copied().collect(), a.variant, vb));
+                }
+            }
+        } else {
+            for va in variants(a.candidate) {
+                for g in a.candidate.start_points() {
+                    grid.push((g.iter().chain(&b.x).copied().collect(), va, b.variant));
+                }
+            }
+        }
+        let mut best: Option<(f64, PairStart)> = None;
+        for start in grid {
+            let Some((pred, _)) = ev.predict(&effects_at(&start.0, start.1, start.2), &everyone)
+            else {
+                continue;
+            };
+            let Some(w) = whitener.whiten(&pred) else {
+                continue;
+            };
+            let cost = w.norm_squared();
+            if best.as_ref().is_none_or(|b| cost < b.0) {
+                best = Some((cost, start));
+            }
+        }
+        starts.extend(best.map(|b| b.1));
+    }
+    let mut best: Option<(crate::optim::Fit, Option<End>, Option<End>)> = None;
+    for (x0, va, vb) in starts {
+        let mut residuals = |x: &[f64]| -> Option<DVector<f64>> {
+            let (pred, _) = ev.predict(&effects_at(x, va, vb), &everyone)?;
+            whitener.whiten(&pred)
+        };
+        let Some(fit) = least_squares_with(&mut residuals, &x0, &bounds, &FIT_SETTINGS) else {
+            continue;
+        };
+        if best.as_ref().is_none_or(|b| fit.cost < b.0.cost) {
+            best = Some((fit, va, vb));
+        }
+    }
+    let (fit, va, vb) = best?;
+    let effects = effects_at(&fit.params, va, vb);
+    let (predicted, _) = ev.predict(&effects, &everyone)?;
+    Some((effects, fit, predicted))
+}
+
+/// The pairs worth fitting among the single fits (best first): the best and the second
+/// each with every other. One of two effects is nearly always among the two best single
+/// fits (a single fit absorbs what it can of both, and the one nearer the data ranks
+/// first), and each pair costs about a hundred evaluations: all 21 pairs of the seven would
+/// double the cost for the pairs of two poor fits.
+fn pairs_to_fit(count: usize) -> Vec<(usize, usize)> {
+    (0..count.min(2))
+        .flat_map(|i| (i + 1..count).map(move |j| (i, j)))
+        .collect()
+}
+
+/// The pairs of `pairs_to_fit` among the single fits (best first), each fitted together and
+/// reported as a candidate named `a+b`, with its parameters named `a.param` and `b.param` (no
+/// validation fit: a pair is fitted on every session).
+fn pair_candidates(
+    ev: &mut Evaluator<'_>,
+    singles: &[SingleFit<'_>],
+    gap_keys: &[bool],
+    (aicc0, n): (f64, usize),
+) -> Vec<CandidateReport> {
+    let mut out = Vec::new();
+    for (i, j) in pairs_to_fit(singles.len()) {
+        let (a, b) = (&singles[i], &singles[j]);
+        let Some((effects, fit, predicted)) = fit_pair(ev, a, b) else {
+            continue;
+        };
+        let k = a.candidate.counted_params + b.candidate.counted_params;
+        let aicc_pair = aicc(fit.cost, n, k);
+        let p_value = chi2_p_value(fit.cost, n.saturating_sub(k));
+        let delta_aicc = aicc0 - aicc_pair;
+        let names = a
+            .candidate
+            .params
+            .iter()
+            .map(|p| format!("{}.{}", a.candidate.name, p.name))
+            .chain(
+                b.candidate
+                    .params
+                    .iter()
+                    .map(|p| format!("{}.{}", b.candidate.name, p.name)),
+            );
+        out.push(CandidateReport {
+            effect: format!("{}+{}", a.candidate.name, b.candidate.name),
+            parameters: names
+                .zip(fit.params.iter().zip(&fit.std_dev))
+                .map(|(name, (&value, &std))| (name, ParameterValue { value, std }))
+                .collect(),
+            effect_spec: effects
+                .iter()
+                .map(effect_spec)
+                .collect::<Vec<_>>()
+                .join(" + "),
+            gap_before_pct: gap_pct(ev.base, &ev.base.predicted, gap_keys),
+            gap_after_pct: gap_pct(ev.base, &predicted, gap_keys),
+            heldout_gap_before_pct: None,
+            heldout_gap_after_pct: None,
+            fitted_on: ev.sessions.iter().map(|s| s.label.clone()).collect(),
+            validation_fitted_on: None,
+            heldout: Vec::new(),
+            evidence: Evidence {
+                method: "AICc",
+                chi2: fit.cost,
+                observables: n,
+                parameters: k,
+                aicc: aicc_pair,
+                delta_aicc,
+                p_value,
+            },
+            acts: true,
+            explains: delta_aicc > EXPLAINS_DELTA_AICC && p_value > MIN_P,
+            fitted_effects: effects,
+        });
+    }
+    out
+}
+
 /// rms `error_pct` over the keys in `mask` for a prediction (`None`: no key).
 pub fn gap_pct(base: &Baseline, predicted: &DVector<f64>, mask: &[bool]) -> Option<f64> {
     let errs: Vec<f64> = (0..base.keys.len())
@@ -607,6 +782,7 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
             .iter()
             .map(|(_, j)| j.chi2)
             .fold(f64::INFINITY, f64::min);
+        let mut singles: Vec<(f64, SingleFit<'_>)> = Vec::new();
         for (c, joint) in joints {
             let strong = nominal_chi2 - joint.chi2 > RELINEARISE_MIN_GAIN;
             let joint =
@@ -620,7 +796,7 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
             let p_value = chi2_p_value(joint.chi2, n.saturating_sub(k));
             let delta_aicc = aicc0 - a;
             let mut report = CandidateReport {
-                effect: c.name,
+                effect: c.name.to_string(),
                 parameters: c
                     .params
                     .iter()
@@ -646,7 +822,7 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
                 },
                 acts: joint.acts,
                 explains: delta_aicc > EXPLAINS_DELTA_AICC && p_value > MIN_P,
-                fitted_effect: Some(joint.effect.clone()),
+                fitted_effects: vec![joint.effect.clone()],
             };
             validate(
                 &mut ev,
@@ -656,7 +832,21 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
                 &significant,
                 (&joint.x, joint.variant),
             );
+            singles.push((
+                report.evidence.aicc,
+                SingleFit {
+                    candidate: c,
+                    x: joint.x.clone(),
+                    variant: joint.variant,
+                },
+            ));
             candidates.push(report);
+        }
+        // two effects at once: only when a gap stands that no single candidate explains
+        if omnibus && !candidates.iter().any(|c| c.explains) {
+            singles.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let singles: Vec<SingleFit<'_>> = singles.into_iter().map(|s| s.1).collect();
+            candidates.extend(pair_candidates(&mut ev, &singles, &gap_keys, (aicc0, n)));
         }
     }
     candidates.sort_by(|a, b| a.evidence.aicc.total_cmp(&b.evidence.aicc));
@@ -670,11 +860,11 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
     );
     let gap_after = match candidates
         .iter()
-        .find(|c| verdict.best.as_deref() == Some(c.effect))
-        .and_then(|c| c.fitted_effect.clone())
+        .find(|c| verdict.best.as_deref() == Some(c.effect.as_str()))
+        .map(|c| c.fitted_effects.clone())
     {
-        Some(e) => gap_entries(sessions, &ev.items(&[e]), base),
-        None => Vec::new(),
+        Some(e) if !e.is_empty() => gap_entries(sessions, &ev.items(&e), base),
+        _ => Vec::new(),
     };
     Ok(Diagnosis {
         sessions: sessions.iter().map(|s| s.label.clone()).collect(),
@@ -704,7 +894,7 @@ fn idle_candidate(
     let a = aicc(nominal_chi2, n, k);
     let gap = gap_pct(base, &base.predicted, significant);
     CandidateReport {
-        effect: c.name,
+        effect: c.name.to_string(),
         parameters: BTreeMap::new(),
         effect_spec: format!(
             "{} (acts on none of the sessions holding the gap: not fitted)",
@@ -728,7 +918,7 @@ fn idle_candidate(
         },
         acts: false,
         explains: false,
-        fitted_effect: None,
+        fitted_effects: Vec::new(),
     }
 }
 

@@ -42,12 +42,18 @@ impl Test {
     }
 }
 
-/// Named predictions (observable, value) of `test` for the rig `config` with `effect`.
-fn predict(config: &RigConfig, effect: &Effect, test: Test) -> Option<Vec<(String, f64)>> {
+/// Named predictions (observable, value) of `test` for the rig `config` with `effects`.
+fn predict(config: &RigConfig, effects: &[Effect], test: Test) -> Option<Vec<(String, f64)>> {
     let mut c = config.clone();
+    let apply = |c: &mut RigConfig, kind: TestKind| -> Option<()> {
+        for e in effects {
+            e.apply(c, kind).ok()?;
+        }
+        Some(())
+    };
     match test {
         Test::FreeFree => {
-            effect.apply(&mut c, TestKind::Hammer).ok()?;
+            apply(&mut c, TestKind::Hammer)?;
             let rotor = RigModel::build(&c).ok()?.free_rotor();
             let band = c.processing.hammer.band_hz;
             let modes = FreeFreeModes::of(&rotor).ok()?;
@@ -62,26 +68,27 @@ fn predict(config: &RigConfig, effect: &Effect, test: Test) -> Option<Vec<(Strin
             );
         }
         // a config that is not a run-up's still holds the magnetic pull off
-        Test::NotEnergised => {
-            effect.apply(&mut c, TestKind::Hammer).ok()?;
-        }
-        Test::Energised => {
-            effect.apply(&mut c, TestKind::Runup).ok()?;
-        }
+        Test::NotEnergised => apply(&mut c, TestKind::Hammer)?,
+        Test::Energised => apply(&mut c, TestKind::Runup)?,
         Test::Warmer => {
-            match *effect {
+            // the O-rings warmer than the fit found them, or than nominal
+            let warmer = |e: &Effect| match *e {
                 Effect::SupportTemperature { delta_c } => Effect::SupportTemperature {
                     delta_c: delta_c + WARMER_K,
-                }
-                .apply(&mut c, TestKind::Runup)
-                .ok()?,
-                _ => {
-                    effect.apply(&mut c, TestKind::Runup).ok()?;
-                    Effect::SupportTemperature { delta_c: WARMER_K }
-                        .apply(&mut c, TestKind::Runup)
-                        .ok()?
-                }
+                },
+                _ => e.clone(),
             };
+            for e in effects {
+                warmer(e).apply(&mut c, TestKind::Runup).ok()?;
+            }
+            if !effects
+                .iter()
+                .any(|e| matches!(e, Effect::SupportTemperature { .. }))
+            {
+                Effect::SupportTemperature { delta_c: WARMER_K }
+                    .apply(&mut c, TestKind::Runup)
+                    .ok()?;
+            }
         }
     }
     if c.supports.is_empty() {
@@ -127,9 +134,10 @@ pub fn suggest(sessions: &[Session], confounded: &[&CandidateReport]) -> String 
     let Some(config) = config else {
         return "no test can be predicted without a session".into();
     };
-    let effects: Vec<(&str, &Effect)> = confounded
+    let effects: Vec<(&str, &[Effect])> = confounded
         .iter()
-        .filter_map(|c| c.fitted_effect.as_ref().map(|e| (c.effect, e)))
+        .filter(|c| !c.fitted_effects.is_empty())
+        .map(|c| (c.effect.as_str(), c.fitted_effects.as_slice()))
         .collect();
     // a test of a kind the sessions already hold is not suggested: its data are in the fit,
     // and they did not tell the candidates apart
