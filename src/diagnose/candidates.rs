@@ -166,6 +166,15 @@ impl Candidate {
         }
     }
 
+    /// Its variants, or `[None]` for a candidate that has none.
+    pub fn variants_or_none(&self) -> Vec<Option<End>> {
+        if self.variants.is_empty() {
+            vec![None]
+        } else {
+            self.variants.iter().copied().map(Some).collect()
+        }
+    }
+
     /// The effect at its first start point: enough to tell which sessions' models it changes.
     pub fn probe(&self) -> Effect {
         self.effect(

@@ -313,8 +313,7 @@ fn fit_candidate(
 ) -> Option<FitOutcome> {
     let variants: Vec<Option<End>> = match warm {
         Some((_, v)) => vec![v],
-        None if c.variants.is_empty() => vec![None],
-        None => c.variants.iter().copied().map(Some).collect(),
+        None => c.variants_or_none(),
     };
     let starts = match warm {
         Some((x, _)) => vec![x.to_vec()],
@@ -477,24 +476,17 @@ fn fit_pair(
         .chain(&b.candidate.params)
         .map(|p| p.bound)
         .collect();
-    let variants = |c: &Candidate| -> Vec<Option<End>> {
-        if c.variants.is_empty() {
-            vec![None]
-        } else {
-            c.variants.iter().copied().map(Some).collect()
-        }
-    };
     let mut starts: Vec<PairStart> = Vec::new();
     for a_fixed in [true, false] {
         let mut grid: Vec<PairStart> = Vec::new();
         if a_fixed {
-            for vb in variants(b.candidate) {
+            for vb in b.candidate.variants_or_none() {
                 for g in b.candidate.start_points() {
                     grid.push((a.x.iter().chain(&g).copied().collect(), a.variant, vb));
                 }
             }
         } else {
-            for va in variants(a.candidate) {
+            for va in a.candidate.variants_or_none() {
                 for g in a.candidate.start_points() {
                     grid.push((g.iter().chain(&b.x).copied().collect(), va, b.variant));
                 }
