@@ -22,18 +22,18 @@ fn simulate(out: &Path, args: &[&str]) {
 const RAMP: &str =
     "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16},{hold_s=0.5}]";
 
-/// A hammer test of the free-free rotor, 6 hits, with an `--effect` if any.
-fn simulate_hammer(out: &Path, effect: Option<&str>) {
+/// A hammer test of the free-free rotor, 6 hits, with these `--effect`s.
+fn simulate_hammer(out: &Path, effects: &[&str]) {
     let config = common::config_path("free-free.toml");
     let mut args = vec!["--config", config.to_str().unwrap(), "--hits", "6"];
-    args.extend(effect.iter().flat_map(|e| ["--effect", *e]));
+    args.extend(effects.iter().flat_map(|e| ["--effect", *e]));
     simulate(out, &args);
 }
 
-/// A spin-up of the embedded default rig (seed 21, `RAMP`), with an `--effect` if any.
-fn simulate_runup(out: &Path, effect: Option<&str>) {
+/// A spin-up of the embedded default rig (seed 21, `RAMP`), with these `--effect`s.
+fn simulate_runup(out: &Path, effects: &[&str]) {
     let mut args = vec!["--seed", "21", "--set", RAMP];
-    args.extend(effect.iter().flat_map(|e| ["--effect", *e]));
+    args.extend(effects.iter().flat_map(|e| ["--effect", *e]));
     simulate(out, &args);
 }
 
@@ -84,7 +84,7 @@ fn show(label: &str, items: &[GapItem]) {
 fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("model.mcap");
-    simulate_hammer(&model, None);
+    simulate_hammer(&model, &[]);
     let r = analysed(&model);
     let items = hammer_gap_against(&r, None);
     show("hammer, the model", &items);
@@ -105,7 +105,7 @@ fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
     assert!(loc.observables.is_empty(), "{loc:?}");
 
     let heavy = dir.path().join("heavy.mcap");
-    simulate_hammer(&heavy, Some("added_mass:mass_g=5,position_mm=93"));
+    simulate_hammer(&heavy, &["added_mass:mass_g=5,position_mm=93"]);
     let r = analysed(&heavy);
     let items = hammer_gap_against(&r, None);
     show("hammer, 5 g the model lacks", &items);
@@ -135,7 +135,7 @@ fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
 fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("model.mcap");
-    simulate_runup(&model, None);
+    simulate_runup(&model, &[]);
     let r = analysed(&model);
     let items = runup_gap(r.runup.as_ref().unwrap());
     show("run-up, the model", &items);
@@ -160,7 +160,7 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
     );
 
     let stiff = dir.path().join("stiff.mcap");
-    simulate_runup(&stiff, Some("support_stiffness:scale=1.21"));
+    simulate_runup(&stiff, &["support_stiffness:scale=1.21"]);
     let r = analysed(&stiff);
     let items = runup_gap(r.runup.as_ref().unwrap());
     show("run-up, O-rings 21 % stiffer than modelled", &items);
@@ -215,9 +215,9 @@ fn diagnose_names_stiffer_o_rings_fits_their_scale_and_finds_no_gap_on_the_model
         dir.path().join("runup.mcap"),
         dir.path().join("stiff.mcap"),
     );
-    simulate_hammer(&hammer, None);
-    simulate_runup(&model, None);
-    simulate_runup(&stiff, Some("support_stiffness:scale=1.21"));
+    simulate_hammer(&hammer, &[]);
+    simulate_runup(&model, &[]);
+    simulate_runup(&stiff, &["support_stiffness:scale=1.21"]);
 
     let d = diagnose_json(&[&hammer, &model]);
     println!("model: {}", d["verdict"]);
@@ -273,8 +273,8 @@ fn diagnose_finds_o_rings_five_percent_stiffer_that_no_observable_shows_alone() 
         dir.path().join("hammer.mcap"),
         dir.path().join("stiff.mcap"),
     );
-    simulate_hammer(&hammer, None);
-    simulate_runup(&stiff, Some("support_stiffness:scale=1.05"));
+    simulate_hammer(&hammer, &[]);
+    simulate_runup(&stiff, &["support_stiffness:scale=1.05"]);
     let d = diagnose_json(&[&hammer, &stiff]);
     println!("O-rings 5 % stiffer: {}", d["verdict"]);
     let significant = d["gap"]
@@ -307,9 +307,9 @@ fn diagnose_finds_an_added_mass_and_declares_it_confounded_with_a_disk_at_that_e
         dir.path().join("runup.mcap"),
     );
     // 5 g at the shaft's end (93 mm): a point mass there and a thin disk there are one thing
-    let effect = Some("added_mass:mass_g=5,position_mm=93");
-    simulate_hammer(&hammer, effect);
-    simulate_runup(&runup, effect);
+    let effect = ["added_mass:mass_g=5,position_mm=93"];
+    simulate_hammer(&hammer, &effect);
+    simulate_runup(&runup, &effect);
     let d = diagnose_json(&[&hammer, &runup]);
     println!("5 g at 93 mm: {}", d["verdict"]);
     assert_eq!(d["verdict"]["best"], "added_mass", "{}", d["verdict"]);
@@ -376,31 +376,9 @@ fn diagnose_fits_two_effects_together_when_no_single_one_explains() {
         dir.path().join("hammer.mcap"),
         dir.path().join("runup.mcap"),
     );
-    let config = common::config_path("free-free.toml");
-    simulate(
-        &hammer,
-        &[
-            "--config",
-            config.to_str().unwrap(),
-            "--hits",
-            "6",
-            "--effect",
-            "added_mass:mass_g=8,position_mm=5",
-        ],
-    );
-    simulate(
-        &runup,
-        &[
-            "--seed",
-            "21",
-            "--set",
-            RAMP,
-            "--effect",
-            "added_mass:mass_g=8,position_mm=5",
-            "--effect",
-            "support_stiffness:scale=1.3",
-        ],
-    );
+    let mass = "added_mass:mass_g=8,position_mm=5";
+    simulate_hammer(&hammer, &[mass]);
+    simulate_runup(&runup, &[mass, "support_stiffness:scale=1.3"]);
     let d = diagnose_json(&[&hammer, &runup]);
     println!("8 g at 5 mm and O-rings x1.3: {}", d["verdict"]);
     // a disk at the far end with some inertia is a near double of the mass at this end on

@@ -548,6 +548,7 @@ fn pair_candidates(
     (aicc0, n): (f64, usize),
 ) -> Vec<CandidateReport> {
     let mut out = Vec::new();
+    let gap_before_pct = gap_pct(ev.base, &ev.base.predicted, gap_keys);
     for (i, j) in pairs_to_fit(singles.len()) {
         let (a, b) = (&singles[i], &singles[j]);
         let Some((effects, fit, predicted)) = fit_pair(ev, a, b) else {
@@ -579,7 +580,7 @@ fn pair_candidates(
                 .map(effect_spec)
                 .collect::<Vec<_>>()
                 .join(" + "),
-            gap_before_pct: gap_pct(ev.base, &ev.base.predicted, gap_keys),
+            gap_before_pct,
             gap_after_pct: gap_pct(ev.base, &predicted, gap_keys),
             heldout_gap_before_pct: None,
             heldout_gap_after_pct: None,
