@@ -8,7 +8,7 @@
 //! | `added_mass` | `mass_g` (0-50), `position_mm` | a point mass (a sensor, a spacer) |
 //! | `support_temperature` | `delta_c` (-20-60) | O-rings at `delta_c` above the temperature of their identification: WLF shift |
 //! | `support_stiffness` | `scale` (0.3-3) | every O-ring's complex stiffness times `scale` |
-//! | `magnetic_pull` | `stiffness_n_m` (0-5e5) | a negative radial stiffness at the active part's centre, run-ups only (the machine is energised) |
+//! | `magnetic_pull` | `stiffness_n_m` (0-1e7, and below the rig's static stability limit: `magnetic_pull_limit_n_m`, 7.9e5 for the default rig) | a negative radial stiffness at the active part's centre, run-ups only (the machine is energised) |
 //! | `bearing_stiffness` | `stiffness_n_m` (1e5-1e9) | the ball contact stiffness in series with the O-rings |
 //! | `overhung_disk` | `mass_g` (0-100), `transverse_inertia_kg_m2`, `polar_inertia_kg_m2`, `end` (`start` or `end`) | a disk at a shaft end |
 //!
@@ -21,6 +21,7 @@
 
 use crate::config::{PointMassSpec, RadialSpringSpec, RigConfig};
 use crate::record::TestKind;
+use crate::rig::RigModel;
 use std::collections::BTreeMap;
 use std::fmt;
 
@@ -141,7 +142,7 @@ impl Effect {
                 scale: take("scale", None, 0.3, 3.0)?,
             },
             "magnetic_pull" => Effect::MagneticPull {
-                stiffness_n_m: take("stiffness_n_m", None, 0.0, 5e5)?,
+                stiffness_n_m: take("stiffness_n_m", None, 0.0, 1e7)?,
             },
             "bearing_stiffness" => Effect::BearingStiffness {
                 stiffness_n_m: take("stiffness_n_m", None, 1e5, 1e9)?,
@@ -282,6 +283,34 @@ impl Effect {
     }
 }
 
+/// The magnetic pull at which the rig on its supports loses its static stiffness at the
+/// active part's centre, N/m: `1 / c`, `c` the static compliance there with every O-ring
+/// relaxed to its `k0` (in series with the balls) and the effects already in `config`. A pull
+/// past it pulls the rotor over onto its stops. `None` for a rig without supports (the pull
+/// does not apply); negative when the effects in `config` have already passed it (by
+/// as much).
+pub fn magnetic_pull_limit_n_m(config: &RigConfig) -> Result<Option<f64>, EffectError> {
+    let merr = |message: String| EffectError::Parameter {
+        effect: NAMES[4].to_string(),
+        message,
+    };
+    let mut c = config.clone();
+    // a pull of nothing puts a node at its point
+    let probe = Effect::MagneticPull { stiffness_n_m: 0.0 };
+    if !probe.apply(&mut c, TestKind::Runup)? {
+        return Ok(None);
+    }
+    let at_mm = c.radial_springs.last().map_or(0.0, |s| s.position_mm);
+    let model = RigModel::build(&c).map_err(|e| merr(format!("the rig's model: {e}")))?;
+    let (Some(supported), Some(node)) = (model.supported.as_ref(), model.node_at_mm(at_mm)) else {
+        return Ok(None);
+    };
+    let compliance_m_n = supported
+        .static_compliance_m_n(2 * node)
+        .map_err(|e| merr(format!("the rig's static stiffness: {e}")))?;
+    Ok(Some(1.0 / compliance_m_n))
+}
+
 impl fmt::Display for Effect {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let j = serde_json::to_value(self).map_err(|_| fmt::Error)?;
@@ -318,6 +347,63 @@ mod tests {
         assert!(e.to_string().contains("unknown"), "{e}");
         let e = Effect::parse("magnetic_pull:stiffness_n_m=1e4,colour=red").unwrap_err();
         assert!(e.to_string().contains("unknown parameter 'colour'"), "{e}");
+    }
+
+    #[test]
+    fn pull_limit_of_a_stiff_shaft_is_that_of_a_rigid_body_on_two_springs() {
+        let mut config = RigConfig::parse(
+            crate::config::DEFAULT_CONFIG,
+            std::path::Path::new("default"),
+        )
+        .unwrap();
+        for m in config.materials.values_mut() {
+            m.youngs_modulus_pa *= 1e4;
+        }
+        if let Some(e) = config
+            .active_part
+            .as_mut()
+            .and_then(|a| a.semi_structural_youngs_modulus_pa.as_mut())
+        {
+            *e *= 1e4;
+        }
+        // each support: its O-rings' k0 in parallel, in series with the balls
+        let k: Vec<(f64, f64)> = config
+            .supports
+            .iter()
+            .map(|s| {
+                let mount = s.maxwell_wiechert.k0_n_m * f64::from(s.orings);
+                (
+                    s.position_mm * 1e-3,
+                    1.0 / (1.0 / mount + 1.0 / s.ball_stiffness_n_m),
+                )
+            })
+            .collect();
+        let a = config.active_part.as_ref().unwrap();
+        let z = (a.start_mm + 0.5 * a.length_mm) * 1e-3;
+        // a rigid body: translation of the stiffness centre plus rotation about it
+        let k_sum: f64 = k.iter().map(|&(_, k)| k).sum();
+        let centre = k.iter().map(|&(zi, k)| k * zi).sum::<f64>() / k_sum;
+        let k_tilt: f64 = k.iter().map(|&(zi, k)| k * (zi - centre).powi(2)).sum();
+        let expected = 1.0 / (1.0 / k_sum + (z - centre).powi(2) / k_tilt);
+        let limit = magnetic_pull_limit_n_m(&config).unwrap().unwrap();
+        assert!((limit / expected - 1.0).abs() < 1e-3, "{limit} {expected}");
+        // the pull at 80 % of it leaves a fifth
+        let mut pulled = config.clone();
+        Effect::MagneticPull {
+            stiffness_n_m: 0.8 * limit,
+        }
+        .apply(&mut pulled, TestKind::Runup)
+        .unwrap();
+        let margin = magnetic_pull_limit_n_m(&pulled).unwrap().unwrap();
+        assert!((margin / limit - 0.2).abs() < 1e-6, "{margin} {limit}");
+        // the real shaft bends a little: its limit is lower
+        let flexible = RigConfig::parse(
+            crate::config::DEFAULT_CONFIG,
+            std::path::Path::new("default"),
+        )
+        .unwrap();
+        let real = magnetic_pull_limit_n_m(&flexible).unwrap().unwrap();
+        assert!(real < limit && real > 0.9 * limit, "{real} {limit}");
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! | `added_mass` | `mass_g` 0.1-50 (log), `position_mm` on the shaft | |
 //! | `support_temperature` | `delta_c` -20-60 (starts even in the WLF shift's log) | WLF constants (`effects`) |
 //! | `support_stiffness` | `scale` 0.3-3 (log) | |
-//! | `magnetic_pull` | `stiffness_n_m` 0-5e5 | |
+//! | `magnetic_pull` | `stiffness_n_m` 0 to 0.95 of the rig's static stability limit (`effects::magnetic_pull_limit_n_m`, 7.9e5 N/m for the default rig) | |
 //! | `bearing_stiffness` | `stiffness_n_m` 1e5-1e9 (log) | |
 //! | `overhung_disk` | `mass_g` 0.1-100 (log), `transverse_inertia_kg_m2` 0-1e-4, `end` (both tried, a parameter in the count) | polar inertia twice the transverse (a thin disk) |
 
@@ -33,6 +33,9 @@ pub struct Candidate {
     /// Parameters counted in the evidence (a discrete choice counts as one).
     pub counted_params: usize,
 }
+
+/// The share of the rig's static stability limit the magnetic pull is fitted up to.
+pub const PULL_LIMIT_SHARE: f64 = 0.95;
 
 fn p(name: &'static str, lo: f64, hi: f64, log: bool, starts: &[f64]) -> Parameter {
     Parameter {
@@ -60,9 +63,22 @@ fn temperature_starts() -> Vec<f64> {
 
 impl Candidate {
     /// The library's candidates for a shaft `shaft_length_mm` long whose bearings' ball
-    /// stiffness is `ball_stiffness_n_m` in the model (the fit starts there).
-    pub fn library(shaft_length_mm: f64, ball_stiffness_n_m: f64) -> Vec<Candidate> {
+    /// stiffness is `ball_stiffness_n_m` in the model (the fit starts there) and whose rotor
+    /// loses its static stiffness under a magnetic pull of `pull_limit_n_m` (`None` when the
+    /// pull acts on no session: the candidate is then not fitted, and its bound is moot).
+    pub fn library(
+        shaft_length_mm: f64,
+        ball_stiffness_n_m: f64,
+        pull_limit_n_m: Option<f64>,
+    ) -> Vec<Candidate> {
         let l = shaft_length_mm;
+        // the pull up to 0.95 of the limit: past it no model stands, and near it the
+        // rotor's whirl frequencies fall towards zero
+        let pull_max = PULL_LIMIT_SHARE * pull_limit_n_m.filter(|&k| k > 0.0).unwrap_or(0.0);
+        let pull_starts: Vec<f64> = [0.03, 0.12, 0.3, 0.55, 0.8]
+            .iter()
+            .map(|f| f * pull_max)
+            .collect();
         let positions: Vec<f64> = (0..9).map(|i| l * (0.02 + 0.96 * i as f64 / 8.0)).collect();
         let one = |name, params: Vec<Parameter>| Candidate {
             name,
@@ -104,13 +120,7 @@ impl Candidate {
             ),
             one(
                 "magnetic_pull",
-                vec![p(
-                    "stiffness_n_m",
-                    0.0,
-                    5e5,
-                    false,
-                    &[2e4, 1e5, 2.5e5, 4.5e5],
-                )],
+                vec![p("stiffness_n_m", 0.0, pull_max, false, &pull_starts)],
             ),
             one(
                 "bearing_stiffness",

@@ -30,8 +30,9 @@
 use super::candidates::Candidate;
 use super::gap::{GapItem, GapLocation, locate};
 use super::observe::{Baseline, Scope, Session, observe_with};
-use crate::effects::{Effect, End};
+use crate::effects::{Effect, End, magnetic_pull_limit_n_m};
 use crate::optim::{Bound, Settings, least_squares_with};
+use crate::record::TestKind;
 use nalgebra::DVector;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -718,7 +719,13 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
         .map(|s| s.ball_stiffness_n_m)
         .next()
         .unwrap_or(3e8);
-    let library = Candidate::library(first.config.shaft_length_mm(), ball);
+    // the magnetic pull is bounded by the run-ups' rigs: the least static stability limit
+    let pull_limit = sessions
+        .iter()
+        .filter(|s| s.test() == TestKind::Runup)
+        .filter_map(|s| magnetic_pull_limit_n_m(&s.config).ok().flatten())
+        .reduce(f64::min);
+    let library = Candidate::library(first.config.shaft_length_mm(), ball, pull_limit);
     let mut ev = Evaluator {
         sessions,
         base,

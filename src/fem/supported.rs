@@ -172,6 +172,25 @@ impl SupportedRotor {
         Ok(full - &self.basis * reduced)
     }
 
+    /// Static compliance at `dof`, m/N: the deflection there under a unit static force, the
+    /// mounts at their zero-frequency stiffness (every Maxwell branch relaxed). Negative or
+    /// infinite when the system has lost its static stiffness (a negative spring past the
+    /// stability limit).
+    pub fn static_compliance_m_n(&self, dof: usize) -> Result<f64, FemError> {
+        let n = self.full.dof_count();
+        if dof >= n {
+            return Err(FemError::Geometry(format!(
+                "DOF {dof} outside the {n} of the model"
+            )));
+        }
+        let mut solver = self.full.harmonic_solver();
+        solver.factor(0.0, 0.0)?;
+        let mut b = vec![C64::new(0.0, 0.0); n];
+        b[dof] = C64::new(1.0, 0.0);
+        solver.solve(&mut b);
+        Ok(b[dof].re)
+    }
+
     /// Index of the translation DOF of support `i`'s bearing mass.
     pub fn bearing_dof(&self, support: usize) -> usize {
         self.rotor.dof_count() + support

@@ -12,7 +12,7 @@ pub use hammer::HammerSim;
 pub use runup::RunupSim;
 
 use crate::config::{ChannelSpec, RigConfig};
-use crate::effects::{Effect, EffectError};
+use crate::effects::{Effect, EffectError, magnetic_pull_limit_n_m};
 use crate::fem::FemError;
 use crate::proto::SampleBlock;
 use crate::record::{Session, TestKind};
@@ -99,6 +99,28 @@ impl Simulation {
                     "the effect does not apply to this test; ignored"
                 );
             }
+        }
+        // a pull at or past the static stability limit leaves no rotor to spin
+        let pull_n_m: f64 = applied
+            .iter()
+            .map(|e| match e {
+                Effect::MagneticPull { stiffness_n_m } => *stiffness_n_m,
+                _ => 0.0,
+            })
+            .sum();
+        if pull_n_m > 0.0
+            && let Some(margin_n_m) = magnetic_pull_limit_n_m(&effective)?
+            && margin_n_m <= 0.0
+        {
+            return Err(SimError::Setup {
+                rig: config.rig.name.clone(),
+                message: format!(
+                    "magnetic_pull: stiffness_n_m = {pull_n_m} is at or past this rig's static \
+                     stability limit, {:.4e} N/m with the other effects: the rotor would be \
+                     pulled onto its stops",
+                    pull_n_m + margin_n_m
+                ),
+            });
         }
         let problems = effective.problems();
         if let Some(p) = problems.first() {
