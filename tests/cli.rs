@@ -124,6 +124,22 @@ fn simulate_refuses_a_bad_effect_and_a_bad_override_with_exit_2() {
         ),
         (vec!["--set", "nonsense"], "expected key.path=value"),
         (vec!["--hits", "3"], "--hits applies to hammer tests"),
+        // the default rig's static stability limit under a pull at the active part is 7.94e5
+        // N/m (the unit test in `effects` holds it to the rigid-body closed form), less on
+        // softer O-rings
+        (
+            vec!["--effect", "magnetic_pull:stiffness_n_m=8e5"],
+            "is at or past this rig's static stability limit",
+        ),
+        (
+            vec![
+                "--effect",
+                "magnetic_pull:stiffness_n_m=7e5",
+                "--effect",
+                "support_stiffness:scale=0.8",
+            ],
+            "stability limit, 6.4",
+        ),
     ] {
         let out = spinrig()
             .arg("simulate")

@@ -8,6 +8,7 @@
 use super::FemError;
 use super::eigen::C64;
 use super::supported::{Fidelity, SupportedRotor};
+use super::system::HarmonicSolver;
 use nalgebra::DVector;
 
 /// A point unbalance: amount `U = m e` at a node, at an angle on the rotor.
@@ -137,8 +138,28 @@ pub fn transmitted_forces(
     freq_rad_s: f64,
     speed_rad_s: f64,
 ) -> Result<Vec<C64>, FemError> {
-    let n = model.full.dof_count();
     let mut solver = model.system(fidelity).harmonic_solver();
+    transmitted_forces_in(
+        &mut solver,
+        model,
+        fidelity,
+        load_sets,
+        freq_rad_s,
+        speed_rad_s,
+    )
+}
+
+/// `transmitted_forces` in the caller's solver (of `model.system(fidelity)`): a sweep factors
+/// each of its speeds in the same buffers.
+pub fn transmitted_forces_in(
+    solver: &mut HarmonicSolver<'_>,
+    model: &SupportedRotor,
+    fidelity: Fidelity,
+    load_sets: &[&[(usize, C64)]],
+    freq_rad_s: f64,
+    speed_rad_s: f64,
+) -> Result<Vec<C64>, FemError> {
+    let n = model.full.dof_count();
     solver.factor(freq_rad_s, speed_rad_s)?;
     let mounts: Vec<(usize, C64)> = model
         .supports
