@@ -21,7 +21,7 @@ use crate::dsp::waterfall::{
     Waterfall, WaterfallBranch, WaterfallRow, WaterfallSettings, WaterfallStep, row_peaks,
 };
 use crate::fem::eigen::C64;
-use crate::fem::response::transmitted_forces_in;
+use crate::fem::response::transmitted_forces;
 use crate::fem::supported::Fidelity;
 use crate::predict::{CampbellReport, PredictOptions};
 use crate::proto as pb;
@@ -180,9 +180,8 @@ impl RunupModel {
                 .map(|u| [(u.node, C64::new(w * w, 0.0))])
                 .collect();
             let sets: Vec<&[(usize, C64)]> = loads.iter().map(|l| l.as_slice()).collect();
-            let forces =
-                transmitted_forces_in(&mut solver, supported, Fidelity::Reduced, &sets, w, w)
-                    .map_err(|e| e.to_string())?;
+            let forces = transmitted_forces(&mut solver, supported, Fidelity::Reduced, &sets, w, w)
+                .map_err(|e| e.to_string())?;
             for (row, f) in unit_response.iter_mut().zip(forces) {
                 row.push(f / case_mass);
             }

@@ -116,42 +116,12 @@ pub fn receptance(
         .collect()
 }
 
-/// Total force that the mounts pass to the case (N, complex amplitude) for forces `loads`
+/// Total force that the mounts pass to the case (N, complex amplitude), for each load set
 /// (node, complex amplitude in N on its translation) whirling at `freq_rad_s` (negative:
-/// backward) while the shaft spins at `speed_rad_s`.
-pub fn transmitted_force(
-    model: &SupportedRotor,
-    fidelity: Fidelity,
-    loads: &[(usize, C64)],
-    freq_rad_s: f64,
-    speed_rad_s: f64,
-) -> Result<C64, FemError> {
-    Ok(transmitted_forces(model, fidelity, &[loads], freq_rad_s, speed_rad_s)?[0])
-}
-
-/// `transmitted_force` for several load sets at one frequency and speed: the dynamic
-/// stiffness is factored once, and only the bearing coordinates of each response are formed.
+/// backward) while the shaft spins at `speed_rad_s`. The dynamic stiffness is factored once
+/// in `solver` (of `model.system(fidelity)`, reused over a sweep), and only the bearing
+/// coordinates of each response are formed.
 pub fn transmitted_forces(
-    model: &SupportedRotor,
-    fidelity: Fidelity,
-    load_sets: &[&[(usize, C64)]],
-    freq_rad_s: f64,
-    speed_rad_s: f64,
-) -> Result<Vec<C64>, FemError> {
-    let mut solver = model.system(fidelity).harmonic_solver();
-    transmitted_forces_in(
-        &mut solver,
-        model,
-        fidelity,
-        load_sets,
-        freq_rad_s,
-        speed_rad_s,
-    )
-}
-
-/// `transmitted_forces` in the caller's solver (of `model.system(fidelity)`): a sweep factors
-/// each of its speeds in the same buffers.
-pub fn transmitted_forces_in(
     solver: &mut HarmonicSolver<'_>,
     model: &SupportedRotor,
     fidelity: Fidelity,

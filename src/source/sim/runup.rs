@@ -13,7 +13,7 @@ use super::{Common, Next, SimError, clip};
 use crate::config::{ChannelSpec, ProfileStep, RigConfig, SimRunup};
 use crate::fem::campbell::Campbell;
 use crate::fem::eigen::C64;
-use crate::fem::response::transmitted_force;
+use crate::fem::response::transmitted_forces;
 use crate::fem::supported::{Fidelity, SupportedRotor};
 use crate::record::{Session, TestKind};
 use crate::rig::{RPM, RigModel};
@@ -205,6 +205,7 @@ impl RunupSim {
         let n_one = (profile.max_speed_rad_s / (ONE_X_STEP_RPM * RPM)).ceil() as usize + 2;
         let mut one = Vec::with_capacity(n_one);
         let mut two = Vec::with_capacity(n_one);
+        let mut solver = supported.system(fid).harmonic_solver();
         for i in 0..n_one {
             let w = i as f64 * ONE_X_STEP_RPM * RPM;
             let l1: Vec<(usize, C64)> = planes
@@ -226,10 +227,13 @@ impl RunupSim {
                 two.push(C64::new(0.0, 0.0));
                 continue;
             }
-            one.push(transmitted_force(supported, fid, &l1, w, w).map_err(model_err)? / case_mass);
-            two.push(
-                transmitted_force(supported, fid, &l2, 2.0 * w, w).map_err(model_err)? / case_mass,
-            );
+            let mut force = |loads: &[(usize, C64)], freq_rad_s: f64| {
+                transmitted_forces(&mut solver, supported, fid, &[loads], freq_rad_s, w)
+                    .map(|f| f[0] / case_mass)
+                    .map_err(model_err)
+            };
+            one.push(force(&l1, w)?);
+            two.push(force(&l2, 2.0 * w)?);
         }
         let centre = config
             .active_part
@@ -497,7 +501,8 @@ fn broadband_table(
     let f_max = BROADBAND_MAX_HZ.min(0.45 * sample_rate_hz);
     let nf = (f_max / BROADBAND_DF_HZ).floor() as usize + 1;
     let ns = (max_speed_rad_s / (BROADBAND_STEP_RPM * RPM)).ceil() as usize + 2;
-    let one = [(node, C64::new(1.0, 0.0))];
+    let one: [&[(usize, C64)]; 1] = [&[(node, C64::new(1.0, 0.0))]];
+    let mut solver = model.system(Fidelity::Reduced).harmonic_solver();
     (0..ns)
         .map(|i| {
             let speed = i as f64 * BROADBAND_STEP_RPM * RPM;
@@ -507,8 +512,18 @@ fn broadband_table(
                     if j == 0 {
                         return Ok(C64::new(0.0, 0.0));
                     }
-                    let fwd = transmitted_force(model, Fidelity::Reduced, &one, w, speed)?;
-                    let bwd = transmitted_force(model, Fidelity::Reduced, &one, -w, speed)?;
+                    let mut force = |freq_rad_s: f64| {
+                        transmitted_forces(
+                            &mut solver,
+                            model,
+                            Fidelity::Reduced,
+                            &one,
+                            freq_rad_s,
+                            speed,
+                        )
+                        .map(|f| f[0])
+                    };
+                    let (fwd, bwd) = (force(w)?, force(-w)?);
                     // taper the last 10 % of the band to zero
                     let taper =
                         ((f_max - j as f64 * BROADBAND_DF_HZ) / (0.1 * f_max)).clamp(0.0, 1.0);
