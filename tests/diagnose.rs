@@ -424,4 +424,14 @@ fn diagnose_fits_two_effects_together_when_no_single_one_explains() {
     assert!((mass_g / 8.0 - 1.0).abs() < 0.1, "{mass_g}");
     assert!((pos_mm - 5.0).abs() < 2.0, "{pos_mm}");
     assert!((scale / 1.3 - 1.0).abs() < 0.03, "{scale}");
+    // validated as a single candidate is: both parts fitted on the run-up alone (the O-rings
+    // do not act on the free rotor), held against the hammer test, whose gap the mass makes
+    assert_eq!(fit["validation_fitted_on"], "runup.mcap");
+    let held = |k: &str| fit[k].as_f64().unwrap();
+    let (before, after) = (
+        held("heldout_gap_before_pct"),
+        held("heldout_gap_after_pct"),
+    );
+    println!("  held out: {before:.2} -> {after:.2} %");
+    assert!(after < 0.3 * before, "{before} -> {after}");
 }

@@ -455,28 +455,10 @@ type PairStart = (Vec<f64>, Option<End>, Option<End>);
 /// start of each kind refined by least squares over both parts' parameters, the better end
 /// kept. A single fit absorbs what it can of both effects, so the other part's grid is
 /// searched about it before the two move together.
-fn fit_pair(
-    ev: &mut Evaluator<'_>,
-    a: &SingleFit<'_>,
-    b: &SingleFit<'_>,
-) -> Option<(Vec<Effect>, crate::optim::Fit, DVector<f64>)> {
+fn fit_pair(ev: &mut Evaluator<'_>, a: &SingleFit<'_>, b: &SingleFit<'_>) -> Option<PairFit> {
     let everyone = vec![true; ev.sessions.len()];
     let all = vec![true; ev.base.keys.len()];
     let whitener = ev.base.whitener(&all)?;
-    let ka = a.candidate.params.len();
-    let effects_at = |x: &[f64], va: Option<End>, vb: Option<End>| {
-        vec![
-            a.candidate.effect(&x[..ka], va),
-            b.candidate.effect(&x[ka..], vb),
-        ]
-    };
-    let bounds: Vec<Bound> = a
-        .candidate
-        .params
-        .iter()
-        .chain(&b.candidate.params)
-        .map(|p| p.bound)
-        .collect();
     let mut starts: Vec<PairStart> = Vec::new();
     for a_fixed in [true, false] {
         let mut grid: Vec<PairStart> = Vec::new();
@@ -495,7 +477,8 @@ fn fit_pair(
         }
         let mut best: Option<(f64, PairStart)> = None;
         for start in grid {
-            let Some((pred, _)) = ev.predict(&effects_at(&start.0, start.1, start.2), &everyone)
+            let Some((pred, _)) =
+                ev.predict(&pair_effects(a, b, &start.0, start.1, start.2), &everyone)
             else {
                 continue;
             };
@@ -511,11 +494,7 @@ fn fit_pair(
     }
     let mut best: Option<(crate::optim::Fit, Option<End>, Option<End>)> = None;
     for (x0, va, vb) in starts {
-        let mut residuals = |x: &[f64]| -> Option<DVector<f64>> {
-            let (pred, _) = ev.predict(&effects_at(x, va, vb), &everyone)?;
-            whitener.whiten(&pred)
-        };
-        let Some(fit) = least_squares_with(&mut residuals, &x0, &bounds, &FIT_SETTINGS) else {
+        let Some(fit) = refine_pair(ev, (a, b), (&x0, va, vb), &everyone, &all) else {
             continue;
         };
         if best.as_ref().is_none_or(|b| fit.cost < b.0.cost) {
@@ -523,9 +502,61 @@ fn fit_pair(
         }
     }
     let (fit, va, vb) = best?;
-    let effects = effects_at(&fit.params, va, vb);
+    let effects = pair_effects(a, b, &fit.params, va, vb);
     let (predicted, _) = ev.predict(&effects, &everyone)?;
-    Some((effects, fit, predicted))
+    Some(PairFit {
+        effects,
+        fit,
+        variants: (va, vb),
+        predicted,
+    })
+}
+
+/// A pair fitted on every session.
+struct PairFit {
+    effects: Vec<Effect>,
+    fit: crate::optim::Fit,
+    variants: (Option<End>, Option<End>),
+    predicted: DVector<f64>,
+}
+
+/// The two effects of a pair at parameters `x` (`a`'s, then `b`'s).
+fn pair_effects(
+    a: &SingleFit<'_>,
+    b: &SingleFit<'_>,
+    x: &[f64],
+    va: Option<End>,
+    vb: Option<End>,
+) -> Vec<Effect> {
+    let ka = a.candidate.params.len();
+    vec![
+        a.candidate.effect(&x[..ka], va),
+        b.candidate.effect(&x[ka..], vb),
+    ]
+}
+
+/// Least squares over both parts' parameters from `x0`, on the sessions in `which` against
+/// the observables in `mask`.
+fn refine_pair(
+    ev: &mut Evaluator<'_>,
+    (a, b): (&SingleFit<'_>, &SingleFit<'_>),
+    (x0, va, vb): (&[f64], Option<End>, Option<End>),
+    which: &[bool],
+    mask: &[bool],
+) -> Option<crate::optim::Fit> {
+    let whitener = ev.base.whitener(mask)?;
+    let bounds: Vec<Bound> = a
+        .candidate
+        .params
+        .iter()
+        .chain(&b.candidate.params)
+        .map(|p| p.bound)
+        .collect();
+    let mut residuals = |x: &[f64]| -> Option<DVector<f64>> {
+        let (pred, _) = ev.predict(&pair_effects(a, b, x, va, vb), which)?;
+        whitener.whiten(&pred)
+    };
+    least_squares_with(&mut residuals, x0, &bounds, &FIT_SETTINGS)
 }
 
 /// The pairs worth fitting among the single fits (best first): the best and the second
@@ -540,8 +571,7 @@ fn pairs_to_fit(count: usize) -> Vec<(usize, usize)> {
 }
 
 /// The pairs of `pairs_to_fit` among the single fits (best first), each fitted together and
-/// reported as a candidate named `a+b`, with its parameters named `a.param` and `b.param` (no
-/// validation fit: a pair is fitted on every session).
+/// reported as a candidate named `a+b`, with its parameters named `a.param` and `b.param`.
 fn pair_candidates(
     ev: &mut Evaluator<'_>,
     singles: &[SingleFit<'_>],
@@ -552,7 +582,13 @@ fn pair_candidates(
     let gap_before_pct = gap_pct(ev.base, &ev.base.predicted, gap_keys);
     for (i, j) in pairs_to_fit(singles.len()) {
         let (a, b) = (&singles[i], &singles[j]);
-        let Some((effects, fit, predicted)) = fit_pair(ev, a, b) else {
+        let Some(PairFit {
+            effects,
+            fit,
+            variants: (va, vb),
+            predicted,
+        }) = fit_pair(ev, a, b)
+        else {
             continue;
         };
         let k = a.candidate.counted_params + b.candidate.counted_params;
@@ -570,7 +606,7 @@ fn pair_candidates(
                     .iter()
                     .map(|p| format!("{}.{}", b.candidate.name, p.name)),
             );
-        out.push(CandidateReport {
+        let mut report = CandidateReport {
             effect: format!("{}+{}", a.candidate.name, b.candidate.name),
             parameters: names
                 .zip(fit.params.iter().zip(&fit.std_dev))
@@ -600,7 +636,36 @@ fn pair_candidates(
             acts: true,
             explains: delta_aicc > EXPLAINS_DELTA_AICC && p_value > MIN_P,
             fitted_effects: effects,
-        });
+        };
+        // a pair that explains (one the verdict may name) is validated as a single candidate
+        // is, both parts fitted on one session: one that both act on (a part that does not
+        // act on a session cannot be fitted on it)
+        if report.explains {
+            let acts: Vec<(bool, bool)> = ev
+                .sessions
+                .iter()
+                .map(|s| {
+                    let [ea, eb] = &report.fitted_effects[..] else {
+                        return (false, false);
+                    };
+                    (s.acted_on_by(ea), s.acted_on_by(eb))
+                })
+                .collect();
+            let both: Vec<bool> = acts.iter().map(|&(x, y)| x && y).collect();
+            let either: Vec<bool> = acts.iter().map(|&(x, y)| x || y).collect();
+            let x = fit.params.clone();
+            validate(
+                ev,
+                &mut report,
+                gap_keys,
+                (&both, &either),
+                |ev, which, mask| {
+                    let refit = refine_pair(ev, (a, b), (&x, va, vb), which, mask)?;
+                    Some(pair_effects(a, b, &refit.params, va, vb))
+                },
+            );
+        }
+        out.push(report);
     }
     out
 }
@@ -824,13 +889,17 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
                 explains: delta_aicc > EXPLAINS_DELTA_AICC && p_value > MIN_P,
                 fitted_effects: vec![joint.effect.clone()],
             };
+            let probe = c.probe();
+            let acted_on: Vec<bool> = sessions.iter().map(|s| s.acted_on_by(&probe)).collect();
             validate(
                 &mut ev,
-                c,
                 &mut report,
-                sessions,
                 &significant,
-                (&joint.x, joint.variant),
+                (&acted_on, &acted_on),
+                |ev, which, mask| {
+                    let warm = Some((joint.x.as_slice(), joint.variant));
+                    fit_candidate(ev, c, which, mask, warm).map(|f| vec![f.effect])
+                },
             );
             singles.push((
                 report.evidence.aicc,
@@ -922,24 +991,24 @@ fn idle_candidate(
     }
 }
 
-/// The validation fit: on the one session the candidate acts on with the largest nominal
-/// chi-square, held against the other sessions (their gap's observables).
+/// The validation fit: on the one session of those it can be fitted on alone (`fittable`)
+/// with the largest nominal chi-square, held against the other sessions (their gap's
+/// observables). `acted_on`: the sessions whose model the candidate changes. `refit` fits
+/// the candidate on that session alone (`None`: it failed, and no validation is reported).
 fn validate(
     ev: &mut Evaluator<'_>,
-    c: &Candidate,
     report: &mut CandidateReport,
-    sessions: &[Session],
     significant: &[bool],
-    warm: (&[f64], Option<End>),
+    (fittable, acted_on): (&[bool], &[bool]),
+    refit: impl FnOnce(&mut Evaluator<'_>, &[bool], &[bool]) -> Option<Vec<Effect>>,
 ) {
+    let sessions = ev.sessions;
     if sessions.len() < 2 {
         return;
     }
     let base = ev.base;
-    let probe = c.probe();
-    let acted_on: Vec<bool> = sessions.iter().map(|s| s.acted_on_by(&probe)).collect();
     let Some(fit_session) = (0..sessions.len())
-        .filter(|&s| acted_on[s])
+        .filter(|&s| fittable[s])
         .map(|s| {
             let mask: Vec<bool> = base.keys.iter().map(|(ks, _)| *ks == s).collect();
             let chi2 = base
@@ -960,10 +1029,10 @@ fn validate(
     // a candidate that acts on the fitting session only leaves the others at the nominal
     // prediction whatever its parameters: its joint fit is the validation fit
     let held = if acts_elsewhere {
-        let Some(fit) = fit_candidate(ev, c, &which, &mask, Some(warm)) else {
+        let Some(effects) = refit(ev, &which, &mask) else {
             return;
         };
-        let Some((held, _)) = ev.predict(std::slice::from_ref(&fit.effect), &others) else {
+        let Some((held, _)) = ev.predict(&effects, &others) else {
             return;
         };
         held
