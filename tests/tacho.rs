@@ -173,3 +173,49 @@ fn the_speed_falls_back_to_the_1x_line_while_the_tacho_is_out() {
     assert!(dropouts >= 2 && !vib.is_empty());
     assert!(worst(&tacho) < 5e-4 * 10.0 && worst(&vib) < 5e-3);
 }
+
+/// While the tacho gives edges the speed is the tacho's, even at low speed, where its
+/// estimate (the centre of 33 edges) lags the edges by a third of a second and more: the
+/// 1X-line fallback once took over there and read a natural frequency for the 1X (a false
+/// burst-limit alarm at 146 686 rpm, 0.84 s into a 314 rad/s^2 run-up).
+#[test]
+fn a_live_tacho_is_not_overruled_by_the_1x_line_at_low_speed() {
+    use spinrig::dsp::speed::SpeedMonitor;
+    use spinrig::dsp::tacho::SpeedSource;
+    // the session that showed it (seed 21, 8 g at 5 mm, O-rings x1.3), to 6000 rpm
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("rig-configs/etc-prototype.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let profile = "simulator.runup.profile=[{ramp_to_rpm=6000.0,rate_rad_s2=314.16},{hold_s=0.5}]";
+    let text = spinrig::config::apply_overrides(&text, &path, &[profile.into()]).unwrap();
+    let cfg = RigConfig::parse(&text, &path).unwrap();
+    let options = SimOptions {
+        seed: Some(21),
+        effects: [
+            "added_mass:mass_g=8,position_mm=5",
+            "support_stiffness:scale=1.3",
+        ]
+        .iter()
+        .map(|e| spinrig::effects::Effect::parse(e).unwrap())
+        .collect(),
+        ..Default::default()
+    };
+    let sim = Simulation::new(&cfg, &text, &options).unwrap();
+    let mut m = SpeedMonitor::new(Some("tacho"), Some("accel"), cfg.daq.sample_rate_hz, 1);
+    let (mut out, mut events) = (Vec::new(), Vec::new());
+    for b in sim {
+        m.push(&b, &mut out, &mut events);
+    }
+    let vibration: Vec<(f64, f64)> = out
+        .iter()
+        .filter(|e| e.source == SpeedSource::Vibration)
+        .map(|e| (e.time_s, e.speed_rpm))
+        .collect();
+    let tacho = out.len() - vibration.len();
+    println!(
+        "{tacho} tacho estimates, {} from the 1X line: {vibration:?}",
+        vibration.len()
+    );
+    assert!(tacho > 100);
+    // the first edges come within 0.2 s at this ramp (the shaft at 300 rpm after 0.1 s)
+    assert!(vibration.iter().all(|&(t, _)| t < 0.3), "{vibration:?}");
+}

@@ -915,6 +915,11 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
         if omnibus && !candidates.iter().any(|c| c.explains) {
             singles.sort_by(|a, b| a.0.total_cmp(&b.0));
             let singles: Vec<SingleFit<'_>> = singles.into_iter().map(|s| s.1).collect();
+            // the pairs take about four times as long as the single candidates: say why
+            tracing::info!(
+                pairs = pairs_to_fit(singles.len()).len(),
+                "no single candidate explains the gap: fitting two effects together"
+            );
             candidates.extend(pair_candidates(&mut ev, &singles, &gap_keys, (aicc0, n)));
         }
     }

@@ -1,7 +1,8 @@
 //! One speed stream from the tacho and the accelerometer's 1X line: tacho estimates whenever
-//! the tacho gives them, the vibration estimate when it has given none for `stale_s` (a
-//! dropout, a dead sensor, a drive without position feedback). Every estimate carries its
-//! source.
+//! the tacho gives them, the vibration estimate when it has given no edge for `stale_s` (a
+//! dropout, a dead sensor, a drive without position feedback). The tacho's freshness is its
+//! last edge, not its last estimate: an estimate is centred on 33 edges, a third of a second
+//! and more behind the edges below 3000 rpm. Every estimate carries its source.
 
 use super::tacho::{SpeedEstimate, TachoEdge, TachoEvent, TachoProcessor, TachoSettings};
 use super::vibration_speed::{VibrationSpeed, VibrationSpeedSettings};
@@ -13,6 +14,7 @@ pub struct SpeedMonitor {
     tacho: TachoProcessor,
     vibration: VibrationSpeed,
     stale_s: f64,
+    /// The tacho's last accepted edge, s.
     last_tacho_s: Option<f64>,
     last_tacho_rpm: Option<f64>,
     tacho_out: Vec<SpeedEstimate>,
@@ -68,8 +70,8 @@ impl SpeedMonitor {
                 &mut self.tacho_out,
                 events,
             );
+            self.last_tacho_s = self.tacho.last_edge_s();
             for e in self.tacho_out.drain(..) {
-                self.last_tacho_s = Some(e.time_s);
                 self.last_tacho_rpm = Some(e.speed_rpm);
                 out.push(e);
             }

@@ -117,6 +117,12 @@ impl TachoProcessor {
     }
 
     /// Pulses per revolution this processor was set up with.
+    /// Time of the last accepted edge, s: the tacho's last sign of life (its speed estimates
+    /// are centred `fit_edges / 2` edges earlier).
+    pub fn last_edge_s(&self) -> Option<f64> {
+        self.last_edge_s
+    }
+
     pub fn pulses_per_rev(&self) -> u32 {
         self.settings.pulses_per_rev
     }
