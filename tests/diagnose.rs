@@ -207,6 +207,19 @@ fn diagnose_json(files: &[&Path]) -> serde_json::Value {
     common::json_ok(&args)
 }
 
+/// A hammer test and a run-up (`hammer.mcap`, `runup.mcap`) simulated with these `--effect`s,
+/// diagnosed together.
+fn diagnose_simulated(hammer_effects: &[&str], runup_effects: &[&str]) -> serde_json::Value {
+    let dir = tempfile::tempdir().unwrap();
+    let (hammer, runup) = (
+        dir.path().join("hammer.mcap"),
+        dir.path().join("runup.mcap"),
+    );
+    simulate_hammer(&hammer, hammer_effects);
+    simulate_runup(&runup, runup_effects);
+    diagnose_json(&[&hammer, &runup])
+}
+
 #[test]
 fn diagnose_names_stiffer_o_rings_fits_their_scale_and_finds_no_gap_on_the_model() {
     let dir = tempfile::tempdir().unwrap();
@@ -268,14 +281,7 @@ const CHI2_13_P001: f64 = 34.528;
 fn diagnose_finds_o_rings_five_percent_stiffer_that_no_observable_shows_alone() {
     // the critical speed moves by 2.6 sigma, the rest by less, the chi-square is one the
     // noise allows: only the fit against the candidate (the likelihood-ratio test) sees it
-    let dir = tempfile::tempdir().unwrap();
-    let (hammer, stiff) = (
-        dir.path().join("hammer.mcap"),
-        dir.path().join("stiff.mcap"),
-    );
-    simulate_hammer(&hammer, &[]);
-    simulate_runup(&stiff, &["support_stiffness:scale=1.05"]);
-    let d = diagnose_json(&[&hammer, &stiff]);
+    let d = diagnose_simulated(&[], &["support_stiffness:scale=1.05"]);
     println!("O-rings 5 % stiffer: {}", d["verdict"]);
     let significant = d["gap"]
         .as_array()
@@ -301,16 +307,9 @@ fn diagnose_finds_o_rings_five_percent_stiffer_that_no_observable_shows_alone() 
 
 #[test]
 fn diagnose_finds_an_added_mass_and_declares_it_confounded_with_a_disk_at_that_end() {
-    let dir = tempfile::tempdir().unwrap();
-    let (hammer, runup) = (
-        dir.path().join("hammer.mcap"),
-        dir.path().join("runup.mcap"),
-    );
     // 5 g at the shaft's end (93 mm): a point mass there and a thin disk there are one thing
     let effect = ["added_mass:mass_g=5,position_mm=93"];
-    simulate_hammer(&hammer, &effect);
-    simulate_runup(&runup, &effect);
-    let d = diagnose_json(&[&hammer, &runup]);
+    let d = diagnose_simulated(&effect, &effect);
     println!("5 g at 93 mm: {}", d["verdict"]);
     assert_eq!(d["verdict"]["best"], "added_mass", "{}", d["verdict"]);
     let confounded: Vec<&str> = d["verdict"]["confounded_with"]
@@ -371,15 +370,8 @@ fn diagnose_names_a_heavy_end_disk_in_an_independent_tools_recording() {
 /// does (named, or declared confounded with its double), and its parameters are the truth's.
 #[test]
 fn diagnose_fits_two_effects_together_when_no_single_one_explains() {
-    let dir = tempfile::tempdir().unwrap();
-    let (hammer, runup) = (
-        dir.path().join("hammer.mcap"),
-        dir.path().join("runup.mcap"),
-    );
     let mass = "added_mass:mass_g=8,position_mm=5";
-    simulate_hammer(&hammer, &[mass]);
-    simulate_runup(&runup, &[mass, "support_stiffness:scale=1.3"]);
-    let d = diagnose_json(&[&hammer, &runup]);
+    let d = diagnose_simulated(&[mass], &[mass, "support_stiffness:scale=1.3"]);
     println!("8 g at 5 mm and O-rings x1.3: {}", d["verdict"]);
     // a disk at the far end with some inertia is a near double of the mass at this end on
     // both tests: the pair named, or declared confounded with it
