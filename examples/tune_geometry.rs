@@ -262,6 +262,7 @@ pub fn config_meshed(p: &[f64], kind: Kind, element_mm: f64) -> RigConfig {
         simulator: None,
         processing: Default::default(),
         acceptance: Default::default(),
+        diagnosis: Default::default(),
         daemon: Default::default(),
     }
 }

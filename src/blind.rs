@@ -8,6 +8,14 @@
 //! second spin-up (other ramp) that it never sees, on which the fitted effect is validated.
 //! Sessions are simulated and analysed in memory (the recording code path is the replay's;
 //! here nothing is written).
+//!
+//! By default the cases are realistic (`Realism`): each draws what a real rig does not tell
+//! the model, so that the simulator stops sharing the diagnosis' assumptions: every free-free
+//! mode's damping over the range of real rotors, DAQ noise up to 30 times the config's, the
+//! hit and the accelerometer placed a millimetre or so from where the session record says,
+//! the response channel's sensitivity a few percent off, and hits that overload the force
+//! channel. `--ideal` runs the earlier cases, whose truth damps, places and senses exactly as
+//! the model assumes.
 
 use crate::analysis::{HammerAnalysis, RunupAnalysis};
 use crate::config::RigConfig;
@@ -57,10 +65,71 @@ impl Hidden {
     }
 }
 
+/// What a real rig does not tell the model, drawn per realistic case.
+#[derive(Clone, Debug, Serialize)]
+pub struct Realism {
+    /// Damping ratio of each elastic free-free mode in order (log-uniform, 0.1 to 0.6 %;
+    /// the model's `eta / 2` is 0.05 %).
+    pub modal_damping_ratios: Vec<f64>,
+    /// On every channel's noise, on top of the nominal spread (log-uniform, 1 to 30).
+    pub noise_scale: f64,
+    /// Each measurement point's true position less the one recorded, mm (normal, 1 mm; kept
+    /// on the shaft); a point mass at a point (the accelerometer) goes with it.
+    pub placement_error_mm: Vec<f64>,
+    /// Relative error of the response channel's sensitivity (uniform, +/- 5 %).
+    pub gain_error: f64,
+    /// Share of the hits that overload the force channel (the trigger must reject them).
+    pub overload_rate: f64,
+}
+
+impl Realism {
+    fn draw(rng: &mut Rng, points: usize) -> Self {
+        Self {
+            modal_damping_ratios: (0..6).map(|_| log_uniform(rng, 1e-3, 6e-3)).collect(),
+            noise_scale: log_uniform(rng, 1.0, 30.0),
+            placement_error_mm: (0..points).map(|_| rng.normal()).collect(),
+            gain_error: rng.range(-0.05, 0.05),
+            overload_rate: 0.15,
+        }
+    }
+
+    /// The true rig of a session: damping, noise, placement and overloads applied.
+    fn apply(&self, c: &mut RigConfig) {
+        for ch in &mut c.channels {
+            ch.noise_rms *= self.noise_scale;
+        }
+        let length_mm = c.shaft_length_mm();
+        let moved: Vec<(f64, f64)> = c
+            .measurement_points
+            .iter_mut()
+            .zip(&self.placement_error_mm)
+            .map(|(p, e)| {
+                let was = p.position_mm;
+                p.position_mm = (was + e).clamp(0.0, length_mm);
+                (was, p.position_mm)
+            })
+            .collect();
+        for m in &mut c.point_masses {
+            if let Some(&(_, now)) = moved
+                .iter()
+                .find(|(was, _)| (*was - m.position_mm).abs() < 1e-9)
+            {
+                m.position_mm = now;
+            }
+        }
+        if let Some(h) = c.simulator.as_mut().and_then(|s| s.hammer.as_mut()) {
+            h.modal_damping_ratios = self.modal_damping_ratios.clone();
+            h.overload_rate = self.overload_rate;
+        }
+    }
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct CaseReport {
     pub case: usize,
     pub hidden: Hidden,
+    /// What the realistic case drew (none: an ideal case).
+    pub realism: Option<Realism>,
     pub class: String,
     /// Nuisance drawn: E, density, diameters, relative; noise scale.
     pub nuisance: [f64; 4],
@@ -215,13 +284,16 @@ fn true_config(
     Ok(c)
 }
 
-/// Simulates one session of the true rig and analyses it against the nominal config.
+/// Simulates one session of the true rig and analyses it against the nominal config, at the
+/// points the nominal config names (where the operator believes the hits and the sensor
+/// are); the response channel's samples times `gain` (its sensitivity's error).
 fn session(
     nominal: &RigConfig,
     nominal_toml: &str,
     truth: &RigConfig,
     seed: u64,
     label: &str,
+    gain: f64,
 ) -> Result<Session, String> {
     let hammer = truth
         .test
@@ -234,14 +306,34 @@ fn session(
     };
     let sim = Simulation::new(truth, nominal_toml, &options).map_err(|e| e.to_string())?;
     let meta = sim.session();
+    let response = nominal
+        .channel(crate::signal::ChannelRole::Response)
+        .map(|c| c.name.clone())
+        .unwrap_or_default();
+    let sensed = move |mut b: crate::proto::SampleBlock| {
+        if b.channel == response && gain != 1.0 {
+            b.samples
+                .iter_mut()
+                .for_each(|x| *x = (f64::from(*x) * gain) as f32);
+        }
+        b
+    };
     let measurement = match meta.test {
         TestKind::Hammer => {
+            let point = |name: Option<&String>| {
+                name.and_then(|n| nominal.point_mm(n))
+                    .ok_or("the nominal config names no such test point")
+            };
+            let t = nominal
+                .test
+                .as_ref()
+                .ok_or("the nominal config has no [test]")?;
             let (exc, resp) = (
-                meta.excitation_point_mm.ok_or("no excitation point")?,
-                meta.response_point_mm.ok_or("no response point")?,
+                point(t.excitation_point.as_ref())?,
+                point(t.response_point.as_ref())?,
             );
             let mut a = HammerAnalysis::new(nominal, exc, resp)?;
-            for block in sim {
+            for block in sim.map(sensed) {
                 a.push(&block);
             }
             Measurement::Hammer {
@@ -253,7 +345,7 @@ fn session(
         _ => {
             let mut a = RunupAnalysis::new(nominal)?;
             let mut out = Vec::new();
-            for block in sim {
+            for block in sim.map(sensed) {
                 a.push(&block, &mut out);
                 out.clear();
             }
@@ -310,6 +402,7 @@ fn run_case(
     index: usize,
     seed: u64,
     rigs: &Rigs,
+    realistic: bool,
 ) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), String> {
     let started = std::time::Instant::now();
     let mut rng = Rng::fork(seed, index as u64);
@@ -342,16 +435,40 @@ fn run_case(
         log_uniform(&mut rng, 0.5, 2.0),
     ];
     let s0 = seed.wrapping_mul(1000).wrapping_add(10 * index as u64);
-    let th = true_config(hammer, &hidden, &nuisance, TestKind::Hammer)?;
-    let tr = true_config(runup, &hidden, &nuisance, TestKind::Runup)?;
-    let tr_b = true_config(runup_b, &hidden, &nuisance, TestKind::Runup)?;
+    // drawn from a stream of its own, so that the ideal cases stay what they were
+    let realism = realistic.then(|| {
+        Realism::draw(
+            &mut Rng::fork(seed ^ 0x7ea1, index as u64),
+            hammer.measurement_points.len(),
+        )
+    });
+    let truth = |nominal: &RigConfig, test| -> Result<RigConfig, String> {
+        let mut c = true_config(nominal, &hidden, &nuisance, test)?;
+        if let Some(r) = &realism {
+            r.apply(&mut c);
+        }
+        Ok(c)
+    };
+    let (th, tr, tr_b) = (
+        truth(hammer, TestKind::Hammer)?,
+        truth(runup, TestKind::Runup)?,
+        truth(runup_b, TestKind::Runup)?,
+    );
+    let gain = 1.0 + realism.as_ref().map_or(0.0, |r| r.gain_error);
     let seen = vec![
-        session(hammer, HAMMER_TOML, &th, s0 + 1, "hammer")?,
-        session(runup, runup_text, &tr, s0 + 2, "run-up")?,
+        session(hammer, HAMMER_TOML, &th, s0 + 1, "hammer", gain)?,
+        session(runup, runup_text, &tr, s0 + 2, "run-up", gain)?,
     ];
     let withheld = vec![
-        session(hammer, HAMMER_TOML, &th, s0 + 3, "hammer (withheld)")?,
-        session(runup_b, runup_b_text, &tr_b, s0 + 4, "run-up (withheld)")?,
+        session(hammer, HAMMER_TOML, &th, s0 + 3, "hammer (withheld)", gain)?,
+        session(
+            runup_b,
+            runup_b_text,
+            &tr_b,
+            s0 + 4,
+            "run-up (withheld)",
+            gain,
+        )?,
     ];
     let base = Baseline::new(&seen)?;
     let d = diagnose_with(&seen, &base)?;
@@ -380,6 +497,7 @@ fn run_case(
         case: index,
         class: hidden.class(),
         hidden,
+        realism,
         nuisance,
         effect_chi2,
         detectable,
@@ -399,8 +517,9 @@ fn run_case(
 pub fn case(
     index: usize,
     seed: u64,
+    realistic: bool,
 ) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), String> {
-    run_case(index, seed, &Rigs::new()?)
+    run_case(index, seed, &Rigs::new()?, realistic)
 }
 
 /// Chi-square of the change an effect makes to the predicted observables; infinite when the
@@ -447,8 +566,8 @@ fn withheld_gap(
     Ok((Some(before), after))
 }
 
-/// Runs `n` cases from `seed` (two at a time) and scores them.
-pub fn run(n: usize, seed: u64) -> Result<BlindReport, String> {
+/// Runs `n` cases from `seed` (two at a time), realistic or ideal, and scores them.
+pub fn run(n: usize, seed: u64, realistic: bool) -> Result<BlindReport, String> {
     let started = std::time::Instant::now();
     let workers = std::thread::available_parallelism()
         .map_or(1, |p| p.get())
@@ -464,7 +583,7 @@ pub fn run(n: usize, seed: u64) -> Result<BlindReport, String> {
                     if i >= n {
                         break;
                     }
-                    let r = run_case(i, seed, &rigs).map(|(c, _)| c);
+                    let r = run_case(i, seed, &rigs, realistic).map(|(c, _)| c);
                     match &r {
                         Ok(c) => tracing::info!(
                             case = i,
@@ -512,7 +631,11 @@ fn score(seed: u64, cases: Vec<CaseReport>, wall_time_s: f64) -> BlindReport {
         .iter()
         .filter(|c| matches!(c.hidden, Hidden::Single(_)) && c.detectable)
         .collect();
-    let named = |c: &CaseReport| c.best.as_deref() == Some(c.class.as_str()) && c.verdict != "none";
+    // named: explained by the truth, or ambiguous with the truth ranked first
+    let named = |c: &CaseReport| {
+        c.best.as_deref() == Some(c.class.as_str())
+            && (c.verdict == c.class || c.verdict == "ambiguous")
+    };
     let hits = single.iter().filter(|c| named(c)).count();
     let undeclared = single
         .iter()

@@ -20,6 +20,7 @@ pub mod effects;
 pub mod export;
 pub mod fem;
 pub mod live;
+pub mod measured;
 pub mod optim;
 pub mod plots;
 pub mod predict;

@@ -52,11 +52,19 @@ enum Command {
 #[derive(Args)]
 struct DiagnoseArgs {
     /// Recordings (.mcap) of hammer tests and run-ups of the same rotor.
-    #[arg(required_unless_present = "blind")]
+    #[arg(required_unless_present_any = ["blind", "measured"])]
     files: Vec<PathBuf>,
-    /// Hold them against this rig config instead of the one attached to each recording.
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
+    /// A table of values measured elsewhere (a report, another tool): free-free natural
+    /// frequencies and critical speeds with their uncertainties and rigs (TOML; see
+    /// docs/diagnose.md), diagnosed with the recordings, if any.
+    #[arg(long, value_name = "FILE", conflicts_with = "blind")]
+    measured: Vec<PathBuf>,
+    /// Rig config instead of the one attached: `CONFIG` for every recording, or
+    /// `RECORDING=CONFIG` for one (repeat for others; a hammer test and a run-up of one rotor
+    /// are two rigs). A recording with none attached and none given is held against the
+    /// embedded config its session's rig names.
+    #[arg(long, value_name = "[RECORDING=]CONFIG")]
+    config: Vec<String>,
     /// Write gap.svg (each observable's error before and after the verdict's effect) here.
     #[arg(long, value_name = "DIR")]
     plots: Option<PathBuf>,
@@ -67,6 +75,10 @@ struct DiagnoseArgs {
     /// Seed of the blind cases.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// With --blind: the ideal cases, whose truth damps, places and senses exactly as the
+    /// model assumes (the earlier scores), instead of the realistic ones.
+    #[arg(long, requires = "blind")]
+    ideal: bool,
     /// With --blind: diagnose only case K of the run (its hidden effect and the whole
     /// diagnosis, as for recordings).
     #[arg(long, value_name = "K", requires = "blind")]
@@ -674,6 +686,55 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
     ended.map_or(Ok(()), Err)
 }
 
+/// Each recording's `--config`: `CONFIG` for all of them, `RECORDING=CONFIG` for one (by
+/// its path as given or its file name); `None` where none is given.
+fn configs_per_file(
+    specs: &[String],
+    files: &[PathBuf],
+) -> Result<Vec<Option<RigConfig>>, Failure> {
+    let mut out: Vec<Option<RigConfig>> = vec![None; files.len()];
+    let mut every: Option<RigConfig> = None;
+    for spec in specs {
+        let target = spec
+            .split_once('=')
+            .filter(|_| !std::path::Path::new(spec).is_file());
+        let Some((recording, config)) = target else {
+            if every.is_some() {
+                return Err(Failure::BadInput(format!(
+                    "--config {spec}: a config for every recording was given twice (use RECORDING=CONFIG for one)"
+                )));
+            }
+            every = load_optional_config(Some(std::path::Path::new(spec)))?;
+            continue;
+        };
+        let matches: Vec<usize> = files
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| {
+                f.as_os_str() == recording
+                    || f.file_name()
+                        .is_some_and(|n| n == std::ffi::OsStr::new(recording))
+            })
+            .map(|(i, _)| i)
+            .collect();
+        let [i] = matches[..] else {
+            return Err(Failure::BadInput(format!(
+                "--config {spec}: '{recording}' is {} of the recordings given",
+                if matches.is_empty() {
+                    "none"
+                } else {
+                    "more than one"
+                }
+            )));
+        };
+        out[i] = load_optional_config(Some(std::path::Path::new(config)))?;
+    }
+    Ok(out
+        .into_iter()
+        .map(|c| c.or_else(|| every.clone()))
+        .collect())
+}
+
 /// The `--config` of commands that otherwise use each recording's attached config.
 fn load_optional_config(path: Option<&std::path::Path>) -> Result<Option<RigConfig>, Failure> {
     path.map(RigConfig::load)
@@ -711,7 +772,8 @@ fn replay_analysed(
 
 fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
     if let Some(k) = args.case {
-        let (case, d) = spinrig::blind::case(k, args.seed).map_err(Failure::BadInput)?;
+        let (case, d) =
+            spinrig::blind::case(k, args.seed, !args.ideal).map_err(Failure::BadInput)?;
         if args.json {
             return print_json(&serde_json::json!({ "case": case, "diagnosis": d }));
         }
@@ -728,17 +790,17 @@ fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
         return Ok(());
     }
     if let Some(n) = args.blind {
-        let report = spinrig::blind::run(n, args.seed).map_err(Failure::BadInput)?;
+        let report = spinrig::blind::run(n, args.seed, !args.ideal).map_err(Failure::BadInput)?;
         if args.json {
             return print_json(&report);
         }
         out!("{}", report.table());
         return Ok(());
     }
-    let config = load_optional_config(args.config.as_deref())?;
+    let configs = configs_per_file(&args.config, &args.files)?;
     let started = std::time::Instant::now();
     let mut sessions = Vec::new();
-    for path in &args.files {
+    for (path, config) in args.files.iter().zip(&configs) {
         let file = path.display().to_string();
         let r = replay_analysed(path, config.as_ref())?;
         let label = path
@@ -748,6 +810,9 @@ fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
             spinrig::diagnose::Session::from_replay(&r, &label)
                 .map_err(|e| Failure::BadInput(format!("{file}: {e}")))?,
         );
+    }
+    for table in &args.measured {
+        sessions.extend(spinrig::measured::sessions(table).map_err(Failure::BadInput)?);
     }
     let analysed_s = started.elapsed().as_secs_f64();
     let d = spinrig::diagnose::diagnose(&sessions).map_err(Failure::BadInput)?;

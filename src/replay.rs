@@ -7,7 +7,7 @@ use crate::proto::{IngestEvent, SampleBlock};
 use crate::record::{Recorder, Session};
 use crate::signal::Tallies;
 use crate::source::can::{CandumpError, CandumpReader, DecodeStats, Decoded, FrameDecoder};
-use crate::source::mcap::{Item, McapReadError, McapReader, SummaryStats, summary_stats};
+use crate::source::mcap::{Item, McapReadError, McapReader, SummaryStats, prelude, summary_stats};
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -140,6 +140,21 @@ pub fn replay_mcap(
     let mut messages = Vec::new();
     let mut analysis_tried = false;
     let mut error = None;
+    // the session record and the config wherever the writer put them: the analysis and the
+    // re-recording need both before the first block
+    let head = prelude(path);
+    if let Some(m) = head.metadata.get(crate::record::SESSION_METADATA) {
+        report.session = m.clone();
+    }
+    if let Some(c) = head.attachments.get(crate::record::CONFIG_ATTACHMENT) {
+        report.config_attached = true;
+        config_text = Some(String::from_utf8_lossy(c).into_owned());
+        if options.record.is_some() {
+            pending_session = Some(session_from(&report.session, c, "mcap"));
+        }
+    }
+    let mut session_seen = !report.session.is_empty();
+    let mut config_seen = config_text.is_some();
     for item in reader.by_ref() {
         let item = match item {
             Ok(i) => i,
@@ -198,13 +213,20 @@ pub fn replay_mcap(
                     *report.ingest_events.entry(e.kind).or_insert(0) += e.count;
                 }
             }
-            Item::Metadata { name, metadata } if name == crate::record::SESSION_METADATA => {
+            // read already by the prelude (unless it stopped short of them)
+            Item::Metadata { name, metadata }
+                if name == crate::record::SESSION_METADATA && !session_seen =>
+            {
                 report.session = metadata.clone();
+                session_seen = true;
             }
-            Item::Attachment { name, data, .. } if name == crate::record::CONFIG_ATTACHMENT => {
+            Item::Attachment { name, data, .. }
+                if name == crate::record::CONFIG_ATTACHMENT && !config_seen =>
+            {
                 report.config_attached = true;
+                config_seen = true;
                 config_text = Some(String::from_utf8_lossy(data).into_owned());
-                if options.record.is_some() {
+                if options.record.is_some() && recorder.is_none() {
                     pending_session = Some(session_from(&report.session, data, "mcap"));
                 }
             }
@@ -286,17 +308,27 @@ fn session_analysis(
         return Ok(None);
     }
     let parsed;
-    let config = match config {
-        Some(c) => c,
-        None => {
-            let text =
-                config_text.ok_or("the recording has no rig config attached (give --config)")?;
+    let config = match (config, config_text) {
+        (Some(c), _) => c,
+        (None, Some(text)) => {
             let origin = PathBuf::from(format!(
                 "{}:{}",
                 path.display(),
                 crate::record::CONFIG_ATTACHMENT
             ));
             parsed = RigConfig::parse(text, &origin).map_err(|e| e.to_string())?;
+            &parsed
+        }
+        (None, None) => {
+            // none attached, none given: the embedded config of the session's rig
+            let rig = session.get("rig").map(String::as_str).unwrap_or("");
+            let (c, file) = crate::config::embedded_named(rig).map_err(|e| {
+                format!(
+                    "no rig config: the recording has none attached, none was given (--config), and {e}"
+                )
+            })?;
+            tracing::info!(file = %path.display(), config = file, "no rig config attached: using the embedded config of rig '{rig}'");
+            parsed = c;
             &parsed
         }
     };

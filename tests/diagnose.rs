@@ -94,12 +94,13 @@ fn hammer_gap_is_empty_on_the_model_and_names_the_mode_an_added_mass_moves() {
             .any(|i| i.observable.starts_with("free_free.mode1"))
     );
     assert!(items.iter().any(|i| i.observable.starts_with("frf.")));
-    // the window-corrected damping against half the modal loss factor
-    let zeta1 = items
-        .iter()
-        .find(|i| i.observable == "free_free.mode1.damping_ratio")
-        .unwrap();
-    assert!(zeta1.error_pct.abs() < 2.0, "{zeta1:?}");
+    // the damping is the model's assumption, estimated from the data: no observable
+    assert!(
+        !items
+            .iter()
+            .any(|i| i.observable.ends_with(".damping_ratio")),
+        "{items:?}"
+    );
     let loc = locate(&items);
     println!("  -> {}", loc.summary);
     assert!(loc.observables.is_empty(), "{loc:?}");
@@ -137,7 +138,7 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
     let model = dir.path().join("model.mcap");
     simulate_runup(&model, &[]);
     let r = analysed(&model);
-    let items = runup_gap(r.runup.as_ref().unwrap());
+    let items = runup_gap(r.runup.as_ref().unwrap(), &Default::default());
     show("run-up, the model", &items);
     // held against the model again (as the diagnosis does), the waterfall's branches come
     // with the model's whirl frequencies: on the model they sit within the 2 % a hump is held to
@@ -162,7 +163,7 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
     let stiff = dir.path().join("stiff.mcap");
     simulate_runup(&stiff, &["support_stiffness:scale=1.21"]);
     let r = analysed(&stiff);
-    let items = runup_gap(r.runup.as_ref().unwrap());
+    let items = runup_gap(r.runup.as_ref().unwrap(), &Default::default());
     show("run-up, O-rings 21 % stiffer than modelled", &items);
     // stiffer mounts raise the lowest branch (about 3.7 kHz) above the model's
     let stiff_branches = branch_gap(&r);
@@ -194,7 +195,7 @@ fn branch_gap(r: &spinrig::replay::ReplayReport) -> Vec<GapItem> {
     let config = r.analysis_config.as_deref().unwrap();
     let again =
         spinrig::analysis::RunupAnalysis::repredicted(config, r.runup.as_ref().unwrap()).unwrap();
-    runup_gap(&again)
+    runup_gap(&again, &Default::default())
         .into_iter()
         .filter(|i| i.observable.starts_with("waterfall."))
         .collect()
@@ -274,8 +275,8 @@ fn diagnose_names_stiffer_o_rings_fits_their_scale_and_finds_no_gap_on_the_model
     }
 }
 
-/// Chi-square of 13 degrees of freedom with an upper tail of 1e-3 (from tables).
-const CHI2_13_P001: f64 = 34.528;
+/// Chi-square of 11 degrees of freedom with an upper tail of 1e-3 (from tables).
+const CHI2_11_P001: f64 = 31.264;
 
 #[test]
 fn diagnose_finds_o_rings_five_percent_stiffer_that_no_observable_shows_alone() {
@@ -291,8 +292,10 @@ fn diagnose_finds_o_rings_five_percent_stiffer_that_no_observable_shows_alone() 
         .count();
     assert_eq!(significant, 0, "{}", d["location"]);
     let chi2 = d["nominal_chi2"].as_f64().unwrap();
-    assert_eq!(d["observables"], 13);
-    assert!(chi2 < CHI2_13_P001, "{chi2}");
+    // two free-free frequencies, the critical and its amplification factor, seven 1X ranges
+    // (the modes' damping is no observable: it is estimated from the data)
+    assert_eq!(d["observables"], 11);
+    assert!(chi2 < CHI2_11_P001, "{chi2}");
     assert_eq!(d["gap_present"], true);
     assert_eq!(
         d["verdict"]["effect"], "support_stiffness",

@@ -36,6 +36,9 @@ pub struct HammerResults {
     pub hits: Vec<HitReport>,
     pub frf: Option<FrfReport>,
     pub modes: Vec<ModeEstimate>,
+    /// Why `modes` is empty though hits were recorded (too few accepted hits), if so.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modes_limit: Option<String>,
     pub comparison: Vec<ModeComparison>,
     pub verdict: Option<Verdict>,
     /// The limits in force: natural-frequency tolerance, %, and the least coherence.
@@ -47,6 +50,16 @@ pub struct HammerResults {
 /// their static flexibility (`FreeFreeModes::up_to`: the FRF in the band within 1e-4 of the
 /// complete modal sum).
 const MODES_UP_TO_BAND_TOPS: f64 = 4.0;
+
+/// One of the model's free-free modes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PredictedMode {
+    /// Its index among the model's modes (rigid ones first).
+    pub index: usize,
+    pub freq_hz: f64,
+    /// The model's own damping ratio: half the modal loss factor.
+    pub damping_ratio: f64,
+}
 
 pub struct HammerAnalysis {
     processor: HammerProcessor,
@@ -120,22 +133,34 @@ impl HammerAnalysis {
 
     /// Predicted free-free modes from the band's bottom to `max_hz` (which may lie above the
     /// band, up to the modes the model keeps): natural frequency and damping ratio (half the
-    /// modal loss factor: hysteretic damping of the materials).
-    pub fn predicted_modes_to(&self, max_hz: f64) -> Vec<(f64, f64)> {
+    /// modal loss factor: hysteretic damping of the materials, an assumed value).
+    pub fn predicted_modes_to(&self, max_hz: f64) -> Vec<PredictedMode> {
         let m = &self.modes;
         (m.rigid_count..m.freqs_hz.len())
             .filter(|&r| m.freqs_hz[r] >= self.band_hz[0] && m.freqs_hz[r] <= max_hz)
-            .map(|r| (m.freqs_hz[r], 0.5 * m.modal_loss_factors[r]))
+            .map(|r| PredictedMode {
+                index: r,
+                freq_hz: m.freqs_hz[r],
+                damping_ratio: 0.5 * m.modal_loss_factors[r],
+            })
             .collect()
     }
 
     /// The model's accelerance as an exponentially windowed measurement sees it: every pole
-    /// moved left by `1/tau` (modes with viscous `zeta = eta/2`; rigid modes unchanged).
-    pub fn windowed_accelerance(&self, freqs_hz: &[f64]) -> Vec<crate::fem::eigen::C64> {
+    /// moved left by `1/tau`, rigid modes unchanged. Each elastic mode is viscous with the
+    /// damping ratio `damping(r)` gives model mode `r` (`None`: the model's `eta/2`).
+    pub fn windowed_accelerance(
+        &self,
+        freqs_hz: &[f64],
+        damping: &dyn Fn(usize) -> Option<f64>,
+    ) -> Vec<crate::fem::eigen::C64> {
         use crate::fem::eigen::C64;
         let a = 1.0 / self.tau_s;
         let m = &self.modes;
         let residual = m.residual(self.resp_dof, self.exc_dof);
+        let zetas: Vec<f64> = (0..m.freqs_hz.len())
+            .map(|r| damping(r).unwrap_or(0.5 * m.modal_loss_factors[r]))
+            .collect();
         freqs_hz
             .iter()
             .map(|&f| {
@@ -148,9 +173,8 @@ impl HammerAnalysis {
                                 return C64::new(pp, 0.0);
                             }
                             let wr = 2.0 * std::f64::consts::PI * m.freqs_hz[r];
-                            let zeta = 0.5 * m.modal_loss_factors[r];
                             C64::new(pp, 0.0)
-                                * (1.0 - wr * wr / (s * s + 2.0 * zeta * wr * s + wr * wr))
+                                * (1.0 - wr * wr / (s * s + 2.0 * zetas[r] * wr * s + wr * wr))
                         })
                         .sum::<C64>()
             })
@@ -159,13 +183,18 @@ impl HammerAnalysis {
 
     /// `measured` held against this analysis' model: the comparison recomputed, and the FRF's
     /// prediction seen through the same exponential window as the measurement (like with like;
-    /// `results` reports the model's own accelerance), the measurement untouched. The
-    /// diagnosis asks it of the nominal model and of models with a candidate effect added.
-    pub fn repredicted(&self, measured: &HammerResults) -> HammerResults {
+    /// `results` reports the model's own accelerance), each model mode damped as `damping`
+    /// says (`windowed_accelerance`), the measurement untouched. The diagnosis asks it of
+    /// the nominal model and of models with a candidate effect added.
+    pub fn repredicted(
+        &self,
+        measured: &HammerResults,
+        damping: &dyn Fn(usize) -> Option<f64>,
+    ) -> HammerResults {
         let mut r = measured.clone();
         r.comparison = compare_modes(&r.modes, &self.predicted_hz());
         if let Some(f) = r.frf.as_mut() {
-            let predicted = self.windowed_accelerance(&f.freq_hz);
+            let predicted = self.windowed_accelerance(&f.freq_hz, damping);
             f.predicted_re = predicted.iter().map(|v| v.re).collect();
             f.predicted_im = predicted.iter().map(|v| v.im).collect();
         }
@@ -183,7 +212,7 @@ impl HammerAnalysis {
                 .accelerance(self.resp_dof, self.exc_dof, &e.freq_hz[..top]);
             let lo = e.freq_hz.partition_point(|&f| f < self.band_hz[0]);
             // like with like: the prediction seen through the same exponential window
-            let seen = self.windowed_accelerance(&e.freq_hz[lo..top]);
+            let seen = self.windowed_accelerance(&e.freq_hz[lo..top], &|_| None);
             let correlation = frac(&e.h1[lo..top], &seen);
             (
                 FrfReport {
@@ -210,6 +239,7 @@ impl HammerAnalysis {
             hits: self.processor.hits().to_vec(),
             frf: frf.map(|(f, _)| f),
             modes,
+            modes_limit: self.processor.modes_limit(),
             comparison,
             verdict,
             tolerance_pct: self.tolerance_pct,

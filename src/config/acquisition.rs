@@ -137,6 +137,11 @@ pub struct SimHammer {
     /// Share of hits struck too hard for the force channel's range.
     #[serde(default)]
     pub overload_rate: f64,
+    /// Damping ratio of each elastic free-free mode in order (the last one also for the
+    /// modes above), for a rotor that damps otherwise than its materials' loss factors say:
+    /// joints, glue and cables. Default: each mode's `eta / 2`.
+    #[serde(default)]
+    pub modal_damping_ratios: Vec<f64>,
 }
 
 /// One step of a speed profile: ramp to a speed at an acceleration, or hold.
@@ -350,6 +355,40 @@ impl Default for AcceptanceSection {
             min_separation_margin_pct: 15.0,
             max_one_x: 20.0,
             max_balance_grade_mm_s: 16.0,
+        }
+    }
+}
+
+/// What the diagnosis (`spinrig diagnose`) takes the model to know and not to know. Each
+/// model-form floor is one standard deviation that every observable of its kind carries on
+/// top of the measurement's scatter and the material and machining tolerances: a model with
+/// the right physics but another mesh, element formulation or lumping differs by about this
+/// much, and that is no gap.
+#[derive(Clone, Debug, Deserialize, serde::Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct DiagnosisSection {
+    /// Natural frequencies (free-free modes) and critical speeds, % (one sigma).
+    pub frequency_floor_pct: f64,
+    /// Waterfall branches: a hump of the response spectrum is not the pole, %.
+    pub branch_floor_pct: f64,
+    /// Amplification factors and 1X levels, % (their estimators differ by about 3 % on the
+    /// model itself).
+    pub level_floor_pct: f64,
+    /// FRF band levels, dB.
+    pub frf_floor_db: f64,
+    /// Range of the free-free modes' damping ratios a real rotor may show (estimated from
+    /// each hammer test, never held against the model's assumed `eta / 2`).
+    pub free_free_damping_ratio_prior: [f64; 2],
+}
+
+impl Default for DiagnosisSection {
+    fn default() -> Self {
+        Self {
+            frequency_floor_pct: 0.25,
+            branch_floor_pct: 1.0,
+            level_floor_pct: 2.5,
+            frf_floor_db: 0.5,
+            free_free_damping_ratio_prior: [2e-4, 2e-2],
         }
     }
 }
@@ -629,6 +668,19 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
     v.positive(&format!("{f}.order_max_block_s"), r.order_max_block_s);
     v.non_negative(&format!("{f}.min_phase_shift_deg"), r.min_phase_shift_deg);
     v.non_negative(&format!("{f}.burst_margin_pct"), r.burst_margin_pct);
+    let d = &config.diagnosis;
+    let f = "diagnosis";
+    v.positive(&format!("{f}.frequency_floor_pct"), d.frequency_floor_pct);
+    v.positive(&format!("{f}.branch_floor_pct"), d.branch_floor_pct);
+    v.positive(&format!("{f}.level_floor_pct"), d.level_floor_pct);
+    v.positive(&format!("{f}.frf_floor_db"), d.frf_floor_db);
+    let [lo, hi] = d.free_free_damping_ratio_prior;
+    if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo < hi && hi < 1.0) {
+        v.add(
+            &format!("{f}.free_free_damping_ratio_prior"),
+            format!("[{lo}, {hi}] is no range within (0, 1)"),
+        );
+    }
     let a = &config.acceptance;
     let f = "acceptance";
     v.positive(
@@ -652,6 +704,14 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
                     &format!("{f}.pulse_ms"),
                     format!("{} ms is outside 0.05 to 5 ms", h.pulse_ms),
                 );
+            }
+            for (i, &z) in h.modal_damping_ratios.iter().enumerate() {
+                if !(z.is_finite() && z > 0.0 && z < 0.5) {
+                    v.add(
+                        &format!("{f}.modal_damping_ratios[{i}]"),
+                        format!("{z} is outside (0, 0.5)"),
+                    );
+                }
             }
             if h.hits == 0 || h.hits > 10_000 {
                 v.add(

@@ -10,8 +10,8 @@ mod acquisition;
 
 pub use acquisition::{
     AcceptanceSection, CanLayout, CanSection, ChannelSpec, DaemonSection, DaemonSource, DaqSection,
-    HammerProcessing, LiveSection, ProcessingSection, ProfileStep, RunupProcessing, SampleFormat,
-    SimHammer, SimRunup, SimulatorSection, TestSpec,
+    DiagnosisSection, HammerProcessing, LiveSection, ProcessingSection, ProfileStep,
+    RunupProcessing, SampleFormat, SimHammer, SimRunup, SimulatorSection, TestSpec,
 };
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -328,6 +328,8 @@ pub struct RigConfig {
     pub processing: ProcessingSection,
     #[serde(default)]
     pub acceptance: AcceptanceSection,
+    #[serde(default)]
+    pub diagnosis: DiagnosisSection,
     #[serde(default)]
     pub daemon: DaemonSection,
 }
@@ -727,6 +729,38 @@ impl Validator {
 pub const DEFAULT_CONFIG: &str = include_str!("../../rig-configs/etc-prototype.toml");
 /// How the embedded default is named in messages.
 pub const DEFAULT_CONFIG_NAME: &str = "rig-configs/etc-prototype.toml (embedded default)";
+
+/// The committed rig configs, embedded: a recording that carries none is analysed with the
+/// one its session record names (`rig`), as its file name and text.
+pub const EMBEDDED_CONFIGS: [(&str, &str); 3] = [
+    ("rig-configs/etc-prototype.toml", DEFAULT_CONFIG),
+    (
+        "rig-configs/free-free.toml",
+        include_str!("../../rig-configs/free-free.toml"),
+    ),
+    (
+        "rig-configs/free-free-spacer.toml",
+        include_str!("../../rig-configs/free-free-spacer.toml"),
+    ),
+];
+
+/// The embedded rig config whose `rig.name` is `rig`, with its file name; `Err` says which
+/// names there are.
+pub fn embedded_named(rig: &str) -> Result<(RigConfig, &'static str), String> {
+    let mut names = Vec::new();
+    for (file, text) in EMBEDDED_CONFIGS {
+        let origin = PathBuf::from(format!("{file} (embedded)"));
+        let config = RigConfig::parse(text, &origin).map_err(|e| e.to_string())?;
+        if config.rig.name == rig {
+            return Ok((config, file));
+        }
+        names.push(config.rig.name);
+    }
+    Err(format!(
+        "no embedded rig config is named '{rig}' (embedded: {})",
+        names.join(", ")
+    ))
+}
 
 impl RigConfig {
     /// Position (mm) of a named measurement point.

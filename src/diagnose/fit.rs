@@ -118,14 +118,37 @@ pub struct CandidateReport {
     pub fitted_effects: Vec<Effect>,
 }
 
+/// What the diagnosis concludes: one of four things.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VerdictKind {
+    /// No observable leaves the model beyond its uncertainty, the chi-square allows the
+    /// nominal model and no candidate gains enough to show a gap.
+    NoGap,
+    /// One candidate (or pair) explains the gap, and none other comes within the window.
+    Explained,
+    /// Several candidates explain it within `CONFOUNDED_DELTA_AICC` of the best.
+    Ambiguous,
+    /// A gap stands that no candidate of the library explains.
+    Unexplained,
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Verdict {
-    /// A candidate's name, `none` or `ambiguous`.
+    pub kind: VerdictKind,
+    /// The explaining candidate's name (`explained`), or `none` (no gap), `ambiguous`,
+    /// `unexplained`.
     pub effect: String,
-    /// The best-ranked candidate, also when ambiguous.
+    /// The best-ranked candidate, also when ambiguous or unexplained.
     pub best: Option<String>,
+    /// Ambiguous: every fitted candidate within `CONFOUNDED_DELTA_AICC` of the best
+    /// explaining one, that one first.
     pub confounded_with: Vec<String>,
     pub suggested_test: Option<String>,
+    /// Observables that leave the model and that the verdict does not account for: with an
+    /// explaining effect, those still beyond 3 sigma once it is added; unexplained, every
+    /// one beyond 3 sigma.
+    pub unexplained_observables: Vec<String>,
     pub explanation: String,
 }
 
@@ -148,10 +171,9 @@ pub struct Diagnosis {
 
 /// Upper tail of the chi-square distribution (Wilson-Hilferty, ample for a decision at 1e-3).
 pub fn chi2_p_value(chi2: f64, dof: usize) -> f64 {
-    if dof == 0 {
-        return if chi2 > 0.0 { 0.0 } else { 1.0 };
-    }
-    let k = dof as f64;
+    // no degree of freedom left (as many parameters as observables): a fit that could meet
+    // them all should; what it leaves is tested as one degree of freedom would be
+    let k = dof.max(1) as f64;
     let z = ((chi2 / k).cbrt() - (1.0 - 2.0 / (9.0 * k))) / (2.0 / (9.0 * k)).sqrt();
     0.5 * erfc(z / std::f64::consts::SQRT_2)
 }
@@ -178,14 +200,19 @@ fn erfc(x: f64) -> f64 {
     if x >= 0.0 { r } else { 2.0 - r }
 }
 
+/// AICc, `chi2 + 2k + 2k(k+1)/(n-k-1)`; where that correction is undefined (`n <= k + 1`: a
+/// hammer test alone has two modes in its band) plain AIC, `chi2 + 2k`. The correction is
+/// for a variance estimated from the residuals; here the covariance is known and AIC itself
+/// is the likelihood's penalised form, so the two agree where few observables leave no
+/// correction to make.
 fn aicc(chi2: f64, n: usize, k: usize) -> f64 {
     let (nf, kf) = (n as f64, k as f64);
-    let correction = if n > k + 1 {
+    let correction = if k > 0 && n > k + 1 {
         2.0 * kf * (kf + 1.0) / (nf - kf - 1.0)
     } else {
-        f64::INFINITY
+        0.0
     };
-    chi2 + 2.0 * kf + if k == 0 { 0.0 } else { correction }
+    chi2 + 2.0 * kf + correction
 }
 
 /// Evaluates models on the sessions, counting evaluations.
@@ -924,8 +951,10 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
         }
     }
     candidates.sort_by(|a, b| a.evidence.aicc.total_cmp(&b.evidence.aicc));
-    let gap_present = omnibus || candidates.iter().any(|c| c.explains);
-    let verdict = verdict(
+    // a located observable beyond 3 sigma is a gap, fitted or not (a waterfall branch)
+    let gap_present =
+        omnibus || candidates.iter().any(|c| c.explains) || !location.observables.is_empty();
+    let mut verdict = verdict(
         sessions,
         (nominal_chi2, omnibus_p),
         &candidates,
@@ -940,6 +969,20 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
         Some(e) if !e.is_empty() => gap_entries(sessions, &ev.items(&e), base),
         _ => Vec::new(),
     };
+    if verdict.kind == VerdictKind::Explained {
+        // what the effect leaves: located observables still beyond 3 sigma with it
+        verdict.unexplained_observables = gap_after
+            .iter()
+            .filter(|g| g.item.significant && super::observe::located(&g.item.observable))
+            .map(|g| format!("{}: {}", g.session, g.item.observable))
+            .collect();
+        if !verdict.unexplained_observables.is_empty() {
+            verdict.explanation.push_str(&format!(
+                "; with it, still beyond 3 sigma: {}",
+                verdict.unexplained_observables.join(", ")
+            ));
+        }
+    }
     Ok(Diagnosis {
         sessions: sessions.iter().map(|s| s.label.clone()).collect(),
         gap,
@@ -1073,29 +1116,44 @@ fn verdict(
     gap_present: bool,
     location: &GapLocation,
 ) -> Verdict {
-    let none = |best: Option<String>, explanation: String| Verdict {
-        effect: "none".into(),
-        best,
-        confounded_with: Vec::new(),
-        suggested_test: None,
-        explanation,
-    };
+    let plain =
+        |kind: VerdictKind, effect: &str, best: Option<String>, explanation: String| Verdict {
+            kind,
+            effect: effect.into(),
+            best,
+            confounded_with: Vec::new(),
+            suggested_test: None,
+            unexplained_observables: Vec::new(),
+            explanation,
+        };
     if !gap_present {
-        return none(
+        return plain(
+            VerdictKind::NoGap,
+            "none",
             candidates.first().map(|b| b.effect.to_string()),
             format!(
-                "no gap: every fitted observable is within 3 sigma of the model (measurement, model accuracy and material and machining tolerances), chi2 {nominal_chi2:.1} (p = {nominal_p:.1e}), and no candidate gains more than {EXPLAINS_DELTA_AICC} in AICc"
+                "no gap: every observable is within 3 sigma of the model (measurement, model-form floor and material and machining tolerances), chi2 {nominal_chi2:.1} (p = {nominal_p:.1e}), and no candidate gains more than {EXPLAINS_DELTA_AICC} in AICc"
             ),
         );
     }
-    let explaining: Vec<&CandidateReport> = candidates.iter().filter(|c| c.explains).collect();
-    let Some(best) = explaining.first() else {
-        let best = candidates.first();
-        return none(
-            best.map(|b| b.effect.to_string()),
-            match best {
+    let fitted: Vec<&CandidateReport> = candidates.iter().filter(|c| c.acts).collect();
+    let best = fitted.iter().copied().find(|c| c.explains);
+    // the best explaining candidate stands only if no candidate ranks far ahead of it while
+    // leaving a residual the noise does not allow (that one says the library misses something)
+    let best = best.filter(|b| {
+        fitted
+            .first()
+            .is_none_or(|top| b.evidence.aicc - top.evidence.aicc < CONFOUNDED_DELTA_AICC)
+    });
+    let Some(best) = best else {
+        let top = fitted.first().copied().or(candidates.first());
+        let mut v = plain(
+            VerdictKind::Unexplained,
+            "unexplained",
+            top.map(|b| b.effect.to_string()),
+            match top {
                 Some(b) => format!(
-                    "no candidate explains the gap ({}): the best, {}, leaves chi2 {:.1} for {} observables (p = {:.1e}), AICc gain {:.1}",
+                    "a gap that no candidate of the library explains ({}): the best, {}, leaves chi2 {:.1} for {} observables (p = {:.1e}), AICc gain {:.1}",
                     location.summary,
                     b.effect,
                     b.evidence.chi2,
@@ -1103,27 +1161,37 @@ fn verdict(
                     b.evidence.p_value,
                     b.evidence.delta_aicc
                 ),
-                None => format!("no candidate acts on these sessions ({})", location.summary),
+                None => format!(
+                    "a gap that no candidate of the library acts on ({})",
+                    location.summary
+                ),
             },
         );
+        v.unexplained_observables = location.observables.clone();
+        return v;
     };
-    let confounded: Vec<&CandidateReport> = explaining
-        .iter()
-        .copied()
-        .filter(|c| c.evidence.aicc - best.evidence.aicc < CONFOUNDED_DELTA_AICC)
-        .collect();
+    // every fitted candidate within the window of the best explaining one, whether or not it
+    // passes the residual test itself: the data do not tell them apart
+    let mut confounded: Vec<&CandidateReport> = vec![best];
+    confounded.extend(fitted.iter().copied().filter(|c| {
+        c.effect != best.effect
+            && (c.evidence.aicc - best.evidence.aicc).abs() < CONFOUNDED_DELTA_AICC
+    }));
     if confounded.len() > 1 {
         let names: Vec<String> = confounded.iter().map(|c| c.effect.to_string()).collect();
         let suggested = super::separate::suggest(sessions, &confounded);
         return Verdict {
+            kind: VerdictKind::Ambiguous,
             effect: "ambiguous".into(),
             best: Some(best.effect.to_string()),
             explanation: format!(
-                "{} explain the gap equally well (AICc within {CONFOUNDED_DELTA_AICC}): these data cannot tell them apart",
-                names.join(", ")
+                "{} explain the gap about equally well (AICc within {CONFOUNDED_DELTA_AICC} of {}): these data cannot tell them apart",
+                names.join(", "),
+                best.effect
             ),
             confounded_with: names,
             suggested_test: Some(suggested),
+            unexplained_observables: Vec::new(),
         };
     }
     // a gap that no observable shows alone and the chi-square allows is shown by the fit
@@ -1134,12 +1202,11 @@ fn verdict(
     } else {
         String::new()
     };
-    Verdict {
-        effect: best.effect.to_string(),
-        best: Some(best.effect.to_string()),
-        confounded_with: Vec::new(),
-        suggested_test: None,
-        explanation: format!(
+    plain(
+        VerdictKind::Explained,
+        &best.effect,
+        Some(best.effect.to_string()),
+        format!(
             "{} ({}) explains the gap{joint_only}: chi2 {:.1} -> {:.1} for {} observables, AICc gain {:.1}, the next candidate {:.1} behind",
             best.effect,
             best.effect_spec,
@@ -1152,7 +1219,7 @@ fn verdict(
                 .find(|c| c.effect != best.effect)
                 .map_or(f64::INFINITY, |c| c.evidence.aicc - best.evidence.aicc)
         ),
-    }
+    )
 }
 
 impl Diagnosis {
@@ -1246,6 +1313,102 @@ pub fn table(d: &Diagnosis) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A fitted candidate with this AICc (the nominal model's is 100) and residual p-value.
+    fn fitted(effect: &str, aicc: f64, p_value: f64) -> CandidateReport {
+        let delta_aicc = 100.0 - aicc;
+        CandidateReport {
+            effect: effect.into(),
+            parameters: BTreeMap::new(),
+            effect_spec: effect.into(),
+            gap_before_pct: None,
+            gap_after_pct: None,
+            heldout_gap_before_pct: None,
+            heldout_gap_after_pct: None,
+            fitted_on: Vec::new(),
+            validation_fitted_on: None,
+            heldout: Vec::new(),
+            evidence: Evidence {
+                method: "AICc",
+                chi2: aicc - 2.0,
+                observables: 9,
+                parameters: 1,
+                aicc,
+                delta_aicc,
+                p_value,
+            },
+            acts: true,
+            explains: delta_aicc > EXPLAINS_DELTA_AICC && p_value > MIN_P,
+            fitted_effects: Vec::new(),
+        }
+    }
+
+    fn located(observables: &[&str]) -> GapLocation {
+        GapLocation {
+            observables: observables.iter().map(|s| s.to_string()).collect(),
+            in_rotation: !observables.is_empty(),
+            summary: format!("in rotation only: {}", observables.join(", ")),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn every_candidate_within_the_window_is_confounded_whether_or_not_it_explains_alone() {
+        // an independent tool's case: the pull named alone while the truth (O-rings warmer)
+        // ran 5.9 behind with a residual the threshold refused (p 9e-4)
+        let c = [
+            fitted("magnetic_pull", 20.0, 0.3),
+            fitted("support_temperature", 25.9, 9e-4),
+        ];
+        let v = verdict(
+            &[],
+            (100.0, 1e-12),
+            &c,
+            true,
+            &located(&["critical.run-up.1.speed_rpm"]),
+        );
+        assert_eq!(v.kind, VerdictKind::Ambiguous, "{v:?}");
+        assert_eq!(v.confounded_with, ["magnetic_pull", "support_temperature"]);
+        // 7.5 behind: told apart
+        let c = [
+            fitted("magnetic_pull", 20.0, 0.3),
+            fitted("support_temperature", 27.5, 0.2),
+        ];
+        let v = verdict(&[], (100.0, 1e-12), &c, true, &located(&["x"]));
+        assert_eq!(v.kind, VerdictKind::Explained);
+        assert_eq!(v.effect, "magnetic_pull");
+    }
+
+    #[test]
+    fn a_gap_no_candidate_explains_is_unexplained_not_none_and_names_where_it_lies() {
+        let c = [fitted("support_stiffness", 60.0, 1e-9)];
+        let v = verdict(
+            &[],
+            (100.0, 1e-12),
+            &c,
+            true,
+            &located(&["waterfall.branch1.freq_hz"]),
+        );
+        assert_eq!(v.kind, VerdictKind::Unexplained, "{v:?}");
+        assert_eq!(v.effect, "unexplained");
+        assert_eq!(v.unexplained_observables, ["waterfall.branch1.freq_hz"]);
+        assert!(
+            v.explanation.contains("waterfall.branch1"),
+            "{}",
+            v.explanation
+        );
+        // a candidate far ahead of the only explaining one, with a residual the noise does
+        // not allow: the library misses something
+        let c = [
+            fitted("support_stiffness", 30.0, 1e-6),
+            fitted("added_mass", 45.0, 0.5),
+        ];
+        let v = verdict(&[], (100.0, 1e-12), &c, true, &located(&["x"]));
+        assert_eq!(v.kind, VerdictKind::Unexplained, "{v:?}");
+        // no gap at all
+        let v = verdict(&[], (3.0, 0.9), &[], false, &located(&[]));
+        assert_eq!((v.kind, v.effect.as_str()), (VerdictKind::NoGap, "none"));
+    }
 
     #[test]
     fn erfc_meets_its_tabulated_values_within_the_fits_accuracy() {

@@ -3,14 +3,23 @@
 //! which band, which speed range; at standstill or only in rotation). Pure numerics on the
 //! results structs: no I/O.
 //!
-//! Observables and their uncertainty (one standard deviation of the measurement):
-//! - `free_free.mode<n>.freq_hz` and `.damping_ratio`: the n-th measured free-free mode in
-//!   the band (hammer tests) against the model's mode paired with it (in order, a model mode
-//!   the test did not show skipped: `observe`), with the modal fit's standard deviations; the
-//!   predicted damping is half the modal loss factor;
+//! Each observable carries two uncertainties: `std`, one standard deviation of the
+//! measurement, and `floor`, the model-form floor of its kind (`[diagnosis]` in the rig
+//! config): how far a model with the right physics but another mesh or lumping may differ.
+//! `sigmas` is the difference over both together.
+//!
+//! What the model assumes rather than computes is no observable: the free-free modes' damping
+//! (the materials' loss factors give `eta / 2`, while a real rotor with a shrink-fitted
+//! bearing, a glued stack and a sensor cable damps at several times that) is estimated from
+//! each hammer test and enters the FRF's prediction as measured (`observe`).
+//!
+//! Observables:
+//! - `free_free.mode<n>.freq_hz`: the n-th measured free-free mode in the band (hammer tests)
+//!   against the model's mode paired with it (in order, a model mode the test did not show
+//!   skipped: `observe`), with the modal fit's standard deviation;
 //! - `frf.<lo>-<hi>_hz.level_db`: the median |H1| level over an octave band against the
-//!   model's, with the random error of |H1| from the coherence, `sqrt(1 - g^2) / (g sqrt(2 n))`
-//!   for `n` hits averaged, carried to the median;
+//!   model's with the measured damping, with the random error of |H1| from the coherence,
+//!   `sqrt(1 - g^2) / (g sqrt(2 n))` for `n` hits averaged, carried to the median;
 //! - `critical.<sweep>.<n>.speed_rpm` and `.amplification_factor` (run-ups): the n-th critical
 //!   peak of the measured 1X cut against the highest point of the model's response to the
 //!   fitted unbalance within 15 % of it. Its uncertainty has two parts: the cut's speed step
@@ -34,6 +43,7 @@
 //!   the scatter of the measured points.
 
 use crate::analysis::{HammerResults, RunupResults};
+use crate::config::DiagnosisSection;
 use crate::dsp::orders::OrderPoint;
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -56,49 +66,72 @@ pub struct GapItem {
     pub predicted: f64,
     /// One standard deviation of the measurement (the same unit).
     pub std: f64,
+    /// The model-form floor: one standard deviation of what a model with the right physics
+    /// may differ by (the same unit).
+    pub floor: f64,
     pub unit: &'static str,
     /// `(measured - predicted) / predicted * 100`.
     pub error_pct: f64,
-    /// `|measured - predicted| / std`.
+    /// `|measured - predicted| / hypot(std, floor)`.
     pub sigmas: f64,
     pub regime: Regime,
-    /// Beyond both the measurement's uncertainty (3 sigma) and the model's own accuracy.
+    /// Beyond 3 sigma.
     pub significant: bool,
 }
 
-/// Relative error below which a model is taken to hold an observable whatever the sigmas say:
-/// the meshed model itself is not better (0.5 %).
-pub const MODEL_ACCURACY_PCT: f64 = 0.5;
-/// Relative error below which a damping ratio is taken as held: materials' loss factors are
-/// not known better.
-pub const DAMPING_ACCURACY_PCT: f64 = 20.0;
-/// Relative error below which a waterfall branch is taken as held: a hump of the response
-/// spectrum is not the pole itself, and they differ by about the mode's damping ratio.
-pub const BRANCH_ACCURACY_PCT: f64 = 2.0;
-/// Sigmas beyond which a difference is not the measurement's scatter.
+/// Sigmas beyond which a difference is not the measurement's scatter nor the model's form.
 pub const SIGNIFICANT_SIGMAS: f64 = 3.0;
 
-fn item(
-    observable: String,
-    measured: f64,
-    predicted: f64,
-    std: f64,
-    unit: &'static str,
-    regime: Regime,
-    accuracy_pct: f64,
-) -> GapItem {
-    let error_pct = (measured - predicted) / predicted * 100.0;
-    let sigmas = (measured - predicted).abs() / std.max(f64::MIN_POSITIVE);
-    GapItem {
-        observable,
-        measured,
-        predicted,
-        std,
-        unit,
-        error_pct,
-        sigmas,
-        regime,
-        significant: sigmas > SIGNIFICANT_SIGMAS && error_pct.abs() > accuracy_pct,
+/// The model-form floor of an observable, relative to its prediction (one sigma; FRF levels,
+/// in dB, are absolute: `floor_db`).
+pub fn floor_rel(observable: &str, d: &DiagnosisSection) -> f64 {
+    let pct = if observable.starts_with("waterfall.") {
+        d.branch_floor_pct
+    } else if observable.ends_with(".freq_hz") || observable.ends_with(".speed_rpm") {
+        d.frequency_floor_pct
+    } else {
+        d.level_floor_pct
+    };
+    1e-2 * pct
+}
+
+/// `|measured - predicted|` over the measurement's and the floor's deviations together.
+fn sigmas_of(measured: f64, predicted: f64, std: f64, floor: f64) -> f64 {
+    let total = if std.is_finite() {
+        std.hypot(floor)
+    } else {
+        f64::INFINITY
+    };
+    (measured - predicted).abs() / total.max(f64::MIN_POSITIVE)
+}
+
+impl GapItem {
+    /// An observable; its floor from `[diagnosis]` by its name.
+    pub(crate) fn new(
+        observable: String,
+        [measured, predicted, std]: [f64; 3],
+        unit: &'static str,
+        regime: Regime,
+        d: &DiagnosisSection,
+    ) -> Self {
+        let floor = if unit == "dB" {
+            d.frf_floor_db
+        } else {
+            floor_rel(&observable, d) * predicted.abs()
+        };
+        let sigmas = sigmas_of(measured, predicted, std, floor);
+        GapItem {
+            observable,
+            measured,
+            predicted,
+            std,
+            floor,
+            unit,
+            error_pct: (measured - predicted) / predicted * 100.0,
+            sigmas,
+            regime,
+            significant: sigmas > SIGNIFICANT_SIGMAS,
+        }
     }
 }
 
@@ -119,11 +152,10 @@ fn frf_bands(lo_hz: f64, hi_hz: f64) -> Vec<(f64, f64)> {
     bands
 }
 
-/// The observables of a hammer session; `predicted_damping` holds the model's damping ratio
-/// of each compared mode, in the comparison's order (empty: damping not compared).
-pub fn hammer_gap(r: &HammerResults, band_hz: [f64; 2], predicted_damping: &[f64]) -> Vec<GapItem> {
+/// The observables of a hammer session.
+pub fn hammer_gap(r: &HammerResults, band_hz: [f64; 2], d: &DiagnosisSection) -> Vec<GapItem> {
     let mut out = Vec::new();
-    for (i, c) in r.comparison.iter().enumerate() {
+    for c in &r.comparison {
         let Some(measured) = c.measured_hz else {
             continue;
         };
@@ -131,27 +163,17 @@ pub fn hammer_gap(r: &HammerResults, band_hz: [f64; 2], predicted_damping: &[f64
             .modes
             .iter()
             .find(|m| (m.freq_hz - measured).abs() < 1e-9 * measured.max(1.0));
-        out.push(item(
+        out.push(GapItem::new(
             format!("free_free.mode{}.freq_hz", c.mode),
-            measured,
-            c.predicted_hz,
-            estimate.map_or(f64::NAN, |m| m.freq_std_hz),
+            [
+                measured,
+                c.predicted_hz,
+                estimate.map_or(f64::NAN, |m| m.freq_std_hz),
+            ],
             "Hz",
             Regime::Standstill,
-            MODEL_ACCURACY_PCT,
+            d,
         ));
-        if let (Some(m), Some(&p)) = (estimate, predicted_damping.get(i)) {
-            out.push(item(
-                format!("free_free.mode{}.damping_ratio", c.mode),
-                m.damping_ratio,
-                p,
-                m.damping_ratio_std,
-                "",
-                Regime::Standstill,
-                // loss factors are known to a few tens of percent at best
-                DAMPING_ACCURACY_PCT,
-            ));
-        }
     }
     if let Some(f) = &r.frf {
         let n_avg = f.hits_averaged.max(1) as f64;
@@ -187,18 +209,14 @@ pub fn hammer_gap(r: &HammerResults, band_hz: [f64; 2], predicted_damping: &[f64
             // a median's standard error is about 1.25 times the mean's
             let sd_db = 1.25 * median(&mut sd) / (n as f64).sqrt();
             // the error of the level in % of the linear magnitude, the uncertainty in dB
-            let mut it = item(
+            let mut it = GapItem::new(
                 format!("frf.{lo:.0}-{hi:.0}_hz.level_db"),
-                m,
-                p,
-                sd_db,
+                [m, p, sd_db],
                 "dB",
                 Regime::Standstill,
-                0.0,
+                d,
             );
             it.error_pct = (10f64.powf((m - p) / 20.0) - 1.0) * 100.0;
-            // 0.5 dB is about what a meshed beam model gives off resonance
-            it.significant = it.sigmas > SIGNIFICANT_SIGMAS && (m - p).abs() > 0.5;
             out.push(it);
         }
     }
@@ -388,7 +406,7 @@ pub fn peak_near(curve: &[(f64, f64)], near_rpm: f64) -> Option<f64> {
 const ONE_X_RANGE_RPM: f64 = 10_000.0;
 
 /// The observables of a spin-up session.
-pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
+pub fn runup_gap(r: &RunupResults, d: &DiagnosisSection) -> Vec<GapItem> {
     let mut out = Vec::new();
     // measured critical peaks, each held against the model curve's peak near it; of two
     // peaks on one hump (the curve not down to half power between them) the higher stands
@@ -427,14 +445,12 @@ pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
             hump_scatter(&points, m.speed_rpm, n1, m.amplitude).unwrap_or((0.0, 0.0));
         let resolution = step / 12f64.sqrt();
         if af >= MIN_CRITICAL_AF {
-            out.push(item(
+            out.push(GapItem::new(
                 format!("{name}.speed_rpm"),
-                m.speed_rpm,
-                predicted_rpm,
-                resolution.hypot(peak_std),
+                [m.speed_rpm, predicted_rpm, resolution.hypot(peak_std)],
                 "rpm",
                 Regime::Rotation,
-                MODEL_ACCURACY_PCT,
+                d,
             ));
         }
         if let Some(paf) = amplification_factor(&r.predicted_curve, predicted_rpm) {
@@ -447,16 +463,12 @@ pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
             let std = (af * (2f64.sqrt() * resolution) / width.max(step))
                 .hypot(from_n1)
                 .hypot(from_peak);
-            out.push(item(
+            out.push(GapItem::new(
                 format!("{name}.amplification_factor"),
-                af,
-                paf,
-                std,
+                [af, paf, std],
                 "",
                 Regime::Rotation,
-                // the two estimators (smoothed measured points, the model's curve) differ by
-                // about 3 % on the model itself
-                5.0,
+                d,
             ));
         }
     }
@@ -473,14 +485,12 @@ pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
         let std = (b.scatter_hz.powi(2) / b.points as f64
             + r.waterfall_freq_step_hz.powi(2) / 12.0)
             .sqrt();
-        out.push(item(
+        out.push(GapItem::new(
             format!("waterfall.branch{}.freq_hz", i + 1),
-            b.freq_hz,
-            predicted,
-            std,
+            [b.freq_hz, predicted, std],
             "Hz",
             Regime::Rotation,
-            BRANCH_ACCURACY_PCT,
+            d,
         ));
     }
     // the 1X curve, range by range
@@ -528,14 +538,12 @@ pub fn runup_gap(r: &RunupResults) -> Vec<GapItem> {
             }
             // the noise power is estimated from nf - 1 differences
             let noise_std = noise_power * (2.0 / (nf - 1.0)).sqrt() / (2.0 * p);
-            out.push(item(
+            out.push(GapItem::new(
                 format!("one_x.{:.0}-{:.0}_rpm.rms", hi - ONE_X_RANGE_RPM, hi),
-                m,
-                p,
-                (scatter.powi(2) / nf + noise_std.powi(2)).sqrt(),
+                [m, p, (scatter.powi(2) / nf + noise_std.powi(2)).sqrt()],
                 "m/s^2",
                 Regime::Rotation,
-                5.0,
+                d,
             ));
         }
     }
@@ -735,20 +743,34 @@ mod tests {
     }
 
     #[test]
-    fn a_difference_is_significant_only_beyond_the_scatter_and_the_model_accuracy() {
-        let a = item("x".into(), 101.0, 100.0, 0.1, "Hz", Regime::Standstill, 0.5);
-        assert!(a.significant && (a.sigmas - 10.0).abs() < 1e-9);
-        let b = item(
-            "x".into(),
-            100.3,
-            100.0,
-            0.01,
+    fn a_difference_is_significant_only_beyond_the_scatter_and_the_model_form_floor() {
+        let d = DiagnosisSection::default();
+        // 1 Hz off 100 Hz, measured to 0.1 Hz, floor 0.25 Hz: 1 / hypot(0.1, 0.25) sigmas
+        let a = GapItem::new(
+            "x.freq_hz".into(),
+            [101.0, 100.0, 0.1],
             "Hz",
             Regime::Standstill,
-            0.5,
+            &d,
         );
-        assert!(!b.significant, "within the model's accuracy");
-        let c = item("x".into(), 102.0, 100.0, 1.0, "Hz", Regime::Standstill, 0.5);
+        assert!((a.floor - 0.25).abs() < 1e-12);
+        assert!(a.significant && (a.sigmas - 1.0 / 0.1f64.hypot(0.25)).abs() < 1e-9);
+        // a measurement far better than the model's form: the floor decides
+        let b = GapItem::new(
+            "x.freq_hz".into(),
+            [100.6, 100.0, 0.01],
+            "Hz",
+            Regime::Standstill,
+            &d,
+        );
+        assert!(!b.significant, "within the floor: {}", b.sigmas);
+        let c = GapItem::new(
+            "x.freq_hz".into(),
+            [102.0, 100.0, 1.0],
+            "Hz",
+            Regime::Standstill,
+            &d,
+        );
         assert!(!c.significant, "within 3 sigma");
     }
 }

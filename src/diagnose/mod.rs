@@ -1,7 +1,8 @@
 //! The sim-to-real gap (`spinrig diagnose`): where the measurements leave the model (`gap`),
 //! what the model predicts of them with an effect added and what it is unsure of
 //! (`observe`), the candidate effects (`candidates`), their fit, evidence, identifiability and
-//! validation (`fit`), and the test that would separate confounded candidates (`separate`).
+//! validation (`fit`), the test that would separate confounded candidates (`separate`), and
+//! values measured elsewhere taken as sessions (`table`).
 //! Pure numerics on results: no I/O, no async.
 
 pub mod candidates;
@@ -9,6 +10,7 @@ pub mod fit;
 pub mod gap;
 pub mod observe;
 pub mod separate;
+pub mod table;
 
 pub use fit::{Diagnosis, diagnose};
 pub use observe::{Measurement, Session};

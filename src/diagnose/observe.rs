@@ -9,8 +9,11 @@
 //! sensitivities per nuisance parameter, from one model evaluation each.
 
 use super::gap::{GapItem, hammer_gap, runup_gap};
+use crate::analysis::hammer::PredictedMode;
 use crate::analysis::{HammerAnalysis, HammerResults, RunupAnalysis, RunupResults};
+use crate::compare::ModeComparison;
 use crate::config::RigConfig;
+use crate::dsp::modal::ModeEstimate;
 use crate::effects::Effect;
 use crate::record::TestKind;
 use nalgebra::{DMatrix, DVector};
@@ -81,6 +84,8 @@ pub enum Measurement {
         response_mm: f64,
     },
     Runup(Box<RunupResults>),
+    /// Values measured elsewhere (a report, another tool): `table`.
+    Table(super::table::Entry),
 }
 
 /// A measured session and the model it is held against.
@@ -96,8 +101,11 @@ pub struct Session {
 impl Session {
     pub fn test(&self) -> TestKind {
         match self.measurement {
-            Measurement::Hammer { .. } => TestKind::Hammer,
-            Measurement::Runup(_) => TestKind::Runup,
+            Measurement::Hammer { .. }
+            | Measurement::Table(super::table::Entry::FreeFree { .. }) => TestKind::Hammer,
+            Measurement::Runup(_) | Measurement::Table(super::table::Entry::Critical { .. }) => {
+                TestKind::Runup
+            }
         }
     }
 
@@ -111,18 +119,24 @@ impl Session {
             } => {
                 let a = HammerAnalysis::new(config, *excitation_mm, *response_mm)?;
                 let band = config.processing.hammer.band_hz;
-                let mut r = a.repredicted(results);
                 // the model's modes a little past the band too: a measured mode near the
                 // band's top stays paired while a model with an effect moves its own out
                 let predicted = a.predicted_modes_to(PAIRING_REACH * band[1]);
-                let (comparison, zeta) = paired_in_order(&r.modes, &predicted, band);
+                let (comparison, pairs) = paired_in_order(&results.modes, &predicted, band);
+                let damping =
+                    DampingEstimate::new(&pairs, config.diagnosis.free_free_damping_ratio_prior);
+                let mut r = a.repredicted(results, &|index| damping.of(index));
                 r.comparison = comparison;
-                Ok(hammer_gap(&r, band, &zeta))
+                Ok(hammer_gap(&r, band, &config.diagnosis))
             }
-            Measurement::Runup(r) => Ok(runup_gap(&match scope {
-                Scope::All => RunupAnalysis::repredicted(config, r)?,
-                Scope::Fitted => RunupAnalysis::repredicted_response(config, r)?,
-            })),
+            Measurement::Runup(r) => Ok(runup_gap(
+                &match scope {
+                    Scope::All => RunupAnalysis::repredicted(config, r)?,
+                    Scope::Fitted => RunupAnalysis::repredicted_response(config, r)?,
+                },
+                &config.diagnosis,
+            )),
+            Measurement::Table(entry) => super::table::observe(entry, config),
         }
     }
 
@@ -169,6 +183,25 @@ pub fn observe_with(
 /// hammer analysis keeps the model's modes to four times the top).
 const PAIRING_REACH: f64 = 1.5;
 
+/// The model's free-free modes from the hammer band's bottom to `PAIRING_REACH` times its
+/// top, for values measured without a recording (`table`).
+pub(crate) fn free_free_modes(config: &RigConfig) -> Result<Vec<PredictedMode>, String> {
+    let rotor = crate::rig::RigModel::build(config)
+        .map_err(|e| e.to_string())?
+        .free_rotor();
+    let band = config.processing.hammer.band_hz;
+    let m = crate::fem::modes::FreeFreeModes::up_to(&rotor, 2.0 * PAIRING_REACH * band[1], &[])
+        .map_err(|e| e.to_string())?;
+    Ok((m.rigid_count..m.freqs_hz.len())
+        .filter(|&r| m.freqs_hz[r] >= band[0] && m.freqs_hz[r] <= PAIRING_REACH * band[1])
+        .map(|r| PredictedMode {
+            index: r,
+            freq_hz: m.freqs_hz[r],
+            damping_ratio: 0.5 * m.modal_loss_factors[r],
+        })
+        .collect())
+}
+
 /// Which observables an evaluation of a model forms.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Scope {
@@ -179,6 +212,40 @@ pub enum Scope {
     Fitted,
 }
 
+/// The free-free modes' damping as a nuisance estimated from the data: each model mode paired
+/// with a measured one is damped as measured, the others at the median of the measured ones,
+/// every ratio held within the config's prior (`diagnosis.free_free_damping_ratio_prior`).
+/// The model's `eta / 2` is an assumed value, and never a gap.
+struct DampingEstimate {
+    measured: Vec<(usize, f64)>,
+    others: Option<f64>,
+}
+
+impl DampingEstimate {
+    fn new(pairs: &[(ModeEstimate, PredictedMode)], prior: [f64; 2]) -> Self {
+        let clamp = |z: f64| z.clamp(prior[0], prior[1]);
+        let measured: Vec<(usize, f64)> = pairs
+            .iter()
+            .filter(|(m, _)| m.damping_ratio.is_finite())
+            .map(|(m, p)| (p.index, clamp(m.damping_ratio)))
+            .collect();
+        let mut zs: Vec<f64> = measured.iter().map(|m| m.1).collect();
+        zs.sort_by(f64::total_cmp);
+        Self {
+            others: zs.get(zs.len() / 2).copied(),
+            measured,
+        }
+    }
+
+    fn of(&self, index: usize) -> Option<f64> {
+        self.measured
+            .iter()
+            .find(|m| m.0 == index)
+            .map(|m| m.1)
+            .or(self.others)
+    }
+}
+
 /// Measured modes paired with predicted ones in order (the n-th measured mode never with a
 /// lower predicted one than the (n-1)-th's), the predicted modes free to go unpaired: the
 /// order-preserving assignment of least total `ln(f_measured / f_predicted)^2` (dynamic
@@ -186,25 +253,25 @@ pub enum Scope {
 /// than the comparison's 15 % window; the skips let a mode the hammer test did not show (a
 /// heavy disk adds a low mode, and one of the others may sit at a node of the excitation)
 /// leave the next measured mode paired with its own prediction. Each comparison's `mode` is
-/// the measured mode's order in the band, and with it goes the predicted damping ratio of
-/// its pair. A measured mode the assignment leaves out (a model with fewer modes about it:
-/// the nominal model of a rotor with a heavy disk, whose low mode is new) is held against
-/// the model's nearest mode: it stays an observable, and the most telling one, whatever the
-/// model (the fit's observables are the same for every model it evaluates).
-fn paired_in_order(
-    measured: &[crate::dsp::modal::ModeEstimate],
-    predicted: &[(f64, f64)],
+/// the measured mode's order in the band. A measured mode the assignment leaves out (a model
+/// with fewer modes about it: the nominal model of a rotor with a heavy disk, whose low mode
+/// is new) is held against the model's nearest mode: it stays an observable, and the most
+/// telling one, whatever the model (the fit's observables are the same for every model it
+/// evaluates). Returns the comparisons and the pairs the assignment made.
+pub(crate) fn paired_in_order(
+    measured: &[ModeEstimate],
+    predicted: &[PredictedMode],
     band_hz: [f64; 2],
-) -> (Vec<crate::compare::ModeComparison>, Vec<f64>) {
+) -> (Vec<ModeComparison>, Vec<(ModeEstimate, PredictedMode)>) {
     // the cost of a measured mode left unpaired: more than any pair worth making
     const LEFT_OUT: f64 = 1.0;
-    let mut m: Vec<&crate::dsp::modal::ModeEstimate> = measured
+    let mut m: Vec<&ModeEstimate> = measured
         .iter()
         .filter(|e| e.freq_hz >= band_hz[0] && e.freq_hz <= band_hz[1] && e.freq_hz > 0.0)
         .collect();
     m.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
     let (nm, np) = (m.len(), predicted.len());
-    let pair = |i: usize, j: usize| (m[i].freq_hz / predicted[j].0).ln().powi(2);
+    let pair = |i: usize, j: usize| (m[i].freq_hz / predicted[j].freq_hz).ln().powi(2);
     // cost[i][j]: the first i measured modes placed among the first j predicted ones
     let mut cost = vec![vec![0.0; np + 1]; nm + 1];
     for i in 1..=nm {
@@ -229,25 +296,28 @@ fn paired_in_order(
             i -= 1;
         }
     }
+    let made: Vec<(ModeEstimate, PredictedMode)> = pairs
+        .iter()
+        .enumerate()
+        .filter_map(|(i, p)| p.map(|j| (m[i].clone(), predicted[j])))
+        .collect();
     let nearest = |i: usize| (0..np).min_by(|&a, &b| pair(i, a).total_cmp(&pair(i, b)));
-    pairs
+    let comparisons = pairs
         .iter()
         .enumerate()
         .filter_map(|(i, p)| p.or_else(|| nearest(i)).map(|j| (i, j)))
         .map(|(i, j)| {
-            let (p, zeta) = predicted[j];
-            (
-                crate::compare::ModeComparison {
-                    mode: i + 1,
-                    measured_hz: Some(m[i].freq_hz),
-                    predicted_hz: p,
-                    error_pct: Some((m[i].freq_hz - p) / m[i].freq_hz * 100.0),
-                    measured_damping_ratio: Some(m[i].damping_ratio),
-                },
-                zeta,
-            )
+            let p = predicted[j].freq_hz;
+            ModeComparison {
+                mode: i + 1,
+                measured_hz: Some(m[i].freq_hz),
+                predicted_hz: p,
+                error_pct: Some((m[i].freq_hz - p) / m[i].freq_hz * 100.0),
+                measured_damping_ratio: Some(m[i].damping_ratio),
+            }
         })
-        .unzip()
+        .collect();
+    (comparisons, made)
 }
 
 /// Whether an observable enters the fit (and the evidence). The FRF band levels do not (the
@@ -267,22 +337,6 @@ pub fn located(observable: &str) -> bool {
     fitted(observable) || observable.starts_with("waterfall.")
 }
 
-/// The model's own accuracy on an observable, one standard deviation relative: half the
-/// accuracy `gap` holds it to (the model's mesh for frequencies and speeds, the materials'
-/// loss factors for damping, the estimators for amplification factors and 1X levels).
-pub fn model_std_rel(observable: &str) -> f64 {
-    let pct = if observable.ends_with(".damping_ratio") {
-        super::gap::DAMPING_ACCURACY_PCT
-    } else if observable.starts_with("waterfall.") {
-        super::gap::BRANCH_ACCURACY_PCT
-    } else if observable.ends_with(".freq_hz") || observable.ends_with(".speed_rpm") {
-        super::gap::MODEL_ACCURACY_PCT
-    } else {
-        5.0
-    };
-    0.5e-2 * pct
-}
-
 /// The observables of all sessions against the nominal model, the vector of the fitted ones
 /// and their covariance (measurement, model accuracy and the linearised nuisance).
 #[derive(Clone, Debug)]
@@ -299,6 +353,8 @@ pub struct Baseline {
     nuisance_cols: Vec<DVector<f64>>,
     /// Per fitted key, the measurement's variance.
     measurement_var: DVector<f64>,
+    /// Per fitted key, its model-form floor relative to the prediction (one sigma).
+    floor_rel: DVector<f64>,
     /// Its lower Cholesky factor.
     pub chol_l: DMatrix<f64>,
     /// Per-observable standard deviation (square root of the covariance's diagonal).
@@ -414,6 +470,11 @@ impl Baseline {
                 .std
                 .powi(2);
         }
+        let floor_rel = DVector::from_iterator(
+            n,
+            keys.iter()
+                .map(|(s, name)| super::gap::floor_rel(name, &sessions[*s].config.diagnosis)),
+        );
         let configs: Vec<&RigConfig> = sessions.iter().map(|s| &s.config).collect();
         let nuisance_cols = NUISANCES
             .iter()
@@ -429,6 +490,7 @@ impl Baseline {
             cov: DMatrix::zeros(0, 0),
             nuisance_cols,
             measurement_var,
+            floor_rel,
             chol_l: DMatrix::zeros(0, 0),
             std: DVector::zeros(0),
         };
@@ -441,14 +503,12 @@ impl Baseline {
     }
 
     /// The covariance of `measured - predicted` about a prediction: the measurement's
-    /// variance, the model's accuracy relative to the prediction, the nuisance columns.
+    /// variance, the model-form floor relative to the prediction, the nuisance columns.
     fn covariance(&self, predicted: &DVector<f64>, cols: &[DVector<f64>]) -> DMatrix<f64> {
         let n = self.keys.len();
         let mut cov = DMatrix::from_diagonal(&DVector::from_iterator(
             n,
-            self.keys.iter().enumerate().map(|(k, (_, name))| {
-                self.measurement_var[k] + (model_std_rel(name) * predicted[k]).powi(2)
-            }),
+            (0..n).map(|k| self.measurement_var[k] + (self.floor_rel[k] * predicted[k]).powi(2)),
         ));
         for col in cols {
             cov += col * col.transpose();
@@ -565,7 +625,10 @@ impl Session {
                         .ok_or_else(|| format!("spinrig.session has no {key}"))
                 };
                 if h.modes.is_empty() {
-                    return Err("the hammer test identified no mode (no accepted hits?)".into());
+                    return Err(match &h.modes_limit {
+                        Some(limit) => format!("the hammer test identified no mode: {limit}"),
+                        None => "the hammer test identified no mode in its band".into(),
+                    });
                 }
                 Measurement::Hammer {
                     results: Box::new(h.clone()),
@@ -603,6 +666,7 @@ impl Session {
 #[cfg(test)]
 mod tests {
     use super::paired_in_order;
+    use crate::analysis::hammer::PredictedMode;
     use crate::dsp::modal::ModeEstimate;
 
     fn measured(freqs_hz: &[f64]) -> Vec<ModeEstimate> {
@@ -619,7 +683,15 @@ mod tests {
     }
 
     fn pairs(measured_hz: &[f64], predicted_hz: &[f64]) -> Vec<(usize, f64)> {
-        let predicted: Vec<(f64, f64)> = predicted_hz.iter().map(|&f| (f, 5e-4)).collect();
+        let predicted: Vec<PredictedMode> = predicted_hz
+            .iter()
+            .enumerate()
+            .map(|(index, &freq_hz)| PredictedMode {
+                index,
+                freq_hz,
+                damping_ratio: 5e-4,
+            })
+            .collect();
         let (c, _) = paired_in_order(&measured(measured_hz), &predicted, [200.0, 6500.0]);
         c.iter().map(|m| (m.mode, m.predicted_hz)).collect()
     }

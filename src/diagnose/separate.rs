@@ -10,8 +10,10 @@
 //! could not tell the candidates apart.
 
 use super::fit::CandidateReport;
-use super::observe::{Session, model_std_rel};
+use super::gap::floor_rel;
+use super::observe::Session;
 use crate::analysis::runup::RunupModel;
+use crate::config::DiagnosisSection;
 use crate::config::RigConfig;
 use crate::effects::Effect;
 use crate::fem::modes::FreeFreeModes;
@@ -106,14 +108,15 @@ fn predict(config: &RigConfig, effects: &[Effect], test: Test) -> Option<Vec<(St
     Some(out)
 }
 
-/// Largest difference between two predictions in the model's standard deviations (an
-/// observable one of them lacks, a critical speed that appears or goes, counts as separated).
-fn separation(a: &[(String, f64)], b: &[(String, f64)]) -> f64 {
+/// Largest difference between two predictions in the model-form floor's standard deviations
+/// (an observable one of them lacks, a critical speed that appears or goes, counts as
+/// separated).
+fn separation(a: &[(String, f64)], b: &[(String, f64)], d: &DiagnosisSection) -> f64 {
     let mut best: f64 = 0.0;
     for (name, x) in a {
         match b.iter().find(|(n, _)| n == name) {
             Some((_, y)) => {
-                let std = model_std_rel(name) * 0.5 * (x.abs() + y.abs());
+                let std = floor_rel(name, d) * 0.5 * (x.abs() + y.abs());
                 best = best.max((x - y).abs() / std.max(f64::MIN_POSITIVE));
             }
             None if name.ends_with(".speed_rpm") => best = f64::INFINITY,
@@ -165,7 +168,8 @@ pub fn suggest(sessions: &[Session], confounded: &[&CandidateReport]) -> String 
         let mut pair = ("", "");
         for i in 0..p.len() {
             for j in i + 1..p.len() {
-                let s = separation(&p[i], &p[j]).max(separation(&p[j], &p[i]));
+                let d = &config.diagnosis;
+                let s = separation(&p[i], &p[j], d).max(separation(&p[j], &p[i], d));
                 if s < worst {
                     worst = s;
                     pair = (effects[i].0, effects[j].0);

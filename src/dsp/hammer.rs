@@ -14,7 +14,7 @@
 //! m/s^2 per N.
 
 use super::impact::{HitRecord, HitTrigger, Rejection, TriggerSettings};
-use super::modal::{ModeEstimate, identify};
+use super::modal::{ModeEstimate, PeakEvidence, identify_measured};
 use super::spectral::CrossSpectra;
 use super::window;
 use crate::config::HammerProcessing;
@@ -24,6 +24,9 @@ use std::collections::BTreeMap;
 
 /// The form every FRF of spinrig is given in.
 pub const FRF_FORM: &str = "accelerance, m/s^2 per N (H1 = G_fx / G_ff)";
+
+/// Accepted hits a mode identification needs.
+pub const MIN_HITS_FOR_MODES: usize = 2;
 
 /// The verdict on one hit.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -260,16 +263,43 @@ impl HammerProcessor {
         })
     }
 
-    /// Modes in the band from the averaged H1, the window's damping removed.
+    /// Why no mode is identified yet, if so: a mode is told from noise by its coherence and
+    /// its repetition over hits, which need `MIN_HITS_FOR_MODES` accepted hits.
+    pub fn modes_limit(&self) -> Option<String> {
+        let n = self.spectra.count();
+        (n < MIN_HITS_FOR_MODES).then(|| {
+            format!(
+                "{n} accepted hit{}: modes are identified from {MIN_HITS_FOR_MODES} or more (one hit's coherence is 1 by construction, so noise cannot be told from a mode)",
+                if n == 1 { "" } else { "s" }
+            )
+        })
+    }
+
+    /// Modes in the band from the averaged H1, the window's damping removed: the peaks where
+    /// the coherence meets the limit, the response stands above its noise floor and each hit
+    /// peaks too (`modal::PeakEvidence`); none under `MIN_HITS_FOR_MODES` hits.
     pub fn modes(&self) -> Vec<ModeEstimate> {
-        match self.spectra.h1() {
-            Ok(h1) => identify(
-                &self.spectra.freqs_hz(),
-                &h1,
-                self.settings.band_hz,
-                Some(self.settings.exponential_tau_s),
-            ),
-            Err(_) => Vec::new(),
+        if self.modes_limit().is_some() {
+            return Vec::new();
         }
+        let (Ok(h1), Ok(coherence)) = (self.spectra.h1(), self.spectra.coherence()) else {
+            return Vec::new();
+        };
+        let mut usable = vec![false; h1.len()];
+        for k in self.signal_bins() {
+            usable[k] = coherence[k] >= self.settings.min_coherence;
+        }
+        let hit_frf = |i: usize, k: usize| self.spectra.record_frf(i, k);
+        identify_measured(
+            &self.spectra.freqs_hz(),
+            &h1,
+            self.settings.band_hz,
+            Some(self.settings.exponential_tau_s),
+            &PeakEvidence {
+                usable: &usable,
+                hits: self.spectra.count(),
+                hit_frf: &hit_frf,
+            },
+        )
     }
 }

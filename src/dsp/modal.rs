@@ -2,6 +2,16 @@
 //! fitted by least squares to the complex FRF around it (a single-mode rational fraction with
 //! a complex residual for the other modes), with standard deviations from the fit.
 //!
+//! A peak of `|H1|` is not yet a mode. Under a real DAQ's noise the dip of an antiresonance
+//! is full of small local maxima that stand well above the dip's floor. A peak is taken for a
+//! mode only where the data show one (`PeakEvidence`):
+//! - the coherence meets the test's limit and the response stands 10 times above the noise
+//!   floor measured before each hit (in a dip it sinks into that noise);
+//! - the peak repeats: in at least half of the hits, that hit's own FRF peaks within two bins
+//!   of it (noise puts its maxima anywhere);
+//! - the fit finds a lightly damped resonance (`MAX_MODE_DAMPING_RATIO`), not the broad
+//!   curvature of a notch.
+//!
 //! The fit is separable: for a trial pole the residue and the residual are linear and solved
 //! exactly, so the nonlinear search is over frequency and damping only. With an exponential
 //! window of time constant `tau` on both channels the measured pole is the true one moved left
@@ -22,6 +32,46 @@ pub struct ModeEstimate {
     pub damping_ratio_std: f64,
     /// Damping ratio as measured, before the window correction.
     pub damping_ratio_windowed: f64,
+}
+
+/// Largest damping ratio (window's share removed) of what is taken for a structural mode:
+/// bolted, glued and cabled rotors damp at 0.02-2 %, and a notch fitted as a mode comes out
+/// near 50 %.
+pub const MAX_MODE_DAMPING_RATIO: f64 = 0.05;
+/// Bins either side of a peak searched for each hit's own peak, and how far from the average's
+/// peak that may lie.
+const REPEAT_SEARCH_BINS: usize = 6;
+const REPEAT_TOLERANCE_BINS: usize = 2;
+
+/// What the data say of each bin and each hit, for telling a mode from noise and from an
+/// antiresonance.
+pub struct PeakEvidence<'a> {
+    /// Per bin: the coherence meets the limit and the response stands above its noise floor.
+    pub usable: &'a [bool],
+    /// The hits averaged.
+    pub hits: usize,
+    /// Hit `i`'s own FRF at bin `k`.
+    pub hit_frf: &'a dyn Fn(usize, usize) -> Option<C64>,
+}
+
+impl PeakEvidence<'_> {
+    /// Whether the peak at bin `k` is in usable data and repeats over the hits.
+    fn supports(&self, k: usize) -> bool {
+        if !self.usable.get(k).copied().unwrap_or(false) {
+            return false;
+        }
+        let lo = k.saturating_sub(REPEAT_SEARCH_BINS);
+        let hi = k + REPEAT_SEARCH_BINS;
+        let repeating = (0..self.hits)
+            .filter(|&i| {
+                (lo..=hi)
+                    .filter_map(|j| (self.hit_frf)(i, j).map(|h| (j, h.norm())))
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .is_some_and(|(j, _)| j.abs_diff(k) <= REPEAT_TOLERANCE_BINS)
+            })
+            .count();
+        2 * repeating >= self.hits
+    }
 }
 
 /// Bins either side of a peak used in its fit.
@@ -124,6 +174,10 @@ pub fn fit_mode(freqs_hz: &[f64], h: &[C64], k: usize, tau_s: Option<f64>) -> Op
     let (sigma_m, wd) = (zm * wr, wr * (1.0 - zm * zm).max(0.0).sqrt());
     let sigma = sigma_m - tau_s.map_or(0.0, |t| 1.0 / t);
     let wn = (wd * wd + sigma * sigma).sqrt();
+    let lightly_damped = (sigma / wn).is_finite() && sigma / wn <= MAX_MODE_DAMPING_RATIO;
+    if !lightly_damped || !fit.std_dev.iter().all(|s| s.is_finite()) {
+        return None;
+    }
     Some(ModeEstimate {
         freq_hz: wn / (2.0 * PI),
         damping_ratio: sigma / wn,
@@ -133,7 +187,8 @@ pub fn fit_mode(freqs_hz: &[f64], h: &[C64], k: usize, tau_s: Option<f64>) -> Op
     })
 }
 
-/// Every mode in the band.
+/// Every mode in the band of a noise-free FRF (closed forms, models): every peak that fits
+/// as a lightly damped resonance.
 pub fn identify(
     freqs_hz: &[f64],
     h: &[C64],
@@ -142,6 +197,22 @@ pub fn identify(
 ) -> Vec<ModeEstimate> {
     pick_peaks(freqs_hz, h, band_hz)
         .into_iter()
+        .filter_map(|k| fit_mode(freqs_hz, h, k, tau_s))
+        .collect()
+}
+
+/// Every mode in the band of a measured FRF: the peaks that `evidence` supports and that fit
+/// as a lightly damped resonance.
+pub fn identify_measured(
+    freqs_hz: &[f64],
+    h: &[C64],
+    band_hz: [f64; 2],
+    tau_s: Option<f64>,
+    evidence: &PeakEvidence<'_>,
+) -> Vec<ModeEstimate> {
+    pick_peaks(freqs_hz, h, band_hz)
+        .into_iter()
+        .filter(|&k| evidence.supports(k))
         .filter_map(|k| fit_mode(freqs_hz, h, k, tau_s))
         .collect()
 }

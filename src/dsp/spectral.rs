@@ -155,6 +155,14 @@ impl CrossSpectra {
             .collect())
     }
 
+    /// Record `index`'s own FRF `X_i / F_i` at bin `k` (`None`: no such record or bin, or no
+    /// force there).
+    pub fn record_frf(&self, index: usize, k: usize) -> Option<C64> {
+        let r = self.records.get(index)?;
+        let (f, x) = (r.force.get(k)?, r.response.get(k)?);
+        (f.norm_sqr() > 0.0).then(|| x / f)
+    }
+
     /// Response auto-power per bin, averaged over the records.
     pub fn response_power(&self) -> Result<Vec<f64>, SpectralError> {
         self.check()?;

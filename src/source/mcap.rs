@@ -346,3 +346,70 @@ pub fn summary_stats(path: &Path) -> Option<SummaryStats> {
     }
     None
 }
+
+/// A recording's metadata records and attachments, wherever in the file its writer put them
+/// (MCAP keeps both outside chunks: before the messages, between chunks, or after them, as
+/// many writers do). Read by one pass over the top-level record headers that seeks past every
+/// chunk and message, so its cost is one small read per chunk and its memory the records
+/// themselves. Stops at the footer, at the end of the file, or where the file is damaged (what
+/// was found before stays).
+#[derive(Clone, Debug, Default)]
+pub struct Prelude {
+    /// Metadata records by name (the last of a name stands).
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Attachments by name (the first of a name stands, as the streaming reader keeps it).
+    pub attachments: BTreeMap<String, Vec<u8>>,
+}
+
+/// Largest metadata record or attachment the prelude reads (a rig config is a few kB).
+const PRELUDE_RECORD_LIMIT: u64 = 16 << 20;
+
+pub fn prelude(path: &Path) -> Prelude {
+    const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+    let mut out = Prelude::default();
+    let Ok(f) = File::open(path) else {
+        return out;
+    };
+    let mut f = BufReader::with_capacity(64 << 10, f);
+    let mut magic = [0u8; 8];
+    if f.read_exact(&mut magic).is_err() || magic != MAGIC {
+        return out;
+    }
+    let mut head = [0u8; 9];
+    while f.read_exact(&mut head).is_ok() {
+        let op = head[0];
+        let len = u64::from_le_bytes([
+            head[1], head[2], head[3], head[4], head[5], head[6], head[7], head[8],
+        ]);
+        const ATTACHMENT: u8 = 0x09;
+        const METADATA: u8 = 0x0C;
+        const FOOTER: u8 = 0x02;
+        if op == FOOTER {
+            break;
+        }
+        if (op == ATTACHMENT || op == METADATA) && len <= PRELUDE_RECORD_LIMIT {
+            let mut body = vec![0u8; len as usize];
+            if f.read_exact(&mut body).is_err() {
+                break;
+            }
+            match mcap::parse_record(op, &body) {
+                Ok(Record::Metadata(m)) => {
+                    out.metadata.insert(m.name, m.metadata);
+                }
+                Ok(Record::Attachment { header, data, .. }) => {
+                    out.attachments
+                        .entry(header.name)
+                        .or_insert_with(|| data.into_owned());
+                }
+                _ => break,
+            }
+        } else if i64::try_from(len)
+            .ok()
+            .and_then(|n| f.seek_relative(n).ok())
+            .is_none()
+        {
+            break;
+        }
+    }
+    out
+}

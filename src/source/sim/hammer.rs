@@ -173,7 +173,11 @@ impl HammerSim {
                 continue;
             }
             let w = 2.0 * std::f64::consts::PI * f;
-            let zeta = 0.5 * ff.modal_loss_factors[r];
+            let given = &hammer.modal_damping_ratios;
+            let zeta = match given.get(r - ff.rigid_count).or(given.last()) {
+                Some(&z) => z,
+                None => 0.5 * ff.modal_loss_factors[r],
+            };
             let wd = w * (1.0 - zeta * zeta).sqrt();
             let pole = C64::new(-zeta * w, wd);
             if f < 0.45 * fs {
