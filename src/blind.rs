@@ -165,6 +165,12 @@ pub struct BlindReport {
     pub median_withheld_shrink: Option<f64>,
     pub no_effect_cases: usize,
     pub none_rate: Option<f64>,
+    /// Cases outside the library (a segment machined thin), and how many of them the verdict
+    /// named as one library effect alone (`explained`: confidently wrong).
+    pub outside_library_cases: usize,
+    pub outside_library_named: usize,
+    /// Whether the cases were realistic (`Realism`) or ideal.
+    pub realistic: bool,
     /// Cases with two effects (no target): the verdict names the pair (either order), names
     /// another pair, names one of the two alone, or is `ambiguous` with the pair first.
     pub two_effect_cases: usize,
@@ -260,7 +266,8 @@ fn true_config(
     test: TestKind,
 ) -> Result<RigConfig, String> {
     let mut c = nominal.clone();
-    for (n, rel) in NUISANCES.iter().zip(nuisance) {
+    // the drawn spread of E, density and diameters (the sensors' placement is `Realism`'s)
+    for (n, rel) in NUISANCES.iter().take(3).zip(nuisance) {
         n.apply(&mut c, *rel);
     }
     for ch in &mut c.channels {
@@ -614,6 +621,15 @@ pub fn run(n: usize, seed: u64, realistic: bool) -> Result<BlindReport, String> 
 }
 
 fn score(seed: u64, cases: Vec<CaseReport>, wall_time_s: f64) -> BlindReport {
+    let outside: Vec<&CaseReport> = cases
+        .iter()
+        .filter(|c| matches!(c.hidden, Hidden::ThinSegment { .. }))
+        .collect();
+    let outside_named = outside
+        .iter()
+        .filter(|c| !matches!(c.verdict.as_str(), "none" | "ambiguous" | "unexplained"))
+        .count();
+    let realistic = cases.first().is_some_and(|c| c.realism.is_some());
     let mut confusion: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
     for c in &cases {
         let shown = if c.verdict == "ambiguous" {
@@ -692,6 +708,9 @@ fn score(seed: u64, cases: Vec<CaseReport>, wall_time_s: f64) -> BlindReport {
         none_rate: (!no_effect.is_empty()).then(|| {
             no_effect.iter().filter(|c| c.verdict == "none").count() as f64 / no_effect.len() as f64
         }),
+        outside_library_cases: outside.len(),
+        outside_library_named: outside_named,
+        realistic,
         confusion,
         cases,
         wall_time_s,
@@ -705,8 +724,9 @@ impl BlindReport {
         let mut o = String::new();
         let _ = writeln!(
             o,
-            "blind diagnosis: {} cases, seed {}, {:.0} s",
+            "blind diagnosis: {} {} cases, seed {}, {:.0} s",
             self.cases.len(),
+            if self.realistic { "realistic" } else { "ideal" },
             self.seed,
             self.wall_time_s
         );
@@ -769,6 +789,11 @@ impl BlindReport {
                 .map_or(0, |a| (a * self.no_effect_cases as f64).round() as usize),
             self.no_effect_cases,
             pct(self.none_rate)
+        );
+        let _ = writeln!(
+            o,
+            "outside the library named as one library effect: {} of {} (target 0)",
+            self.outside_library_named, self.outside_library_cases
         );
         let _ = writeln!(
             o,

@@ -430,3 +430,43 @@ fn diagnose_fits_two_effects_together_when_no_single_one_explains() {
     println!("  held out: {before:.2} -> {after:.2} %");
     assert!(after < 0.3 * before, "{before} -> {after}");
 }
+
+/// The thesis' own measurements (`measurements/thesis.toml`): the free-free modes of Table
+/// 3.6, to which the shaft's profile was tuned, hold; the first critical, seen between 45 and
+/// 50 krpm in the waterfall of 4.6.2, lies 23 % above the model's (about 38.5 krpm with the
+/// O-rings of Table 4.5). Stiffer O-rings, or colder ones, explain it, and one critical speed
+/// cannot tell the two apart.
+#[test]
+fn the_thesis_measurements_put_the_gap_at_the_o_rings() {
+    let table = Path::new(env!("CARGO_MANIFEST_DIR")).join("measurements/thesis.toml");
+    let d = common::json_ok(&[
+        OsStr::new("diagnose"),
+        OsStr::new("--json"),
+        OsStr::new("--measured"),
+        table.as_os_str(),
+    ]);
+    println!("{}", d["verdict"]);
+    let gap = d["gap"].as_array().unwrap();
+    let of = |name: &str| gap.iter().find(|g| g["observable"] == name).unwrap();
+    for mode in ["free_free.mode1.freq_hz", "free_free.mode2.freq_hz"] {
+        assert_eq!(of(mode)["significant"], false, "{}", of(mode));
+    }
+    let critical = of("critical.run-up.1.speed_rpm");
+    let error_pct = critical["error_pct"].as_f64().unwrap();
+    assert!(
+        critical["significant"] == true && error_pct > 15.0,
+        "{critical}"
+    );
+    let v = &d["verdict"];
+    assert_eq!(v["kind"], "ambiguous", "{v}");
+    let set: Vec<&str> = v["confounded_with"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap())
+        .collect();
+    assert!(
+        set.contains(&"support_stiffness") && set.contains(&"support_temperature"),
+        "{set:?}"
+    );
+}

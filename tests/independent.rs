@@ -129,3 +129,81 @@ fn a_softer_active_part_under_real_damping_is_found_and_its_double_declared() {
     assert!((scale / 0.714 - 1.0).abs() < 0.05, "{scale}");
     assert_eq!(best["explains"], true);
 }
+
+/// `src`'s messages and session record written again with the mcap crate alone, the session's
+/// `rig` set to `rig` and no rig config attached.
+fn without_config(src: &Path, dst: &Path, rig: &str) {
+    let bytes = std::fs::read(src).unwrap();
+    let file = std::io::BufWriter::new(std::fs::File::create(dst).unwrap());
+    let mut w = mcap::WriteOptions::new().create(file).unwrap();
+    let mut channels = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let id = *channels.entry(m.channel.topic.clone()).or_insert_with(|| {
+            let s = m.channel.schema.as_ref().unwrap();
+            let schema = w.add_schema(&s.name, &s.encoding, &s.data).unwrap();
+            w.add_channel(schema, &m.channel.topic, "protobuf", &Default::default())
+                .unwrap()
+        });
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &m.data).unwrap();
+    }
+    let session = spinrig::source::mcap::prelude(src).metadata["spinrig.session"].clone();
+    let mut session = session;
+    session.insert("rig".into(), rig.into());
+    w.write_metadata(&mcap::records::Metadata {
+        name: "spinrig.session".into(),
+        metadata: session,
+    })
+    .unwrap();
+    w.finish().unwrap();
+}
+
+/// A recording with no rig config attached is analysed with the embedded config its session's
+/// rig names; with an unknown rig, the message says what was tried, and `--config
+/// RECORDING=CONFIG` gives it one. The earlier diagnose said "not analysed (no rig config)".
+#[test]
+fn a_recording_without_its_config_is_held_against_its_rigs_or_the_one_given_for_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (known, unknown) = (
+        dir.path().join("known.mcap"),
+        dir.path().join("unknown.mcap"),
+    );
+    let noisy = fixture("ross-hammer-noisy.mcap");
+    without_config(&noisy, &known, "free-free");
+    without_config(&noisy, &unknown, "bench-7");
+    let r = common::replay_json(&known);
+    assert_eq!(r["config_attached"], false);
+    assert_eq!(modes_of(&r).len(), 2, "{}", r["modes"]);
+    let out = common::spinrig()
+        .args([OsStr::new("diagnose"), unknown.as_os_str()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    println!("{err}");
+    assert!(
+        err.contains("none attached")
+            && err.contains("--config")
+            && err.contains("no embedded rig config is named 'bench-7'")
+            && err.contains("free-free"),
+        "{err}"
+    );
+    let config = common::config_path("free-free.toml");
+    let given = format!("unknown.mcap={}", config.display());
+    let d = common::json_ok(&[
+        OsStr::new("diagnose"),
+        OsStr::new("--json"),
+        OsStr::new("--config"),
+        OsStr::new(&given),
+        unknown.as_os_str(),
+        known.as_os_str(),
+    ]);
+    assert_eq!(d["verdict"]["kind"], "no_gap", "{}", d["verdict"]);
+    assert_eq!(d["sessions"].as_array().unwrap().len(), 2);
+}

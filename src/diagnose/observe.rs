@@ -5,8 +5,11 @@
 //! Nuisance (one standard deviation, the same rotor in every session): Young's modulus of
 //! every material (the active part's semi-structural modulus with it) 1 %, every density 1 %,
 //! every diameter of the shaft, the active part and the sleeves 1 % (the 1-2 % that material
-//! certificates and drawings leave). Its effect on the observables is linearised: a column of
-//! sensitivities per nuisance parameter, from one model evaluation each.
+//! certificates and drawings leave), and where a sensor's mass really sits, 1 mm (a point
+//! mass at a measurement point: the accelerometer waxed to the rotor; on the thin stub of
+//! this rotor a millimetre moves the first free-free mode by about 2 %). Its effect on the
+//! observables is linearised: a column of sensitivities per nuisance parameter, from one
+//! model evaluation each.
 
 use super::gap::{GapItem, hammer_gap, runup_gap};
 use crate::analysis::hammer::PredictedMode;
@@ -20,6 +23,8 @@ use nalgebra::{DMatrix, DVector};
 
 /// One nuisance parameter's standard deviation, relative.
 pub const NUISANCE_STD: f64 = 0.01;
+/// One standard deviation of a sensor mass' position, mm.
+pub const SENSOR_POSITION_STD_MM: f64 = 1.0;
 
 /// The nuisance parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -27,19 +32,42 @@ pub enum Nuisance {
     YoungsModulus,
     Density,
     Diameters,
+    /// The point masses at measurement points, moved towards the shaft's middle.
+    SensorPosition,
 }
 
-pub const NUISANCES: [Nuisance; 3] = [
+pub const NUISANCES: [Nuisance; 4] = [
     Nuisance::YoungsModulus,
     Nuisance::Density,
     Nuisance::Diameters,
+    Nuisance::SensorPosition,
 ];
 
 impl Nuisance {
-    /// `config` with this parameter scaled by `1 + rel`.
+    /// `config` with this parameter scaled by `1 + rel` (a sensor moved by `rel /
+    /// NUISANCE_STD` standard deviations).
     pub fn apply(self, config: &mut RigConfig, rel: f64) {
         let s = 1.0 + rel;
         match self {
+            Nuisance::SensorPosition => {
+                let shift_mm = rel / NUISANCE_STD * SENSOR_POSITION_STD_MM;
+                let length_mm = config.shaft_length_mm();
+                let points: Vec<f64> = config
+                    .measurement_points
+                    .iter()
+                    .map(|p| p.position_mm)
+                    .collect();
+                for m in &mut config.point_masses {
+                    if points.iter().any(|p| (p - m.position_mm).abs() < 1e-6) {
+                        let inward = if m.position_mm < 0.5 * length_mm {
+                            1.0
+                        } else {
+                            -1.0
+                        };
+                        m.position_mm = (m.position_mm + inward * shift_mm).clamp(0.0, length_mm);
+                    }
+                }
+            }
             Nuisance::YoungsModulus => {
                 for m in config.materials.values_mut() {
                     m.youngs_modulus_pa *= s;

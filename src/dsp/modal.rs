@@ -221,6 +221,43 @@ pub fn identify_measured(
 mod tests {
     use super::*;
 
+    /// A peak is kept only where the data support it: a noise maximum in a dip (unusable
+    /// bins) and a peak that no single hit repeats are dropped; a real mode stays.
+    #[test]
+    fn peaks_the_evidence_does_not_support_are_not_modes() {
+        let df = 6.25;
+        let freqs: Vec<f64> = (0..1600).map(|k| k as f64 * df).collect();
+        let mode = |f: f64| basis(2.0 * PI * f, 2.0 * PI * 2968.0, 2e-3) + C64::new(0.3, 0.0);
+        // a spurious bump at 1100 Hz on the average, standing 5x over its surroundings
+        let bump = |k: usize| if k == 176 { 5.0 } else { 1.0 };
+        let h: Vec<C64> = freqs
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| mode(f) * bump(k))
+            .collect();
+        let all = vec![true; h.len()];
+        // each hit's own FRF: the mode everywhere; the bump in none of them
+        let per_hit = |_: usize, k: usize| freqs.get(k).map(|&f| mode(f));
+        let evidence = PeakEvidence {
+            usable: &all,
+            hits: 4,
+            hit_frf: &per_hit,
+        };
+        let found = identify_measured(&freqs, &h, [200.0, 6000.0], None, &evidence);
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert!((found[0].freq_hz - 2968.0).abs() < 1.0);
+        // with no support test the bump is picked, and fails only if it is no resonance
+        assert!(pick_peaks(&freqs, &h, [200.0, 6000.0]).contains(&176));
+        // the mode's bins unusable (coherence or noise floor): nothing
+        let none = vec![false; h.len()];
+        let evidence = PeakEvidence {
+            usable: &none,
+            hits: 4,
+            hit_frf: &per_hit,
+        };
+        assert!(identify_measured(&freqs, &h, [200.0, 6000.0], None, &evidence).is_empty());
+    }
+
     /// A two-mode accelerance sampled on a coarse grid: both modes recovered to 1e-6.
     #[test]
     fn two_closed_form_modes_are_recovered() {
