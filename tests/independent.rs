@@ -153,8 +153,7 @@ fn without_config(src: &Path, dst: &Path, rig: &str) {
         };
         w.write_to_known_channel(&header, &m.data).unwrap();
     }
-    let session = spinrig::source::mcap::prelude(src).metadata["spinrig.session"].clone();
-    let mut session = session;
+    let mut session = spinrig::source::mcap::prelude(src).metadata["spinrig.session"].clone();
     session.insert("rig".into(), rig.into());
     w.write_metadata(&mcap::records::Metadata {
         name: "spinrig.session".into(),
