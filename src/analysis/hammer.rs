@@ -61,6 +61,20 @@ pub struct PredictedMode {
     pub damping_ratio: f64,
 }
 
+impl PredictedMode {
+    /// The elastic modes of `modes` from `lo_hz` to `hi_hz`.
+    pub fn of(modes: &FreeFreeModes, lo_hz: f64, hi_hz: f64) -> Vec<Self> {
+        (modes.rigid_count..modes.freqs_hz.len())
+            .filter(|&r| modes.freqs_hz[r] >= lo_hz && modes.freqs_hz[r] <= hi_hz)
+            .map(|r| Self {
+                index: r,
+                freq_hz: modes.freqs_hz[r],
+                damping_ratio: 0.5 * modes.modal_loss_factors[r],
+            })
+            .collect()
+    }
+}
+
 pub struct HammerAnalysis {
     processor: HammerProcessor,
     modes: FreeFreeModes,
@@ -135,15 +149,7 @@ impl HammerAnalysis {
     /// band, up to the modes the model keeps): natural frequency and damping ratio (half the
     /// modal loss factor: hysteretic damping of the materials, an assumed value).
     pub fn predicted_modes_to(&self, max_hz: f64) -> Vec<PredictedMode> {
-        let m = &self.modes;
-        (m.rigid_count..m.freqs_hz.len())
-            .filter(|&r| m.freqs_hz[r] >= self.band_hz[0] && m.freqs_hz[r] <= max_hz)
-            .map(|r| PredictedMode {
-                index: r,
-                freq_hz: m.freqs_hz[r],
-                damping_ratio: 0.5 * m.modal_loss_factors[r],
-            })
-            .collect()
+        PredictedMode::of(&self.modes, self.band_hz[0], max_hz)
     }
 
     /// The model's accelerance as an exponentially windowed measurement sees it: every pole

@@ -7,8 +7,7 @@
 //! every diameter of the shaft, the active part and the sleeves 1 % (the 1-2 % that material
 //! certificates and drawings leave), and where a sensor's mass really sits, 0.5 mm (a point
 //! mass at a measurement point: the accelerometer waxed to the rotor; on the thin stub of
-//! this rotor a millimetre moves the first free-free mode by about 2 %, and 1 mm, the
-//! realistic blind cases' spread, made a third of their no-effect cases read as a gap). Its effect on the
+//! this rotor a millimetre moves the first free-free mode by about 2 %). Its effect on the
 //! observables is linearised: a column of sensitivities per nuisance parameter, from one
 //! model evaluation each.
 
@@ -221,14 +220,7 @@ pub(crate) fn free_free_modes(config: &RigConfig) -> Result<Vec<PredictedMode>, 
     let band = config.processing.hammer.band_hz;
     let m = crate::fem::modes::FreeFreeModes::up_to(&rotor, 2.0 * PAIRING_REACH * band[1], &[])
         .map_err(|e| e.to_string())?;
-    Ok((m.rigid_count..m.freqs_hz.len())
-        .filter(|&r| m.freqs_hz[r] >= band[0] && m.freqs_hz[r] <= PAIRING_REACH * band[1])
-        .map(|r| PredictedMode {
-            index: r,
-            freq_hz: m.freqs_hz[r],
-            damping_ratio: 0.5 * m.modal_loss_factors[r],
-        })
-        .collect())
+    Ok(PredictedMode::of(&m, band[0], PAIRING_REACH * band[1]))
 }
 
 /// Which observables an evaluation of a model forms.
