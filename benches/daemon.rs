@@ -1,4 +1,4 @@
-//! The daemon's load at real time: its per-block pipeline (`daemon::Pipeline`: record the
+//! The daemon's load at real time: its per-block pipeline (`daemon::Acquisition`: record the
 //! block, decimate it for the live view, analyse it, record and publish the results) timed on
 //! one thread over simulated 51.2 kHz run-ups at 60 krpm with more and more response
 //! channels, as a fraction of one core per second of data; then its memory over an hour of
@@ -7,7 +7,8 @@
 //! starts). Run with `cargo bench --bench daemon` (`-- --quick` skips the hour).
 
 use spinrig::config::RigConfig;
-use spinrig::daemon::{Pipeline, ProcessUsage, RunReport};
+use spinrig::daemon::{Acquisition, ProcessUsage, RunReport};
+use spinrig::pipeline::ChosenConfig;
 use spinrig::proto::SampleBlock;
 use spinrig::source::sim::{SimOptions, Simulation};
 use std::path::Path;
@@ -74,6 +75,14 @@ fn real_time(dir: &Path) {
     std::fs::remove_dir_all(dir.join("real-time")).ok();
 }
 
+fn chosen(config: &spinrig::config::RigConfig, text: &str) -> ChosenConfig {
+    ChosenConfig {
+        config: config.clone(),
+        text: text.to_string(),
+        origin: "bench".into(),
+    }
+}
+
 /// The pipeline's memory over an hour of data at speed, in this (so far clean) process.
 fn hour(dir: &Path) {
     let fs = 51_200.0;
@@ -84,7 +93,8 @@ fn hour(dir: &Path) {
     let sim = Simulation::new(&cfg, &text, &SimOptions::default()).expect("simulation");
     let run_dir = dir.join("hour");
     std::fs::create_dir_all(&run_dir).expect("dir");
-    let mut pipeline = Pipeline::new(&cfg, sim.session(), &run_dir).expect("pipeline");
+    let mut pipeline =
+        Acquisition::new(&chosen(&cfg, &text), sim.session(), &run_dir).expect("pipeline");
     let mut live = None;
     let mut report = RunReport::default();
     println!("memory over an hour of data at 60 krpm, 3 channels");
@@ -150,7 +160,8 @@ fn sweep(dir: &Path) {
             / fs;
         let run_dir = dir.join(format!("n{accels}"));
         std::fs::create_dir_all(&run_dir).expect("dir");
-        let mut pipeline = Pipeline::new(&cfg, session, &run_dir).expect("pipeline");
+        let mut pipeline =
+            Acquisition::new(&chosen(&cfg, &text), session, &run_dir).expect("pipeline");
         let mut live = Some(
             runtime
                 .block_on(spinrig::live::LiveView::start(

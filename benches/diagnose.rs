@@ -6,7 +6,7 @@
 
 use spinrig::config::RigConfig;
 use spinrig::effects::Effect;
-use spinrig::replay::{ReplayOptions, replay_mcap};
+use spinrig::replay::{ReplayOptions, replay};
 use spinrig::simulate::{Output, simulate};
 use spinrig::source::sim::SimOptions;
 use std::path::Path;
@@ -82,8 +82,8 @@ fn main() {
         let sessions: Vec<_> = [&h, &r]
             .iter()
             .map(|p| {
-                let rep = replay_mcap(p, &options, |_| {}).expect("replay");
-                spinrig::diagnose::Session::from_replay(&rep, &p.display().to_string())
+                let rep = replay(p, &options).expect("replay");
+                spinrig::diagnose::MeasuredSession::from_replay(&rep, &p.display().to_string())
                     .expect("session")
             })
             .collect();

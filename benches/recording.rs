@@ -4,8 +4,9 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use spinrig::proto::SampleBlock;
-use spinrig::record::{Recorder, Session, TestKind};
+use spinrig::record::Recorder;
 use spinrig::rng::Rng;
+use spinrig::session::{Session, TestKind};
 use spinrig::source::mcap::{Item, McapReader};
 use std::hint::black_box;
 

@@ -17,13 +17,15 @@
 //! channel. `--ideal` runs the earlier cases, whose truth damps, places and senses exactly as
 //! the model assumes.
 
-use crate::analysis::{HammerAnalysis, RunupAnalysis};
 use crate::config::RigConfig;
 use crate::diagnose::fit::{diagnose_with, gap_pct};
-use crate::diagnose::observe::{Baseline, Measurement, NUISANCES, Scope, Session, observe_with};
+use crate::diagnose::observe::{
+    Baseline, MeasuredSession, Measurement, NUISANCES, Scope, observe_with,
+};
 use crate::effects::{Effect, End, NAMES};
-use crate::record::TestKind;
+use crate::pipeline::{ChosenConfig, Processing, SessionResults};
 use crate::rng::Rng;
+use crate::session::TestKind;
 use crate::source::sim::{SimOptions, Simulation};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -301,7 +303,7 @@ fn session(
     seed: u64,
     label: &str,
     gain: f64,
-) -> Result<Session, String> {
+) -> Result<MeasuredSession, String> {
     let hammer = truth
         .test
         .as_ref()
@@ -312,54 +314,59 @@ fn session(
         ..Default::default()
     };
     let sim = Simulation::new(truth, nominal_toml, &options).map_err(|e| e.to_string())?;
-    let meta = sim.session();
     let response = nominal
         .channel(crate::signal::ChannelRole::Response)
         .map(|c| c.name.clone())
         .unwrap_or_default();
-    let sensed = move |mut b: crate::proto::SampleBlock| {
-        if b.channel == response && gain != 1.0 {
-            b.samples
+    // the operator's session: the points where the nominal config says the hits and the
+    // sensor are
+    let mut session = sim.session();
+    if session.test == TestKind::Hammer {
+        let point = |name: Option<&String>| {
+            name.and_then(|n| nominal.point_mm(n))
+                .ok_or("the nominal config names no such test point")
+        };
+        let t = nominal
+            .test
+            .as_ref()
+            .ok_or("the nominal config has no [test]")?;
+        session.excitation_point_mm = Some(point(t.excitation_point.as_ref())?);
+        session.response_point_mm = Some(point(t.response_point.as_ref())?);
+    }
+    let chosen = ChosenConfig {
+        config: nominal.clone(),
+        text: nominal_toml.to_string(),
+        origin: "the nominal config".into(),
+    };
+    let mut processing = Processing::new(&chosen, &session, false).map_err(|e| e.to_string())?;
+    let mut out = Vec::new();
+    for mut block in sim {
+        if block.channel == response && gain != 1.0 {
+            block
+                .samples
                 .iter_mut()
                 .for_each(|x| *x = (f64::from(*x) * gain) as f32);
         }
-        b
-    };
-    let measurement = match meta.test {
-        TestKind::Hammer => {
-            let point = |name: Option<&String>| {
-                name.and_then(|n| nominal.point_mm(n))
-                    .ok_or("the nominal config names no such test point")
-            };
-            let t = nominal
-                .test
-                .as_ref()
-                .ok_or("the nominal config has no [test]")?;
-            let (exc, resp) = (
-                point(t.excitation_point.as_ref())?,
-                point(t.response_point.as_ref())?,
-            );
-            let mut a = HammerAnalysis::new(nominal, exc, resp)?;
-            for block in sim.map(sensed) {
-                a.push(&block);
-            }
+        processing
+            .push(&block, &mut out)
+            .map_err(|e| e.to_string())?;
+    }
+    let measurement = match processing.finish(&mut out).map_err(|e| e.to_string())? {
+        SessionResults::Hammer(results) => {
+            let (excitation_mm, response_mm) = session
+                .points()
+                .ok()
+                .flatten()
+                .ok_or("the hammer session has no points")?;
             Measurement::Hammer {
-                results: Box::new(a.results()),
-                excitation_mm: exc,
-                response_mm: resp,
+                results,
+                excitation_mm,
+                response_mm,
             }
         }
-        _ => {
-            let mut a = RunupAnalysis::new(nominal)?;
-            let mut out = Vec::new();
-            for block in sim.map(sensed) {
-                a.push(&block, &mut out);
-                out.clear();
-            }
-            Measurement::Runup(Box::new(a.finish(&mut out)))
-        }
+        SessionResults::Runup(r) => Measurement::Runup(r),
     };
-    Ok(Session {
+    Ok(MeasuredSession {
         label: label.into(),
         config: nominal.clone(),
         measurement,
@@ -532,7 +539,7 @@ pub fn case(
 /// Chi-square of the change an effect makes to the predicted observables; infinite when the
 /// model with it loses an observable the measurement holds (a mode or a peak gone is as
 /// detectable as it gets). `None`: the model with it cannot be evaluated.
-fn shift_chi2(sessions: &[Session], base: &Baseline, e: &Effect) -> Option<f64> {
+fn shift_chi2(sessions: &[MeasuredSession], base: &Baseline, e: &Effect) -> Option<f64> {
     let changed = observe_with(
         sessions,
         std::slice::from_ref(e),
@@ -550,7 +557,7 @@ fn shift_chi2(sessions: &[Session], base: &Baseline, e: &Effect) -> Option<f64> 
 /// The withheld sessions' gap (rms error % of their significant observables) against the
 /// nominal model and with `effects` added (none: the nominal model).
 fn withheld_gap(
-    withheld: &[Session],
+    withheld: &[MeasuredSession],
     effects: &[Effect],
 ) -> Result<(Option<f64>, Option<f64>), String> {
     let base = Baseline::new(withheld)?;

@@ -1,18 +1,24 @@
-//! The daemon's wiring (`spinrig run`): a source (the simulated rig paced at real time in a
-//! thread, or the CAN interface in a task that reopens it when it fails) feeds a bounded
-//! channel; one tokio task records every block, runs the session's analysis on it (skipping
+//! The daemon's wiring (`spinrig run`): a source of `pipeline` events (the simulated rig or a
+//! replayed recording or candump log, paced in a thread, or the CAN interface in a task that
+//! reopens it when it fails) feeds a bounded channel; one tokio task records every block,
+//! feeds the session pipeline's `Processing` (skipping
 //! the analysis, counted and logged, when it falls behind; never the recording), publishes
 //! to the live view, and answers signals: SIGTERM/SIGINT drain and finish the file, SIGHUP
 //! starts a new file without losing a sample. Readiness, watchdog, status and stopping go to
-//! systemd when it supervises the process. The processing itself lives in `analysis`, the
-//! live view in `live`; nothing is computed here.
+//! systemd when it supervises the process. The processing itself lives in `pipeline` and
+//! `analysis`, the live view in `live`; nothing is computed here.
 
-use crate::analysis::{HammerAnalysis, ResultMessage, RunupAnalysis};
+use crate::analysis::ResultMessage;
 use crate::config::{DaemonSource, RigConfig};
 use crate::live::LiveView;
-use crate::proto::{IngestEvent, SampleBlock};
-use crate::record::{Recorder, Session, TestKind};
-use crate::replay::Pacer;
+use crate::pipeline::sources::{CandumpSource, FileSource, McapSource, SimSource, is_candump};
+use crate::pipeline::{
+    ChosenConfig, Driven, DurationLimit, GivenConfig, PipelineError, Processing, SessionResults,
+    Source, SourceEvent, StopReason, choose_config,
+};
+use crate::proto::SampleBlock;
+use crate::record::Recorder;
+use crate::session::Session;
 use crate::source::can::socket::{CanReader, SocketError};
 use crate::source::can::{Decoded, FrameDecoder};
 use crate::source::sim::{SimOptions, Simulation};
@@ -39,6 +45,8 @@ pub enum DaemonError {
     Record(#[from] crate::record::RecordError),
     #[error(transparent)]
     Live(#[from] crate::live::LiveError),
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
     #[error("{0}")]
     Setup(String),
     #[error("{file}: cannot write the session report: {message}")]
@@ -54,7 +62,8 @@ pub enum SourceSpec {
     Simulator,
     /// CAN frames from the opener, reopened every `retry` after a failure.
     Can { opener: CanOpener, retry: Duration },
-    /// An MCAP recording played at `speed` times real time, with its own time stamps.
+    /// A recording (or a candump log) played at `speed` times real time, with its own time
+    /// stamps.
     Replay { file: PathBuf, speed: f64 },
 }
 
@@ -128,47 +137,6 @@ pub struct RunReport {
     pub peak_rss_mb: f64,
 }
 
-/// What a source sends the daemon's loop.
-pub enum Feed {
-    /// The source is open (READY=1 the first time).
-    Opened(String),
-    /// An acquisition starts: every block until the next `Session` belongs to it.
-    Session(Box<Session>),
-    Block(SampleBlock),
-    Event(IngestEvent),
-    /// The source failed; it is retried when `retrying`.
-    Failed {
-        message: String,
-        retrying: bool,
-    },
-}
-
-enum Analysis {
-    Hammer(Box<HammerAnalysis>),
-    Runup(Box<RunupAnalysis>),
-}
-
-fn analysis_for(config: &RigConfig, session: &Session) -> Result<Analysis, DaemonError> {
-    Ok(match session.test {
-        TestKind::Runup => Analysis::Runup(Box::new(
-            RunupAnalysis::new(config).map_err(DaemonError::Setup)?,
-        )),
-        TestKind::Hammer => {
-            let (Some(excitation_mm), Some(response_mm)) =
-                (session.excitation_point_mm, session.response_point_mm)
-            else {
-                return Err(DaemonError::Setup(
-                    "a hammer session needs its excitation and response points (test.excitation_point and test.response_point, or the recording's spinrig.session)".into(),
-                ));
-            };
-            Analysis::Hammer(Box::new(
-                HammerAnalysis::new(config, excitation_mm, response_mm)
-                    .map_err(DaemonError::Setup)?,
-            ))
-        }
-    })
-}
-
 fn notify(state: sd_notify::NotifyState<'_>) {
     // outside systemd there is no socket: nothing to tell
     let _ = sd_notify::notify(&[state]);
@@ -180,98 +148,34 @@ fn wall_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// The simulated rig in a thread, paced at real time and stamped with the wall clock from the
-/// moment its first block goes out (not from when it was made).
-fn start_simulator(
-    sim: Simulation,
-    limit_s: Option<f64>,
-    tx: Sender<Feed>,
+/// A blocking source in a thread: `opened` announced, the events paced at `speed` times
+/// real time, cut after `duration_s` of data, ending with the reason. A live source
+/// (`restamp`, the simulated rig) is stamped with the wall clock from the moment its session
+/// starts (not from when it was made).
+fn start_blocking<S: Source + Send + 'static>(
+    source: S,
+    opened: String,
+    speed: f64,
+    duration_s: Option<f64>,
+    restamp: bool,
+    tx: Sender<SourceEvent>,
 ) -> std::thread::JoinHandle<()> {
-    let mut session = sim.session();
     std::thread::spawn(move || {
-        let shift_ns = wall_ns().saturating_sub(session.start_ns);
-        session.start_ns += shift_ns;
-        if tx
-            .blocking_send(Feed::Opened("simulated rig".into()))
-            .is_err()
-            || tx.blocking_send(Feed::Session(Box::new(session))).is_err()
-        {
+        if tx.blocking_send(SourceEvent::Opened(opened)).is_err() {
             return;
         }
-        let mut pacer = Pacer::new();
-        let mut first: Option<u64> = None;
-        for mut b in sim {
-            pacer.wait_until(b.t0_ns);
-            let t0 = *first.get_or_insert(b.t0_ns);
-            if limit_s.is_some_and(|l| b.t0_ns.saturating_sub(t0) as f64 * 1e-9 >= l) {
-                break;
-            }
-            b.t0_ns += shift_ns;
-            if tx.blocking_send(Feed::Block(b)).is_err() {
-                break; // the daemon is stopping
-            }
-        }
-    })
-}
-
-/// The replay source: the recording's blocks, paced at `speed` times real time by their own
-/// time stamps. A damaged file ends it with a `Failed` (not retried) after its last whole
-/// chunk.
-fn start_replay(
-    reader: crate::source::mcap::McapReader<std::io::BufReader<File>>,
-    file: PathBuf,
-    speed: f64,
-    tx: Sender<Feed>,
-) -> std::thread::JoinHandle<()> {
-    use crate::source::mcap::Item;
-    std::thread::spawn(move || {
-        let mut meta = std::collections::BTreeMap::new();
-        let mut config = Vec::new();
-        let mut started = false;
-        let start_wall = Instant::now();
-        let mut start_data_ns = None;
-        for item in reader {
-            let item = match item {
-                Ok(i) => i,
-                Err(e) => {
-                    // the error names the file
-                    let failed = Feed::Failed {
-                        message: e.to_string(),
-                        retrying: false,
-                    };
-                    let _ = tx.blocking_send(failed);
-                    return;
+        let mut shift_ns = 0;
+        for mut event in Driven::new(source, Some(speed), duration_s) {
+            match &mut event {
+                SourceEvent::Session(s) if restamp => {
+                    shift_ns = wall_ns().saturating_sub(s.start_ns);
+                    s.start_ns += shift_ns;
                 }
-            };
-            match item {
-                Item::Metadata { name, metadata } if name == crate::record::SESSION_METADATA => {
-                    meta = metadata;
-                }
-                Item::Attachment { name, data, .. } if name == crate::record::CONFIG_ATTACHMENT => {
-                    config = data;
-                }
-                Item::Block(b) => {
-                    if !started {
-                        started = true;
-                        let session = crate::replay::session_from(&meta, &config, "mcap");
-                        let opened = Feed::Opened(file.display().to_string());
-                        if tx.blocking_send(opened).is_err()
-                            || tx.blocking_send(Feed::Session(Box::new(session))).is_err()
-                        {
-                            return;
-                        }
-                    }
-                    let t0 = *start_data_ns.get_or_insert(b.t0_ns);
-                    let due =
-                        Duration::from_secs_f64(b.t0_ns.saturating_sub(t0) as f64 * 1e-9 / speed);
-                    if let Some(wait) = due.checked_sub(start_wall.elapsed()) {
-                        std::thread::sleep(wait);
-                    }
-                    if tx.blocking_send(Feed::Block(b)).is_err() {
-                        return;
-                    }
-                }
+                SourceEvent::Block(b) => b.t0_ns += shift_ns,
                 _ => {}
+            }
+            if tx.blocking_send(event).is_err() {
+                return; // the daemon is stopping
             }
         }
     })
@@ -279,14 +183,17 @@ fn start_replay(
 
 /// The CAN source: opens the interface, decodes frames into blocks, and on a failure reports
 /// it, flushes what was decoded and tries again every `retry`. Each opening is a new
-/// acquisition (sample indices restart), announced by a `Feed::Session` at its first frame.
+/// acquisition (sample indices restart), announced by a `SourceEvent::Session` at its first frame. After `duration_s` of data
+/// (from the first frame of the run) it ends with `StopReason::Duration`.
 async fn can_source(
     config: RigConfig,
     config_toml: String,
     mut opener: CanOpener,
     retry: Duration,
-    tx: Sender<Feed>,
+    duration_s: Option<f64>,
+    tx: Sender<SourceEvent>,
 ) {
+    let mut limit = duration_s.map(DurationLimit::new);
     let mut last_error = String::new();
     let mut out = Vec::new();
     loop {
@@ -299,7 +206,7 @@ async fn can_source(
                     tracing::debug!("CAN interface still not available; retrying in {retry:?}");
                 } else {
                     last_error = message.clone();
-                    let failed = Feed::Failed {
+                    let failed = SourceEvent::Failed {
                         message,
                         retrying: true,
                     };
@@ -315,7 +222,11 @@ async fn can_source(
         };
         last_error.clear();
         let interface = config.can.as_ref().map_or("can", |c| c.interface.as_str());
-        if tx.send(Feed::Opened(interface.into())).await.is_err() {
+        if tx
+            .send(SourceEvent::Opened(interface.into()))
+            .await
+            .is_err()
+        {
             return;
         }
         let mut decoder = FrameDecoder::new(&config);
@@ -333,14 +244,24 @@ async fn can_source(
             if !announced && let Some(start_ns) = decoder.start_ns() {
                 announced = true;
                 let session = Session::from_config(&config, &config_toml, "can", start_ns);
-                if tx.send(Feed::Session(Box::new(session))).await.is_err() {
+                if tx
+                    .send(SourceEvent::Session(Box::new(session)))
+                    .await
+                    .is_err()
+                {
                     return;
                 }
             }
+            if let Some(l) = limit.as_mut()
+                && l.reached(frame.t_ns)
+            {
+                let _ = tx.send(SourceEvent::End(StopReason::Duration)).await;
+                return;
+            }
             for d in out.drain(..) {
                 let feed = match d {
-                    Decoded::Block(b) => Feed::Block(b),
-                    Decoded::Event(e) => Feed::Event(e),
+                    Decoded::Block(b) => SourceEvent::Block(b),
+                    Decoded::Event(e) => SourceEvent::Ingest(e),
                 };
                 if tx.send(feed).await.is_err() {
                     return;
@@ -350,13 +271,13 @@ async fn can_source(
         decoder.finish(&mut out);
         for d in out.drain(..) {
             if let Decoded::Block(b) = d
-                && tx.send(Feed::Block(b)).await.is_err()
+                && tx.send(SourceEvent::Block(b)).await.is_err()
             {
                 return;
             }
         }
         last_error = failure.clone();
-        let failed = Feed::Failed {
+        let failed = SourceEvent::Failed {
             message: failure,
             retrying: true,
         };
@@ -370,11 +291,12 @@ async fn can_source(
     }
 }
 
-/// One acquisition's processing: every block recorded, shown live and analysed, its results
-/// recorded and shown. The daemon's loop drives one; benchmarks drive one directly.
-pub struct Pipeline {
+/// One acquisition's sinks around the session pipeline: every block recorded, shown live and
+/// fed to the session's `Processing`, its results recorded and shown, the session report at
+/// the end. The daemon's loop drives one; benchmarks drive one directly.
+pub struct Acquisition {
     session: Session,
-    analysis: Analysis,
+    processing: Processing,
     recorder: Recorder<BufWriter<File>>,
     dir: PathBuf,
     path: PathBuf,
@@ -384,21 +306,21 @@ pub struct Pipeline {
     blocks: u64,
     skipped: u64,
     messages: Vec<(&'static str, ResultMessage)>,
-    status: String,
-    /// The last critical-speed check, for the status line.
-    verdict: String,
+    /// Set when the processing failed (a contradiction of source and config): the blocks are
+    /// still recorded, no longer analysed.
+    analysis_error: Option<String>,
 }
 
-impl Pipeline {
-    /// Starts the session's first file in `dir` and its analysis (set up from `config`).
-    pub fn new(config: &RigConfig, session: Session, dir: &Path) -> Result<Self, DaemonError> {
-        let analysis = analysis_for(config, &session)?;
-        Self::with_analysis(session, analysis, dir)
+impl Acquisition {
+    /// Starts the session's first file in `dir` and its processing (set up from `config`).
+    pub fn new(config: &ChosenConfig, session: Session, dir: &Path) -> Result<Self, DaemonError> {
+        let processing = Processing::new(config, &session, true)?;
+        Self::with_processing(session, processing, dir)
     }
 
-    fn with_analysis(
+    fn with_processing(
         session: Session,
-        analysis: Analysis,
+        processing: Processing,
         dir: &Path,
     ) -> Result<Self, DaemonError> {
         let path = file_for(dir, &session, 1);
@@ -406,7 +328,7 @@ impl Pipeline {
         tracing::info!(file = %path.display(), test = ?session.test, "recording");
         Ok(Self {
             session,
-            analysis,
+            processing,
             recorder,
             dir: dir.to_path_buf(),
             path,
@@ -416,8 +338,7 @@ impl Pipeline {
             blocks: 0,
             skipped: 0,
             messages: Vec::new(),
-            status: String::new(),
-            verdict: String::new(),
+            analysis_error: None,
         })
     }
 
@@ -444,71 +365,21 @@ impl Pipeline {
         if let Some(l) = live.as_mut() {
             l.block(b)?;
         }
-        if !analyse {
+        if !analyse || self.analysis_error.is_some() {
             self.skipped += 1;
             report.skipped_analysis += 1;
             return Ok(());
         }
-        match &mut self.analysis {
-            Analysis::Hammer(a) => {
-                let hits = a.push(b);
-                if !hits.is_empty() {
-                    let r = a.results();
-                    self.status = format!(
-                        "hits {} accepted, {} rejected; {}",
-                        r.hits.iter().filter(|h| h.accepted).count(),
-                        r.hits.iter().filter(|h| !h.accepted).count(),
-                        r.verdict
-                            .as_ref()
-                            .map_or("no verdict yet", |v| v.reason.as_str())
-                    );
-                    self.messages.extend(r.messages(&hits, b.t0_ns));
-                }
-            }
-            Analysis::Runup(a) => {
-                a.push(b, &mut self.messages);
-                if let Some((_, ResultMessage::Speed(s))) = self
-                    .messages
-                    .iter()
-                    .rev()
-                    .find(|(_, m)| matches!(m, ResultMessage::Speed(_)))
-                {
-                    self.status = format!("speed {:.0} rpm ({})", s.speed_rpm, s.source);
-                    if !self.verdict.is_empty() {
-                        self.status += "; ";
-                        self.status += &self.verdict;
-                    }
-                }
-                if let Some((_, ResultMessage::Critical(c))) = self
-                    .messages
-                    .iter()
-                    .rev()
-                    .find(|(_, m)| matches!(m, ResultMessage::Critical(_)))
-                {
-                    self.verdict = if c.found {
-                        format!(
-                            "{} critical {:.0} rpm against {:.0} predicted ({:+.2} %): {}",
-                            c.sweep,
-                            c.measured_rpm,
-                            c.predicted_rpm,
-                            c.error_pct,
-                            if c.passed { "passed" } else { "FAILED" }
-                        )
-                    } else {
-                        format!(
-                            "{} critical near {:.0} rpm not found: FAILED",
-                            c.sweep, c.predicted_rpm
-                        )
-                    };
-                }
-            }
+        if let Err(e) = self.processing.push(b, &mut self.messages) {
+            tracing::error!("the session is recorded but no longer analysed: {e}");
+            self.analysis_error = Some(e.to_string());
         }
         self.emit(live, report, b.t0_ns)
     }
 
     /// The operator's line: speed, or hits and the comparison's verdict.
     pub fn status(&self) -> &str {
-        &self.status
+        self.processing.status()
     }
 
     /// Closes the current file and continues in the next (SIGHUP).
@@ -557,9 +428,16 @@ impl Pipeline {
     ) -> Result<(), DaemonError> {
         // the results are written straight from their structs: a JSON tree of an hour's cuts
         // would take hundreds of MB
-        let (runup, hammer) = match &self.analysis {
-            Analysis::Runup(a) => (Some(a.finish(&mut self.messages)), None),
-            Analysis::Hammer(a) => (None, Some(a.results())),
+        let results = match &self.analysis_error {
+            Some(_) => None,
+            None => match self.processing.finish(&mut self.messages) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    tracing::error!("the session is recorded but not analysed: {e}");
+                    self.analysis_error = Some(e.to_string());
+                    None
+                }
+            },
         };
         let t = self.last_t0_ns;
         self.emit(live, report, t)?;
@@ -580,19 +458,10 @@ impl Pipeline {
             files: &'a [String],
             blocks: u64,
             skipped_analysis: u64,
-            results: Option<AnyResults<'a>>,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            analysis_error: Option<&'a str>,
+            results: Option<&'a SessionResults>,
         }
-        #[derive(serde::Serialize)]
-        #[serde(untagged)]
-        enum AnyResults<'a> {
-            Runup(&'a crate::analysis::RunupResults),
-            Hammer(&'a crate::analysis::HammerResults),
-        }
-        let results = match (&runup, &hammer) {
-            (Some(r), _) => Some(AnyResults::Runup(r)),
-            (_, Some(h)) => Some(AnyResults::Hammer(h)),
-            _ => None,
-        };
         let doc = SessionReport {
             rig: &self.session.rig,
             test: self.session.test.as_str(),
@@ -601,7 +470,8 @@ impl Pipeline {
             files: &self.files,
             blocks: self.blocks,
             skipped_analysis: self.skipped,
-            results,
+            analysis_error: self.analysis_error.as_deref(),
+            results: results.as_ref(),
         };
         let write = || -> Result<(), String> {
             let f = File::create(&report_path).map_err(|e| e.to_string())?;
@@ -670,63 +540,95 @@ pub async fn run_with_source(
         None
     };
 
-    // the model's set-up (most of a second for a run-up) is done before the source starts,
-    // so the first blocks find the analysis ready; a later session (a CAN interface that came
-    // back) builds its own
-    let sim = match &source {
-        SourceSpec::Simulator => Some(Simulation::new(
-            config,
-            config_toml,
-            // a live source: stamped with the wall clock
-            &SimOptions {
-                start_ns: Some(wall_ns()),
-                ..Default::default()
-            },
-        )?),
-        _ => None,
+    // the model's set-up (most of a second for a run-up) is done before a live source
+    // starts, so the first blocks find the analysis ready; a later session (a CAN interface
+    // that came back) or a replayed one builds its own
+    let own = ChosenConfig {
+        config: config.clone(),
+        text: config_toml.to_string(),
+        origin: "the daemon's config".into(),
     };
-    let expected = sim.as_ref().map_or_else(
-        || Session::from_config(config, config_toml, "can", 0),
-        Simulation::session,
-    );
-    let replay_reader = match &source {
-        SourceSpec::Replay { file, .. } => Some(
-            crate::source::mcap::McapReader::open(file)
-                .map_err(|e| DaemonError::Setup(format!("daemon.replay_file: {e}")))?,
-        ),
-        _ => None,
-    };
-    let mut prepared = Some((expected.test, analysis_for(config, &expected)?));
-    let (tx, mut rx) = tokio::sync::mpsc::channel::<Feed>(CHANNEL_CAPACITY);
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<SourceEvent>(CHANNEL_CAPACITY);
+    let mut prepared: Option<Processing> = None;
+    let mut replay_file: Option<PathBuf> = None;
     let mut sim_thread = None;
     let mut can_task = None;
     match source {
         SourceSpec::Simulator => {
+            // a live source: stamped with the wall clock
+            let sim = Simulation::new(
+                config,
+                config_toml,
+                &SimOptions {
+                    start_ns: Some(wall_ns()),
+                    ..Default::default()
+                },
+            )?;
+            prepared = Some(Processing::new(&own, &sim.session(), true)?);
             report.source = "simulator".into();
-            report.stopped_by = "end of the simulated session".into();
-            if let Some(sim) = sim {
-                sim_thread = Some(start_simulator(sim, options.duration_s, tx));
-            }
+            report.stopped_by = StopReason::EndOfSimulation.as_str().into();
+            let source = SimSource::new(sim);
+            sim_thread = Some(start_blocking(
+                source,
+                "simulated rig".into(),
+                1.0,
+                options.duration_s,
+                true,
+                tx,
+            ));
         }
         SourceSpec::Replay { file, speed } => {
-            report.source = "replay".into();
-            report.stopped_by = "end of the recording".into();
-            if let Some(reader) = replay_reader {
-                sim_thread = Some(start_replay(reader, file, speed, tx));
+            let setup =
+                |e: &dyn std::fmt::Display| DaemonError::Setup(format!("daemon.replay_file: {e}"));
+            let source = if is_candump(&file) {
+                FileSource::Candump(Box::new(
+                    CandumpSource::open(&file, config, config_toml).map_err(|e| setup(&e))?,
+                ))
+            } else {
+                FileSource::Mcap(Box::new(McapSource::open(&file).map_err(|e| setup(&e))?))
+            };
+            // set up before the first block is sent, as for a live source
+            if let Some(hint) = source.session_hint() {
+                let chosen =
+                    choose_config(&file, Some(&hint), &GivenConfig::default(), Some(&own))?;
+                prepared = Some(Processing::new(&chosen, &hint, true)?);
             }
+            report.source = "replay".into();
+            report.stopped_by = StopReason::EndOfRecording.as_str().into();
+            sim_thread = Some(start_blocking(
+                source,
+                file.display().to_string(),
+                speed,
+                options.duration_s,
+                false,
+                tx,
+            ));
+            replay_file = Some(file);
         }
         SourceSpec::Can { opener, retry } => {
+            let expected = Session::from_config(config, config_toml, "can", 0);
+            prepared = Some(Processing::new(&own, &expected, true)?);
             report.source = "can".into();
-            report.stopped_by = "end of the source".into();
+            report.stopped_by = StopReason::EndOfSource.as_str().into();
             can_task = Some(tokio::spawn(can_source(
                 config.clone(),
                 config_toml.to_string(),
                 opener,
                 retry,
+                options.duration_s,
                 tx,
             )));
         }
     }
+    // a replayed session is analysed by the config the one rule gives it (its attached one),
+    // a live one by the daemon's
+    let processing_for = |session: &Session| -> Result<Processing, DaemonError> {
+        let chosen = match &replay_file {
+            Some(file) => choose_config(file, Some(session), &GivenConfig::default(), Some(&own))?,
+            None => own.clone(),
+        };
+        Ok(Processing::new(&chosen, session, true)?)
+    };
     let watchdog = sd_notify::watchdog_enabled().map(|d| d / 2);
     let mut watchdog_tick = tokio::time::interval(watchdog.unwrap_or(Duration::from_secs(3600)));
     let mut status_tick = tokio::time::interval(Duration::from_secs(1));
@@ -734,17 +636,16 @@ pub async fn run_with_source(
     let mut flush_tick = tokio::time::interval(FLUSH_INTERVAL);
     let systemd = under_systemd();
     let shutdown = options.shutdown.clone().unwrap_or_default();
-    let mut current: Option<Pipeline> = None;
+    let mut current: Option<Acquisition> = None;
     let mut ready = false;
     let mut status = String::from("waiting for the source");
-    let mut first_t0_ns: Option<u64> = None;
     let mut behind = 0u64;
     loop {
         tokio::select! {
             feed = rx.recv() => {
                 let Some(feed) = feed else { break };
                 match feed {
-                    Feed::Opened(what) => {
+                    SourceEvent::Opened(what) => {
                         if !ready {
                             ready = true;
                             notify(sd_notify::NotifyState::Ready);
@@ -753,25 +654,30 @@ pub async fn run_with_source(
                         notify(sd_notify::NotifyState::Status(&status));
                         tracing::info!(source = %what, "source open");
                     }
-                    Feed::Session(session) => {
+                    SourceEvent::Session(session) => {
                         if let Some(c) = current.take() {
                             c.finish(&mut live, &mut report)?;
                         }
-                        let analysis = match prepared.take() {
-                            Some((test, a)) if test == session.test => a,
-                            _ => analysis_for(config, &session)?,
+                        let processing = match prepared.take() {
+                            Some(p) if p.session().test == session.test
+                                && p.session().points() == session.points() => p,
+                            _ => processing_for(&session)?,
                         };
-                        current = Some(Pipeline::with_analysis(*session, analysis, &options.record_dir)?);
+                        current = Some(Acquisition::with_processing(*session, processing, &options.record_dir)?);
                     }
-                    Feed::Block(b) => {
-                        let Some(c) = current.as_mut() else { continue };
-                        let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
-                        if report.source == "can"
-                            && options.duration_s.is_some_and(|l| b.t0_ns.saturating_sub(t0) as f64 * 1e-9 >= l)
-                        {
-                            report.stopped_by = "duration".into();
-                            break;
+                    SourceEvent::NoSession(reason) => {
+                        // an external writer's recording: recorded and analysed as a session
+                        // of the daemon's own rig
+                        tracing::warn!("{reason}; taken as a session of the daemon's rig '{}'", config.rig.name);
+                        if let Some(c) = current.take() {
+                            c.finish(&mut live, &mut report)?;
                         }
+                        let session = Session::from_config(config, config_toml, "mcap", 0);
+                        let processing = Processing::new(&own, &session, true)?;
+                        current = Some(Acquisition::with_processing(session, processing, &options.record_dir)?);
+                    }
+                    SourceEvent::Block(b) => {
+                        let Some(c) = current.as_mut() else { continue };
                         let analyse = rx.len() <= MAX_BACKLOG;
                         if !analyse && behind == 0 {
                             tracing::warn!(backlog = rx.len(), "analysis behind: blocks are recorded but not analysed until it catches up");
@@ -786,13 +692,14 @@ pub async fn run_with_source(
                             status = c.status().to_string();
                         }
                     }
-                    Feed::Event(e) => {
+                    SourceEvent::Ingest(e) => {
                         if let Some(c) = current.as_mut() {
                             c.recorder.write("/spinrig/ingest", &e, e.t_ns)?;
                         }
                         report.ingest_events += e.count;
                     }
-                    Feed::Failed { message, retrying } => {
+                    SourceEvent::Recorded { .. } => {}
+                    SourceEvent::Failed { message, retrying } => {
                         report.source_failures += 1;
                         if !retrying {
                             report.source_error = Some(message.clone());
@@ -807,6 +714,10 @@ pub async fn run_with_source(
                         if let Some(c) = current.take() {
                             c.finish(&mut live, &mut report)?;
                         }
+                    }
+                    SourceEvent::End(reason) => {
+                        report.stopped_by = reason.as_str().into();
+                        break;
                     }
                 }
             }
@@ -841,8 +752,8 @@ pub async fn run_with_source(
     rx.close();
     while let Some(feed) = rx.recv().await {
         match (feed, current.as_mut()) {
-            (Feed::Block(b), Some(c)) => c.record(&b, &mut report)?,
-            (Feed::Event(e), Some(c)) => {
+            (SourceEvent::Block(b), Some(c)) => c.record(&b, &mut report)?,
+            (SourceEvent::Ingest(e), Some(c)) => {
                 c.recorder.write("/spinrig/ingest", &e, e.t_ns)?;
                 report.ingest_events += e.count;
             }

@@ -20,8 +20,8 @@
 //! behaves like a colder one at a lower frequency.
 
 use crate::config::{PointMassSpec, RadialSpringSpec, RigConfig};
-use crate::record::TestKind;
 use crate::rig::RigModel;
+use crate::session::TestKind;
 use std::collections::BTreeMap;
 use std::fmt;
 

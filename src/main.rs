@@ -1,13 +1,15 @@
 //! The `spinrig` command line: parses arguments, runs one command, prints its result on stdout
 //! (a table, or one JSON document with `--json`) and logs on stderr.
 //!
-//! Exit codes: 0 success, 1 an acceptance check failed, 2 bad input or usage.
+//! Exit codes: 0 success, 1 an acceptance check failed, 2 bad input or usage, 74 a fault of
+//! the machine (a full disk, a refused permission).
 
 use clap::{Args, Parser, Subcommand};
 use spinrig::config::{ConfigError, RigConfig};
 use spinrig::effects::Effect;
+use spinrig::pipeline::{GivenConfig, SessionResults};
 use spinrig::predict::{PredictOptions, predict};
-use spinrig::replay::{ReplayOptions, ReplayReport};
+use spinrig::replay::ReplayOptions;
 use spinrig::simulate::{Output, simulate};
 use spinrig::source::sim::SimOptions;
 use std::path::PathBuf;
@@ -51,7 +53,8 @@ enum Command {
 
 #[derive(Args)]
 struct DiagnoseArgs {
-    /// Recordings (.mcap) of hammer tests and run-ups of the same rotor.
+    /// Recordings (.mcap) or candump logs (.log) of hammer tests and run-ups of the same
+    /// rotor.
     #[arg(required_unless_present_any = ["blind", "measured"])]
     files: Vec<PathBuf>,
     /// A table of values measured elsewhere (a report, another tool): free-free natural
@@ -65,6 +68,9 @@ struct DiagnoseArgs {
     /// embedded config its session's rig names.
     #[arg(long, value_name = "[RECORDING=]CONFIG")]
     config: Vec<String>,
+    /// Override a value of each recording's config (TOML syntax; repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
     /// Write gap.svg (each observable's error before and after the verdict's effect) here.
     #[arg(long, value_name = "DIR")]
     plots: Option<PathBuf>,
@@ -109,12 +115,11 @@ struct RunArgs {
 
 #[derive(Args)]
 struct AcceptArgs {
-    /// Recordings (.mcap) of hammer tests or run-ups.
+    /// Recordings (.mcap) or candump logs (.log) of hammer tests or run-ups.
     #[arg(required = true)]
     files: Vec<PathBuf>,
-    /// Check against this rig config instead of the one attached to each recording.
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
+    #[command(flatten)]
+    config: AnalysisConfigArgs,
     /// Also write the checks as JUnit XML.
     #[arg(long, value_name = "FILE")]
     junit: Option<PathBuf>,
@@ -124,8 +129,10 @@ struct AcceptArgs {
 
 #[derive(Args)]
 struct ExportArgs {
-    /// The recording (.mcap) of a hammer test or a run-up.
+    /// The recording (.mcap) or candump log (.log) of a hammer test or a run-up.
     file: PathBuf,
+    #[command(flatten)]
+    config: AnalysisConfigArgs,
     /// Write the averaged H1 and its coherence as UFF 58 (ASCII, double precision).
     #[arg(long, value_name = "OUT")]
     uff: Option<PathBuf>,
@@ -150,6 +157,27 @@ struct ConfigArgs {
     /// Override a config value, e.g. `--set daq.sample_rate_hz=25600` (TOML syntax; repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
+}
+
+/// Which config analyses a recording: the attached one, unless these are given.
+#[derive(Args)]
+struct AnalysisConfigArgs {
+    /// Rig config (TOML) instead of the one attached to the recording (a candump log, which
+    /// has none, is decoded with it; default there: the embedded etc-prototype rig).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Override a value of that config, e.g. `--set processing.runup.min_phase_shift_deg=60`
+    /// (TOML syntax; repeatable). The recording's own channel facts (sample rate, units)
+    /// always win.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+impl AnalysisConfigArgs {
+    fn given(&self) -> Result<GivenConfig, Failure> {
+        GivenConfig::load(self.config.as_deref(), &self.set)
+            .map_err(|e| Failure::BadInput(e.to_string()))
+    }
 }
 
 #[derive(Args)]
@@ -194,9 +222,8 @@ struct SimulateArgs {
 struct ReplayArgs {
     /// The recording (.mcap) or candump log (.log).
     file: PathBuf,
-    /// Rig config for the CAN frame layouts of a candump log; default: the embedded rig.
     #[command(flatten)]
-    config: ConfigArgs,
+    config: AnalysisConfigArgs,
     /// Pace at the recording's clock instead of as fast as possible.
     #[arg(long)]
     realtime: bool,
@@ -247,9 +274,31 @@ macro_rules! outln {
 
 /// Failure of a command, with its exit code.
 enum Failure {
+    /// Bad input or usage (exit 2): the message names the file, field or option.
     BadInput(String),
     /// An acceptance check failed (exit 1); the report was printed.
     Rejected,
+    /// A fault of the machine (exit 74): a full disk, a refused permission.
+    Machine(String),
+}
+
+impl Failure {
+    /// A failure to write a recording: the machine's or the input's.
+    fn record(e: &spinrig::record::RecordError) -> Self {
+        match e.is_machine_fault() {
+            true => Failure::Machine(e.to_string()),
+            false => Failure::BadInput(e.to_string()),
+        }
+    }
+
+    /// A failure to write `path`.
+    fn write(path: &std::path::Path, e: &std::io::Error) -> Self {
+        let message = format!("{}: {e}", path.display());
+        match spinrig::fault::is_machine_fault(e) {
+            true => Failure::Machine(message),
+            false => Failure::BadInput(message),
+        }
+    }
 }
 
 fn load_config(path: Option<&PathBuf>) -> Result<RigConfig, ConfigError> {
@@ -327,31 +376,15 @@ fn run_simulate(args: &SimulateArgs) -> Result<(), Failure> {
         args.truth.as_deref(),
         args.realtime,
     )
-    .map_err(|e| Failure::BadInput(e.to_string()))?;
+    .map_err(|e| match &e {
+        spinrig::simulate::SimulateError::Record(r) => Failure::record(r),
+        spinrig::simulate::SimulateError::Io { file, source } => Failure::write(file, source),
+        e => Failure::BadInput(e.to_string()),
+    })?;
     if args.json {
         return print_json(&report);
     }
-    outln!(
-        "{}: {} test of rig '{}', seed {}, {:.2} s at {} Hz: {} blocks, {} samples{}, {:.2} MB, in {:.2} s",
-        report.output,
-        report.test,
-        report.rig,
-        report.seed,
-        report.duration_s,
-        report.sample_rate_hz,
-        report.blocks,
-        report.samples,
-        if report.can_frames > 0 {
-            format!(", {} CAN frames", report.can_frames)
-        } else {
-            String::new()
-        },
-        report.bytes as f64 / 1e6,
-        report.wall_time_s
-    );
-    if let Some(t) = &report.truth {
-        outln!("truth: {t}");
-    }
+    out!("{}", spinrig::render::simulate_summary(&report));
     Ok(())
 }
 
@@ -360,21 +393,13 @@ fn run_replay(args: &ReplayArgs) -> Result<(), Failure> {
         realtime: args.realtime,
         record: args.record.clone(),
         analyse: true,
-        config: None,
+        config: args.config.given()?,
     };
-    let is_log = args.file.extension().is_some_and(|e| e == "log");
-    let report = if is_log {
-        let (config, text) = load_config_with(args.config.config.as_ref(), &args.config.set)
-            .map_err(|e| Failure::BadInput(e.to_string()))?;
-        spinrig::replay::replay_candump(&args.file, &config, &text, &options, |_| {})
-    } else {
-        spinrig::replay::replay_mcap(&args.file, &options, |_| {})
-    }
-    .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let report = spinrig::replay::replay(&args.file, &options).map_err(|e| replay_failure(&e))?;
     if args.json {
         print_json(&report)?;
     } else {
-        out!("{}", replay_table(&report));
+        out!("{}", spinrig::render::replay_table(&report));
     }
     if let Some(d) = &report.damage {
         return Err(Failure::BadInput(format!(
@@ -385,175 +410,14 @@ fn run_replay(args: &ReplayArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn replay_table(r: &ReplayReport) -> String {
-    use std::fmt::Write;
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "{} ({}){}",
-        r.file,
-        r.format,
-        if r.complete { "" } else { ", INCOMPLETE" }
-    );
-    if !r.session.is_empty() {
-        let get = |k: &str| r.session.get(k).map_or("-", String::as_str);
-        let _ = writeln!(
-            s,
-            "session: test {}, rig {}, source {}",
-            get("test"),
-            get("rig"),
-            get("source")
-        );
-        if let (Some(e), Some(p)) = (
-            r.session.get("excitation_point_mm"),
-            r.session.get("response_point_mm"),
-        ) {
-            let _ = writeln!(s, "         excitation at {e} mm, response at {p} mm");
-        }
-    }
-    let _ = writeln!(
-        s,
-        "config attached: {}",
-        if r.config_attached { "yes" } else { "no" }
-    );
-    let _ = writeln!(
-        s,
-        "{:<12} {:>8} {:>11} {:>10} {:>9} {:>6} {:>9}  {:>12} {:>12}",
-        "channel", "unit", "rate Hz", "samples", "seconds", "gaps", "missing", "min", "max"
-    );
-    for (name, t) in &r.channels {
-        let _ = writeln!(
-            s,
-            "{name:<12} {:>8} {:>11} {:>10} {:>9.3} {:>6} {:>9}  {:>12.4} {:>12.4}",
-            t.unit,
-            t.sample_rate_hz,
-            t.samples,
-            t.duration_s,
-            t.gaps.len(),
-            t.missing_samples,
-            t.min,
-            t.max
-        );
-    }
-    for (topic, n) in &r.results {
-        let _ = writeln!(s, "results: {topic}: {n} messages");
-    }
-    for (kind, n) in &r.ingest_events {
-        let _ = writeln!(s, "ingest: {kind}: {n}");
-    }
-    for (topic, n) in &r.skipped_topics {
-        let _ = writeln!(s, "skipped unknown topic {topic}: {n} messages");
-    }
-    if let Some(d) = &r.decode {
-        let _ = writeln!(
-            s,
-            "CAN: {} frames, {} decoded, {} lost ({} samples), {} out of order, {} unknown ID, {} wrong length",
-            d.frames,
-            d.decoded_frames,
-            d.lost_frames,
-            d.lost_samples,
-            d.out_of_order,
-            d.unknown_id,
-            d.wrong_length
-        );
-    }
-    if let Some(h) = &r.hammer {
-        let accepted = h.hits.iter().filter(|x| x.accepted).count();
-        let _ = writeln!(
-            s,
-            "hammer: {} hits, {accepted} accepted; {}",
-            h.hits.len(),
-            h.verdict
-                .as_ref()
-                .map_or("no verdict", |v| v.reason.as_str())
-        );
-    }
-    if let Some(u) = &r.runup {
-        let sources: Vec<String> = u
-            .speed
-            .estimates
-            .iter()
-            .map(|(k, n)| format!("{n} from the {k}"))
-            .collect();
-        let _ = writeln!(
-            s,
-            "speed: up to {:.0} rpm; {} estimates ({}); {} tacho dropouts, {} glitches",
-            u.speed.max_speed_rpm,
-            u.speed.estimates.values().sum::<u64>(),
-            sources.join(", "),
-            u.speed.tacho_dropouts,
-            u.speed.tacho_glitches
-        );
-        let _ = writeln!(
-            s,
-            "orders: {} 1X points ({}), {} 2X; waterfall: {} rows",
-            u.order_1x.len(),
-            u.one_x_source,
-            u.order_2x.len(),
-            u.waterfall_rows
-        );
-        for c in &u.critical_speeds {
-            let _ = writeln!(
-                s,
-                "critical speed ({}): measured {}, predicted {:.0} rpm (Campbell {}), {}",
-                c.sweep,
-                c.measured.as_ref().map_or("none".into(), |m| format!(
-                    "{:.0} rpm, amplification factor {}",
-                    m.speed_rpm,
-                    m.amplification_factor
-                        .map_or("-".into(), |x| format!("{x:.2}"))
-                )),
-                c.predicted_rpm,
-                c.campbell_rpm.map_or("-".into(), |x| format!("{x:.0}")),
-                if c.passed {
-                    "within tolerance"
-                } else {
-                    "OUT OF TOLERANCE"
-                }
-            );
-        }
-        if let Some(b) = &u.balance {
-            let _ = writeln!(
-                s,
-                "balance: G {:.2} +/- {:.2} mm/s ({} fit; limit G {})",
-                b.balance_grade_mm_s, b.balance_grade_std_mm_s, b.fit, b.limit_mm_s
-            );
-        }
-        for a in &u.alarms {
-            let _ = writeln!(s, "ALARM {} at {:.2} s: {}", a.kind, a.time_s, a.message);
-        }
-    }
-    if let Some(e) = &r.analysis_error {
-        let _ = writeln!(s, "not analysed: {e}");
-    }
-    let _ = writeln!(s, "read in {:.3} s", r.wall_time_s);
-    s
-}
-
 fn run_export(args: &ExportArgs) -> Result<(), Failure> {
     if args.uff.is_none() && args.csv.is_none() && args.plots.is_none() {
         return Err(Failure::BadInput(
             "export: say what to write: --uff OUT, --csv DIR and/or --plots DIR".into(),
         ));
     }
-    let options = ReplayOptions {
-        analyse: true,
-        ..Default::default()
-    };
-    let report = spinrig::replay::replay_mcap(&args.file, &options, |_| {})
-        .map_err(|e| Failure::BadInput(e.to_string()))?;
-    if let Some(d) = &report.damage {
-        return Err(Failure::BadInput(format!(
-            "{}\n  {}",
-            d.error, d.explanation
-        )));
-    }
+    let report = replay_analysed(&args.file, &args.config.given()?)?;
     let file = args.file.display();
-    if let Some(e) = &report.analysis_error {
-        return Err(Failure::BadInput(format!(
-            "{file}: cannot be analysed: {e}"
-        )));
-    }
     let mut title = format!(
         "{} ({})",
         report.session.get("rig").map_or("", String::as_str),
@@ -562,35 +426,32 @@ fn run_export(args: &ExportArgs) -> Result<(), Failure> {
             .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
     );
     let csv_err = |dir: &PathBuf| {
-        let d = dir.display().to_string();
-        move |e: std::io::Error| Failure::BadInput(format!("{d}: {e}"))
+        let d = dir.clone();
+        move |e: std::io::Error| Failure::write(&d, &e)
     };
     let plot_err = |e: spinrig::plots::PlotError| Failure::BadInput(e.to_string());
     let mut written: Vec<PathBuf> = Vec::new();
-    match (&report.hammer, &report.runup) {
-        (Some(results), _) => {
+    match &report.analysis {
+        Some(SessionResults::Hammer(results)) => {
             if let Some(out) = &args.uff {
                 let frf = results.frf.as_ref().ok_or_else(|| {
                     Failure::BadInput(format!("{file}: no accepted hit, so no FRF to export"))
                 })?;
-                let point = |k: &str| {
-                    report
-                        .session
-                        .get(k)
-                        .and_then(|v| v.parse().ok())
-                        .unwrap_or(0.0)
-                };
+                let session = report.contract.as_ref().ok_or_else(|| {
+                    Failure::BadInput(format!("{file}: the recording holds no session"))
+                })?;
+                let (excitation_point_mm, response_point_mm) =
+                    session.points().ok().flatten().unwrap_or_default();
                 let info = spinrig::export::UffInfo {
-                    rig: report.session.get("rig").cloned().unwrap_or_default(),
-                    excitation_point_mm: point("excitation_point_mm"),
-                    response_point_mm: point("response_point_mm"),
-                    date: report
-                        .session
-                        .get("start_ns")
-                        .and_then(|v| v.parse().ok())
-                        .map_or_else(String::new, spinrig::export::utc_date),
+                    rig: session.rig.clone(),
+                    excitation_point_mm,
+                    response_point_mm,
+                    date: match session.start_ns {
+                        0 => String::new(),
+                        t => spinrig::export::utc_date(t),
+                    },
                 };
-                let io = |e: std::io::Error| Failure::BadInput(format!("{}: {e}", out.display()));
+                let io = |e: std::io::Error| Failure::write(out, &e);
                 let mut w = std::io::BufWriter::new(std::fs::File::create(out).map_err(io)?);
                 spinrig::export::write_uff58(&mut w, frf, &info).map_err(io)?;
                 std::io::Write::flush(&mut w).map_err(io)?;
@@ -611,7 +472,7 @@ fn run_export(args: &ExportArgs) -> Result<(), Failure> {
                     .extend(spinrig::plots::hammer_plots(dir, results, &title).map_err(plot_err)?);
             }
         }
-        (None, Some(r)) => {
+        Some(SessionResults::Runup(r)) => {
             if args.uff.is_some() {
                 return Err(Failure::BadInput(format!(
                     "{file}: a run-up has no FRF: --uff is for hammer tests (use --csv or --plots)"
@@ -624,7 +485,7 @@ fn run_export(args: &ExportArgs) -> Result<(), Failure> {
                 written.extend(spinrig::plots::runup_plots(dir, r, &title).map_err(plot_err)?);
             }
         }
-        (None, None) => {
+        None => {
             return Err(Failure::BadInput(format!(
                 "{file}: a {} session; export covers hammer tests and run-ups",
                 report.session.get("test").map_or("unknown", String::as_str)
@@ -660,7 +521,10 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::BadInput(format!("cannot start the runtime: {e}")))?;
     let report = runtime
         .block_on(spinrig::daemon::run(&config, &text, &options))
-        .map_err(|e| Failure::BadInput(e.to_string()))?;
+        .map_err(|e| match &e {
+            spinrig::daemon::DaemonError::Record(r) => Failure::record(r),
+            e => Failure::BadInput(e.to_string()),
+        })?;
     let ended = report.source_error.clone().map(|e| {
         Failure::BadInput(format!(
             "the source failed: {e}; what it gave until then is recorded in {}",
@@ -671,29 +535,22 @@ fn run_daemon(args: &RunArgs) -> Result<(), Failure> {
         print_json(&report)?;
         return ended.map_or(Ok(()), Err);
     }
-    outln!(
-        "{} blocks ({} samples) recorded in {} (reports {}); {} results messages; {} blocks not analysed; {} source failures; stopped by {} after {:.1} s",
-        report.blocks,
-        report.samples,
-        report.files.join(", "),
-        report.reports.join(", "),
-        report.results_messages,
-        report.skipped_analysis,
-        report.source_failures,
-        report.stopped_by,
-        report.wall_time_s
-    );
+    out!("{}", spinrig::render::run_summary(&report));
     ended.map_or(Ok(()), Err)
 }
 
 /// Each recording's `--config`: `CONFIG` for all of them, `RECORDING=CONFIG` for one (by
-/// its path as given or its file name); `None` where none is given.
+/// its path as given or its file name), with the `--set` overrides for every one.
 fn configs_per_file(
     specs: &[String],
+    overrides: &[String],
     files: &[PathBuf],
-) -> Result<Vec<Option<RigConfig>>, Failure> {
-    let mut out: Vec<Option<RigConfig>> = vec![None; files.len()];
-    let mut every: Option<RigConfig> = None;
+) -> Result<Vec<GivenConfig>, Failure> {
+    let load = |path: Option<&std::path::Path>| {
+        GivenConfig::load(path, overrides).map_err(|e| Failure::BadInput(e.to_string()))
+    };
+    let mut out: Vec<Option<GivenConfig>> = vec![None; files.len()];
+    let mut every: Option<GivenConfig> = None;
     for spec in specs {
         let target = spec
             .split_once('=')
@@ -704,7 +561,7 @@ fn configs_per_file(
                     "--config {spec}: a config for every recording was given twice (use RECORDING=CONFIG for one)"
                 )));
             }
-            every = load_optional_config(Some(std::path::Path::new(spec)))?;
+            every = Some(load(Some(std::path::Path::new(spec)))?);
             continue;
         };
         let matches: Vec<usize> = files
@@ -727,35 +584,36 @@ fn configs_per_file(
                 }
             )));
         };
-        out[i] = load_optional_config(Some(std::path::Path::new(config)))?;
+        out[i] = Some(load(Some(std::path::Path::new(config)))?);
     }
+    let none = load(None)?;
     Ok(out
         .into_iter()
-        .map(|c| c.or_else(|| every.clone()))
+        .map(|c| c.or_else(|| every.clone()).unwrap_or_else(|| none.clone()))
         .collect())
 }
 
-/// The `--config` of commands that otherwise use each recording's attached config.
-fn load_optional_config(path: Option<&std::path::Path>) -> Result<Option<RigConfig>, Failure> {
-    path.map(RigConfig::load)
-        .transpose()
-        .map_err(|e| Failure::BadInput(e.to_string()))
+fn replay_failure(e: &spinrig::replay::ReplayError) -> Failure {
+    match e {
+        spinrig::replay::ReplayError::Record(r) => Failure::record(r),
+        e => Failure::BadInput(e.to_string()),
+    }
 }
 
-/// A recording replayed and analysed (its attached config or `config`); damage and analysis
-/// errors are bad input naming the file.
+/// A recording or candump log replayed and analysed with the config the one rule gives it
+/// (`given`, else attached, else embedded); damage and analysis errors are bad input naming
+/// the file.
 fn replay_analysed(
     path: &std::path::Path,
-    config: Option<&RigConfig>,
+    given: &GivenConfig,
 ) -> Result<spinrig::replay::ReplayReport, Failure> {
     let options = ReplayOptions {
         analyse: true,
-        config: config.cloned(),
+        config: given.clone(),
         ..Default::default()
     };
     let file = path.display().to_string();
-    let r = spinrig::replay::replay_mcap(path, &options, |_| {})
-        .map_err(|e| Failure::BadInput(e.to_string()))?;
+    let r = spinrig::replay::replay(path, &options).map_err(|e| replay_failure(&e))?;
     if let Some(d) = &r.damage {
         return Err(Failure::BadInput(format!(
             "{file}: {}\n  {}",
@@ -797,17 +655,17 @@ fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
         out!("{}", report.table());
         return Ok(());
     }
-    let configs = configs_per_file(&args.config, &args.files)?;
+    let configs = configs_per_file(&args.config, &args.set, &args.files)?;
     let started = std::time::Instant::now();
     let mut sessions = Vec::new();
     for (path, config) in args.files.iter().zip(&configs) {
         let file = path.display().to_string();
-        let r = replay_analysed(path, config.as_ref())?;
+        let r = replay_analysed(path, config)?;
         let label = path
             .file_name()
             .map_or(file.clone(), |n| n.to_string_lossy().into_owned());
         sessions.push(
-            spinrig::diagnose::Session::from_replay(&r, &label)
+            spinrig::diagnose::MeasuredSession::from_replay(&r, &label)
                 .map_err(|e| Failure::BadInput(format!("{file}: {e}")))?,
         );
     }
@@ -833,22 +691,22 @@ fn run_diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
 }
 
 fn run_accept(args: &AcceptArgs) -> Result<(), Failure> {
-    let config = load_optional_config(args.config.as_deref())?;
+    let given = args.config.given()?;
     let mut report = spinrig::accept::AcceptReport::default();
     for path in &args.files {
         let file = path.display().to_string();
-        let r = replay_analysed(path, config.as_ref())?;
+        let r = replay_analysed(path, &given)?;
         let test = r.session.get("test").cloned().unwrap_or_default();
-        let checks = match (&r.hammer, &r.runup) {
-            (Some(h), _) => spinrig::accept::hammer_checks(&file, h),
-            (_, Some(u)) if u.order_1x.is_empty() => {
+        let checks = match &r.analysis {
+            Some(SessionResults::Hammer(h)) => spinrig::accept::hammer_checks(&file, h),
+            Some(SessionResults::Runup(u)) if u.order_1x.is_empty() => {
                 return Err(Failure::BadInput(format!(
                     "{file}: no 1X cut: the recording has neither tacho edges nor a 1X line on '{}'",
                     u.response_channel
                 )));
             }
-            (_, Some(u)) => spinrig::accept::runup_checks(&file, u),
-            (None, None) => {
+            Some(SessionResults::Runup(u)) => spinrig::accept::runup_checks(&file, u),
+            None => {
                 return Err(Failure::BadInput(format!(
                     "{file}: the session's test is '{}'; accept checks hammer tests and run-ups",
                     if test.is_empty() {
@@ -862,8 +720,7 @@ fn run_accept(args: &AcceptArgs) -> Result<(), Failure> {
         report.add(&file, &test, checks);
     }
     if let Some(out) = &args.junit {
-        std::fs::write(out, report.junit())
-            .map_err(|e| Failure::BadInput(format!("{}: {e}", out.display())))?;
+        std::fs::write(out, report.junit()).map_err(|e| Failure::write(out, &e))?;
     }
     if args.json {
         print_json(&report)?;
@@ -883,22 +740,10 @@ fn run_recover(args: &RecoverArgs) -> Result<(), Failure> {
     if args.json {
         return print_json(&report);
     }
-    let span = match (report.first_log_time_ns, report.last_log_time_ns) {
-        (Some(a), Some(b)) => format!(", {:.3} s of data", (b - a) as f64 * 1e-9),
-        _ => String::new(),
-    };
-    outln!(
-        "{}: {} messages, {} metadata records, {} attachments kept{span}",
-        args.output.display(),
-        report.messages,
-        report.metadata,
-        report.attachments
+    out!(
+        "{}",
+        spinrig::render::recover_summary(&args.output, &report)
     );
-    match &report.damage {
-        Some(d) => outln!("input damage: {d}\neverything after it is lost"),
-        None if report.input_complete => outln!("the input was already complete"),
-        None => {}
-    }
     Ok(())
 }
 
@@ -971,5 +816,9 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
         Err(Failure::Rejected) => ExitCode::from(1),
+        Err(Failure::Machine(message)) => {
+            eprintln!("spinrig: {message}");
+            ExitCode::from(spinrig::fault::MACHINE_FAULT_EXIT)
+        }
     }
 }

@@ -5,12 +5,12 @@
 
 use crate::config::RigConfig;
 use crate::diagnose::table::{Entry, RigRef, TableFile};
-use crate::diagnose::{Measurement, Session};
+use crate::diagnose::{MeasuredSession, Measurement};
 use std::path::Path;
 
 /// One session per entry of the table at `path`, labelled by the file, the entry and its
 /// source; errors name the file and the field.
-pub fn sessions(path: &Path) -> Result<Vec<Session>, String> {
+pub fn sessions(path: &Path) -> Result<Vec<MeasuredSession>, String> {
     let file = path.display();
     let text = std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
     let table: TableFile = toml::from_str(&text).map_err(|e| format!("{file}: {e}"))?;
@@ -39,7 +39,7 @@ pub fn sessions(path: &Path) -> Result<Vec<Session>, String> {
         let entry: Entry = entry.map_err(|e| format!("{file}: {e}"))?;
         rig.check(&field).map_err(|e| format!("{file}: {e}"))?;
         let config = config_of(rig, dir).map_err(|e| format!("{file}: {field}: {e}"))?;
-        out.push(Session {
+        out.push(MeasuredSession {
             label: format!("{name} {field} ({source})"),
             config,
             measurement: Measurement::Table(entry),

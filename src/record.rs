@@ -5,6 +5,8 @@
 //! Memory is bounded by one open chunk (a second of data, or `MAX_CHUNK_BYTES`).
 
 use crate::proto::{FILE_DESCRIPTOR_SET, SampleBlock};
+use crate::session::Session;
+pub use crate::session::{CONFIG_ATTACHMENT, SESSION_METADATA};
 use mcap::records::MessageHeader;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -16,10 +18,6 @@ use std::time::{Duration, Instant};
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// An open chunk is closed once it holds this much uncompressed data.
 pub const MAX_CHUNK_BYTES: u64 = 8 << 20;
-/// Name of the session metadata record.
-pub const SESSION_METADATA: &str = "spinrig.session";
-/// Name of the rig config attachment.
-pub const CONFIG_ATTACHMENT: &str = "rig-config.toml";
 /// Topic prefix of raw channels.
 pub const DAQ_PREFIX: &str = "/daq/";
 
@@ -37,93 +35,6 @@ pub enum RecordError {
     },
     #[error("{file}: block of channel '{channel}' is empty or has no sample rate")]
     BadBlock { file: PathBuf, channel: String },
-}
-
-/// The kind of test a session records.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum TestKind {
-    Hammer,
-    Runup,
-}
-
-impl TestKind {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            TestKind::Hammer => "hammer",
-            TestKind::Runup => "runup",
-        }
-    }
-}
-
-/// What the `spinrig.session` metadata record says, and the config attached to it.
-#[derive(Clone, Debug)]
-pub struct Session {
-    pub test: TestKind,
-    /// Rig config name (`[rig] name`).
-    pub rig: String,
-    pub excitation_point_mm: Option<f64>,
-    pub response_point_mm: Option<f64>,
-    /// Where the samples came from: `sim`, `can`, `candump`, `mcap`.
-    pub source: String,
-    /// Acquisition start, ns since the Unix epoch.
-    pub start_ns: u64,
-    /// The rig config as TOML text, attached to the recording.
-    pub config_toml: String,
-    /// Further keys for the metadata record.
-    pub extra: BTreeMap<String, String>,
-}
-
-impl Session {
-    /// The session of a rig acquiring live or from a log (`source`: `can`, `candump`): the
-    /// test and its measurement points from `[test]` (a run-up when the config names none).
-    pub fn from_config(
-        config: &crate::config::RigConfig,
-        config_toml: &str,
-        source: &str,
-        start_ns: u64,
-    ) -> Self {
-        let point = |name: &Option<String>| {
-            name.as_ref().and_then(|n| {
-                config
-                    .measurement_points
-                    .iter()
-                    .find(|p| &p.name == n)
-                    .map(|p| p.position_mm)
-            })
-        };
-        let test = config.test.as_ref();
-        Session {
-            test: test.map_or(TestKind::Runup, |t| t.kind),
-            rig: config.rig.name.clone(),
-            excitation_point_mm: test.and_then(|t| point(&t.excitation_point)),
-            response_point_mm: test.and_then(|t| point(&t.response_point)),
-            source: source.into(),
-            start_ns,
-            config_toml: config_toml.to_string(),
-            extra: BTreeMap::new(),
-        }
-    }
-
-    pub fn metadata(&self) -> BTreeMap<String, String> {
-        let mut m = self.extra.clone();
-        m.insert("test".into(), self.test.as_str().into());
-        m.insert("rig".into(), self.rig.clone());
-        m.insert("source".into(), self.source.clone());
-        m.insert("start_ns".into(), self.start_ns.to_string());
-        m.insert(
-            "writer".into(),
-            format!("spinrig {}", env!("CARGO_PKG_VERSION")),
-        );
-        m.insert("config_attachment".into(), CONFIG_ATTACHMENT.into());
-        if let Some(x) = self.excitation_point_mm {
-            m.insert("excitation_point_mm".into(), x.to_string());
-        }
-        if let Some(x) = self.response_point_mm {
-            m.insert("response_point_mm".into(), x.to_string());
-        }
-        m
-    }
 }
 
 /// Counts of what a recorder wrote.
@@ -151,17 +62,55 @@ pub struct Recorder<W: Write + Seek> {
 impl Recorder<BufWriter<File>> {
     /// Creates `path` and writes the header, the session metadata and the config attachment.
     pub fn create(path: &Path, session: &Session) -> Result<Self, RecordError> {
+        Self::create_with(
+            path,
+            session.metadata(),
+            &session.config_toml,
+            session.start_ns,
+        )
+    }
+
+    /// `create` with a metadata record as given (a recording whose session record is not a
+    /// spinrig session, re-recorded as it is) and the config text (`""`: none).
+    pub fn create_with(
+        path: &Path,
+        metadata: BTreeMap<String, String>,
+        config_toml: &str,
+        start_ns: u64,
+    ) -> Result<Self, RecordError> {
         let file = File::create(path).map_err(|source| RecordError::Create {
             file: path.to_path_buf(),
             source,
         })?;
-        Self::new(BufWriter::with_capacity(1 << 20, file), path, session)
+        Self::with_metadata(
+            BufWriter::with_capacity(1 << 20, file),
+            path,
+            metadata,
+            config_toml,
+            start_ns,
+        )
     }
 }
 
 impl<W: Write + Seek> Recorder<W> {
     /// Starts a recording on `w`; `name` names it in errors.
     pub fn new(w: W, name: &Path, session: &Session) -> Result<Self, RecordError> {
+        Self::with_metadata(
+            w,
+            name,
+            session.metadata(),
+            &session.config_toml,
+            session.start_ns,
+        )
+    }
+
+    fn with_metadata(
+        w: W,
+        name: &Path,
+        metadata: BTreeMap<String, String>,
+        config_toml: &str,
+        start_ns: u64,
+    ) -> Result<Self, RecordError> {
         let file = name.to_path_buf();
         let err = |source| RecordError::Write {
             file: file.clone(),
@@ -178,16 +127,16 @@ impl<W: Write + Seek> Recorder<W> {
         writer
             .write_metadata(&mcap::records::Metadata {
                 name: SESSION_METADATA.into(),
-                metadata: session.metadata(),
+                metadata,
             })
             .map_err(err)?;
         writer
             .attach(&mcap::Attachment {
-                log_time: session.start_ns,
-                create_time: session.start_ns,
+                log_time: start_ns,
+                create_time: start_ns,
                 name: CONFIG_ATTACHMENT.into(),
                 media_type: "application/toml".into(),
-                data: std::borrow::Cow::Borrowed(session.config_toml.as_bytes()),
+                data: std::borrow::Cow::Borrowed(config_toml.as_bytes()),
             })
             .map_err(err)?;
         writer.flush().map_err(err)?;

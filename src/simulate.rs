@@ -2,8 +2,8 @@
 //! as possible or at real time, and writes the truth sidecar when asked.
 
 use crate::config::RigConfig;
+use crate::pipeline::Pacer;
 use crate::record::{RecordStats, Recorder};
-use crate::replay::Pacer;
 use crate::source::can::{FrameEncoder, format_candump_line};
 use crate::source::sim::{SimError, SimOptions, Simulation};
 use std::fs::File;
@@ -76,7 +76,7 @@ pub fn simulate(
         let text = serde_json::to_string_pretty(&t).map_err(|e| io(e.into()))?;
         std::fs::write(path, text + "\n").map_err(io)?;
     }
-    let mut pacer = Pacer::new();
+    let mut pacer = Pacer::new(1.0);
     let (mut blocks, mut samples, mut frames) = (0u64, 0u64, 0u64);
     let path = match output {
         Output::Mcap(p) | Output::Candump(p) => p.clone(),

@@ -6,8 +6,8 @@
 mod common;
 
 use spinrig::diagnose::gap::{GapItem, locate, runup_gap};
-use spinrig::diagnose::observe::{Scope, Session};
-use spinrig::replay::{ReplayOptions, replay_mcap};
+use spinrig::diagnose::observe::{MeasuredSession, Scope};
+use spinrig::replay::{ReplayOptions, replay};
 use std::ffi::OsStr;
 use std::path::Path;
 
@@ -42,11 +42,11 @@ fn analysed(path: &Path) -> spinrig::replay::ReplayReport {
         analyse: true,
         ..Default::default()
     };
-    replay_mcap(path, &options, |_| {}).unwrap()
+    replay(path, &options).unwrap()
 }
 
 /// The gap of a hammer session against the free-free rig's model, with `effect` added if any
-/// (what the diagnosis forms: `Session::observe`).
+/// (what the diagnosis forms: `MeasuredSession::observe`).
 fn hammer_gap_against(r: &spinrig::replay::ReplayReport, effect: Option<&str>) -> Vec<GapItem> {
     let path = common::config_path("free-free.toml");
     let text = std::fs::read_to_string(&path).unwrap();
@@ -54,10 +54,10 @@ fn hammer_gap_against(r: &spinrig::replay::ReplayReport, effect: Option<&str>) -
     if let Some(e) = effect {
         spinrig::effects::Effect::parse(e)
             .unwrap()
-            .apply(&mut cfg, spinrig::record::TestKind::Hammer)
+            .apply(&mut cfg, spinrig::session::TestKind::Hammer)
             .unwrap();
     }
-    Session::from_replay(r, "hammer")
+    MeasuredSession::from_replay(r, "hammer")
         .unwrap()
         .observe(&cfg, Scope::All)
         .unwrap()
@@ -138,7 +138,10 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
     let model = dir.path().join("model.mcap");
     simulate_runup(&model, &[]);
     let r = analysed(&model);
-    let items = runup_gap(r.runup.as_ref().unwrap(), &Default::default());
+    let items = runup_gap(
+        r.analysis.as_ref().and_then(|a| a.runup()).unwrap(),
+        &Default::default(),
+    );
     show("run-up, the model", &items);
     // held against the model again (as the diagnosis does), the waterfall's branches come
     // with the model's whirl frequencies: on the model they sit within the 2 % a hump is held to
@@ -163,7 +166,10 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
     let stiff = dir.path().join("stiff.mcap");
     simulate_runup(&stiff, &["support_stiffness:scale=1.21"]);
     let r = analysed(&stiff);
-    let items = runup_gap(r.runup.as_ref().unwrap(), &Default::default());
+    let items = runup_gap(
+        r.analysis.as_ref().and_then(|a| a.runup()).unwrap(),
+        &Default::default(),
+    );
     show("run-up, O-rings 21 % stiffer than modelled", &items);
     // stiffer mounts raise the lowest branch (about 3.7 kHz) above the model's
     let stiff_branches = branch_gap(&r);
@@ -193,8 +199,11 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
 /// The waterfall-branch observables of an analysed run-up held against its own config.
 fn branch_gap(r: &spinrig::replay::ReplayReport) -> Vec<GapItem> {
     let config = r.analysis_config.as_deref().unwrap();
-    let again =
-        spinrig::analysis::RunupAnalysis::repredicted(config, r.runup.as_ref().unwrap()).unwrap();
+    let again = spinrig::analysis::RunupAnalysis::repredicted(
+        config,
+        r.analysis.as_ref().and_then(|a| a.runup()).unwrap(),
+    )
+    .unwrap();
     runup_gap(&again, &Default::default())
         .into_iter()
         .filter(|i| i.observable.starts_with("waterfall."))

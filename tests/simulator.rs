@@ -10,8 +10,8 @@ use spinrig::fem::eigen::C64;
 use spinrig::fem::modes::FreeFreeModes;
 use spinrig::fem::supported::Fidelity;
 use spinrig::proto::SampleBlock;
-use spinrig::record::TestKind;
 use spinrig::rig::{RPM, RigModel};
+use spinrig::session::TestKind;
 use spinrig::source::sim::{SimOptions, Simulation};
 use std::path::{Path, PathBuf};
 

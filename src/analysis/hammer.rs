@@ -3,7 +3,8 @@
 //! excitation and response points (the accelerometer's mass is in the config's rotor).
 
 use super::ResultMessage;
-use crate::compare::{ModeComparison, Verdict, compare_modes, frac, verdict};
+pub use crate::compare::PredictedMode;
+use crate::compare::{HammerVerdict, ModeComparison, compare_modes, frac, verdict};
 use crate::config::RigConfig;
 use crate::dsp::hammer::{FRF_FORM, HammerProcessor, HitReport};
 use crate::dsp::modal::ModeEstimate;
@@ -40,7 +41,7 @@ pub struct HammerResults {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub modes_limit: Option<String>,
     pub comparison: Vec<ModeComparison>,
-    pub verdict: Option<Verdict>,
+    pub verdict: Option<HammerVerdict>,
     /// The limits in force: natural-frequency tolerance, %, and the least coherence.
     pub tolerance_pct: f64,
     pub min_coherence: f64,
@@ -51,27 +52,32 @@ pub struct HammerResults {
 /// complete modal sum).
 const MODES_UP_TO_BAND_TOPS: f64 = 4.0;
 
-/// One of the model's free-free modes.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PredictedMode {
-    /// Its index among the model's modes (rigid ones first).
-    pub index: usize,
-    pub freq_hz: f64,
-    /// The model's own damping ratio: half the modal loss factor.
-    pub damping_ratio: f64,
-}
-
-impl PredictedMode {
-    /// The elastic modes of `modes` from `lo_hz` to `hi_hz`.
-    pub fn of(modes: &FreeFreeModes, lo_hz: f64, hi_hz: f64) -> Vec<Self> {
-        (modes.rigid_count..modes.freqs_hz.len())
-            .filter(|&r| modes.freqs_hz[r] >= lo_hz && modes.freqs_hz[r] <= hi_hz)
-            .map(|r| Self {
-                index: r,
-                freq_hz: modes.freqs_hz[r],
-                damping_ratio: 0.5 * modes.modal_loss_factors[r],
-            })
-            .collect()
+/// The accelerometer a hammer session's FRF is of: `processing.hammer.response_channel`, or
+/// the rig's only response channel.
+fn response_channel(config: &RigConfig) -> Result<&crate::config::ChannelSpec, String> {
+    let responses: Vec<&crate::config::ChannelSpec> = config
+        .channels
+        .iter()
+        .filter(|c| c.role == ChannelRole::Response)
+        .collect();
+    match (&config.processing.hammer.response_channel, responses.as_slice()) {
+        (Some(name), _) => responses
+            .iter()
+            .find(|c| &c.name == name)
+            .copied()
+            .ok_or_else(|| {
+                format!(
+                    "processing.hammer.response_channel = '{name}' is no channel with role = \"response\" (those are: {})",
+                    responses.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                )
+            }),
+        (None, []) => Err("the rig config has no channel with role = \"response\"".into()),
+        (None, [one]) => Ok(one),
+        (None, many) => Err(format!(
+            "the rig config has {} response channels ({}): a hammer session gives the FRF of one; name it with processing.hammer.response_channel",
+            many.len(),
+            many.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+        )),
     }
 }
 
@@ -92,9 +98,7 @@ impl HammerAnalysis {
         let force = config
             .channel(ChannelRole::Force)
             .ok_or("the rig config has no channel with role = \"force\"")?;
-        let response = config
-            .channel(ChannelRole::Response)
-            .ok_or("the rig config has no channel with role = \"response\"")?;
+        let response = response_channel(config)?;
         let model = RigModel::build(config).map_err(|e| e.to_string())?;
         let rotor = model.free_rotor();
         let node = |mm: f64| {
@@ -115,6 +119,7 @@ impl HammerAnalysis {
                 p,
                 config.daq.sample_rate_hz,
                 &force.name,
+                &response.name,
                 force.range,
                 response.range,
             ),
@@ -126,6 +131,11 @@ impl HammerAnalysis {
             min_coherence: p.min_coherence,
             tau_s: p.exponential_tau_s,
         })
+    }
+
+    /// The response channel the FRF is of.
+    pub fn response_channel(&self) -> &str {
+        self.processor.response_channel()
     }
 
     /// Feeds a block; the verdicts on hits it finished.

@@ -113,7 +113,7 @@ pub struct CanSection {
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct TestSpec {
-    pub kind: crate::record::TestKind,
+    pub kind: crate::session::TestKind,
     /// Measurement point (by name) that is hit, for hammer tests.
     pub excitation_point: Option<String>,
     /// Measurement point (by name) of the accelerometer, for hammer tests.
@@ -243,6 +243,11 @@ pub struct HammerProcessing {
     /// Largest natural-frequency error (eq 3.16) of a passing comparison, %.
     #[serde(default = "default_tolerance")]
     pub tolerance_pct: f64,
+    /// The accelerometer whose FRF the session gives, by channel name; needed when the rig
+    /// has more than one response channel (one FRF a session: name one, or make one session
+    /// a channel).
+    #[serde(default)]
+    pub response_channel: Option<String>,
 }
 
 fn default_trigger_n() -> f64 {
@@ -285,6 +290,7 @@ impl Default for HammerProcessing {
             min_coherence: default_min_coherence(),
             force_limits_n: default_force_limits(),
             tolerance_pct: default_tolerance(),
+            response_channel: None,
         }
     }
 }
@@ -591,7 +597,7 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
             Some(_) => {}
         };
         match t.kind {
-            crate::record::TestKind::Hammer => {
+            crate::session::TestKind::Hammer => {
                 point(v, "test.excitation_point", &t.excitation_point);
                 point(v, "test.response_point", &t.response_point);
                 for (role, what) in [
@@ -606,7 +612,7 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
                     }
                 }
             }
-            crate::record::TestKind::Runup => {
+            crate::session::TestKind::Runup => {
                 if !config.is_supported() {
                     v.add("test.kind", "a run-up needs a supported rotor (supports)");
                 }

@@ -842,3 +842,22 @@ pub fn apply_overrides(
     }
     toml::to_string(&table).map_err(|e| perr(e.to_string()))
 }
+
+impl crate::session::Session {
+    /// The session of a rig acquiring live or from a log (`source`: `can`, `candump`): the
+    /// test and its measurement points from `[test]` (a run-up when the config names none).
+    pub fn from_config(config: &RigConfig, config_toml: &str, source: &str, start_ns: u64) -> Self {
+        let point = |name: &Option<String>| name.as_ref().and_then(|n| config.point_mm(n));
+        let test = config.test.as_ref();
+        Self {
+            test: test.map_or(crate::session::TestKind::Runup, |t| t.kind),
+            rig: config.rig.name.clone(),
+            excitation_point_mm: test.and_then(|t| point(&t.excitation_point)),
+            response_point_mm: test.and_then(|t| point(&t.response_point)),
+            source: source.into(),
+            start_ns,
+            config_toml: config_toml.to_string(),
+            extra: BTreeMap::new(),
+        }
+    }
+}

@@ -29,12 +29,15 @@
 
 use super::candidates::Candidate;
 use super::gap::{GapItem, GapLocation, locate};
-use super::observe::{Baseline, Scope, Session, observe_with};
+use super::observe::{Baseline, MeasuredSession, Scope, observe_with};
+pub use super::report::{
+    CandidateReport, Diagnosis, Evidence, GapEntry, ParameterValue, Verdict, VerdictKind, table,
+};
+use super::stats::{aicc, chi2_p_value};
 use crate::effects::{Effect, End, magnetic_pull_limit_n_m};
 use crate::optim::{Bound, Settings, least_squares_with};
-use crate::record::TestKind;
+use crate::session::TestKind;
 use nalgebra::DVector;
-use serde::Serialize;
 use std::collections::BTreeMap;
 
 /// AICc gain over the nominal model beyond which a candidate explains the gap ("very
@@ -57,167 +60,9 @@ const FIT_SETTINGS: Settings = Settings {
     step_share: Some(1e-3),
 };
 
-/// One observable of the gap, with the total uncertainty the diagnosis uses.
-#[derive(Clone, Debug, Serialize)]
-pub struct GapEntry {
-    pub session: String,
-    /// Its `std` is one standard deviation of `measured - predicted`: the measurement's, the
-    /// model's accuracy and the nuisance (`observe`), the measurement's only for FRF levels;
-    /// `sigmas` and `significant` (beyond 3 sigma for a fitted observable) are against it.
-    #[serde(flatten)]
-    pub item: GapItem,
-    /// In the fit and the evidence.
-    pub fitted: bool,
-}
-
-#[derive(Clone, Debug, Serialize)]
-pub struct ParameterValue {
-    pub value: f64,
-    /// One standard deviation from the fit's covariance (NaN: not identified).
-    pub std: f64,
-}
-
-#[derive(Clone, Debug, Serialize)]
-pub struct Evidence {
-    pub method: &'static str,
-    pub chi2: f64,
-    pub observables: usize,
-    pub parameters: usize,
-    pub aicc: f64,
-    /// Nominal model's AICc minus this candidate's: positive is better than no effect.
-    pub delta_aicc: f64,
-    /// Probability of a chi-square this large or larger from noise alone.
-    pub p_value: f64,
-}
-
-#[derive(Clone, Debug, Serialize)]
-pub struct CandidateReport {
-    /// A library candidate's name, or two joined by `+` (a pair fitted together).
-    pub effect: String,
-    pub parameters: BTreeMap<String, ParameterValue>,
-    /// The fitted effect in `spinrig simulate --effect` form.
-    pub effect_spec: String,
-    /// rms `error_pct` of the gap's observables before and after, on the data fitted.
-    pub gap_before_pct: Option<f64>,
-    pub gap_after_pct: Option<f64>,
-    /// The same on the sessions held out of the validation fit (none: one session).
-    pub heldout_gap_before_pct: Option<f64>,
-    pub heldout_gap_after_pct: Option<f64>,
-    /// The sessions of the joint fit (parameters, evidence, `gap_*`).
-    pub fitted_on: Vec<String>,
-    /// The validation fit: on this session alone ...
-    pub validation_fitted_on: Option<String>,
-    /// ... held against these (`heldout_*`).
-    pub heldout: Vec<String>,
-    pub evidence: Evidence,
-    /// Acts on the model of at least one session.
-    pub acts: bool,
-    pub explains: bool,
-    /// The fitted effects (one, two for a pair, none when not fitted).
-    #[serde(skip)]
-    pub fitted_effects: Vec<Effect>,
-}
-
-/// What the diagnosis concludes: one of four things.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum VerdictKind {
-    /// No observable leaves the model beyond its uncertainty, the chi-square allows the
-    /// nominal model and no candidate gains enough to show a gap.
-    NoGap,
-    /// One candidate (or pair) explains the gap, and none other comes within the window.
-    Explained,
-    /// Several candidates explain it within `CONFOUNDED_DELTA_AICC` of the best.
-    Ambiguous,
-    /// A gap stands that no candidate of the library explains.
-    Unexplained,
-}
-
-#[derive(Clone, Debug, Serialize)]
-pub struct Verdict {
-    pub kind: VerdictKind,
-    /// The explaining candidate's name (`explained`), or `none` (no gap), `ambiguous`,
-    /// `unexplained`.
-    pub effect: String,
-    /// The best-ranked candidate, also when ambiguous or unexplained.
-    pub best: Option<String>,
-    /// Ambiguous: every fitted candidate within `CONFOUNDED_DELTA_AICC` of the best
-    /// explaining one, that one first.
-    pub confounded_with: Vec<String>,
-    pub suggested_test: Option<String>,
-    /// Observables that leave the model and that the verdict does not account for: with an
-    /// explaining effect, those still beyond 3 sigma once it is added; unexplained, every
-    /// one beyond 3 sigma.
-    pub unexplained_observables: Vec<String>,
-    pub explanation: String,
-}
-
-#[derive(Clone, Debug, Serialize)]
-pub struct Diagnosis {
-    pub sessions: Vec<String>,
-    pub gap: Vec<GapEntry>,
-    pub location: GapLocation,
-    /// Chi-square of the nominal model over the fitted observables, and their number.
-    pub nominal_chi2: f64,
-    pub observables: usize,
-    pub gap_present: bool,
-    pub candidates: Vec<CandidateReport>,
-    pub verdict: Verdict,
-    /// The gap again with the best candidate's fitted effect added (empty: no candidate).
-    pub gap_after: Vec<GapEntry>,
-    /// Model evaluations spent.
-    pub evaluations: usize,
-}
-
-/// Upper tail of the chi-square distribution (Wilson-Hilferty, ample for a decision at 1e-3).
-pub fn chi2_p_value(chi2: f64, dof: usize) -> f64 {
-    // no degree of freedom left (as many parameters as observables): a fit that could meet
-    // them all should; what it leaves is tested as one degree of freedom would be
-    let k = dof.max(1) as f64;
-    let z = ((chi2 / k).cbrt() - (1.0 - 2.0 / (9.0 * k))) / (2.0 / (9.0 * k)).sqrt();
-    0.5 * erfc(z / std::f64::consts::SQRT_2)
-}
-
-/// Complementary error function (Numerical Recipes' Chebyshev fit, 1.2e-7 relative).
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    // Horner's rule from the highest coefficient (the nested form written out made rustfmt
-    // take half a minute on this file)
-    const COEFFICIENTS: [f64; 9] = [
-        1.000_023_68,
-        0.374_091_96,
-        0.096_784_18,
-        -0.186_288_06,
-        0.278_868_07,
-        -1.135_203_98,
-        1.488_515_87,
-        -0.822_152_23,
-        0.170_872_77,
-    ];
-    let poly = COEFFICIENTS.iter().rev().fold(0.0, |acc, &c| c + t * acc);
-    let r = t * (-z * z - 1.265_512_23 + t * poly).exp();
-    if x >= 0.0 { r } else { 2.0 - r }
-}
-
-/// AICc, `chi2 + 2k + 2k(k+1)/(n-k-1)`; where that correction is undefined (`n <= k + 1`: a
-/// hammer test alone has two modes in its band) plain AIC, `chi2 + 2k`. The correction is
-/// for a variance estimated from the residuals; here the covariance is known and AIC itself
-/// is the likelihood's penalised form, so the two agree where few observables leave no
-/// correction to make.
-fn aicc(chi2: f64, n: usize, k: usize) -> f64 {
-    let (nf, kf) = (n as f64, k as f64);
-    let correction = if k > 0 && n > k + 1 {
-        2.0 * kf * (kf + 1.0) / (nf - kf - 1.0)
-    } else {
-        0.0
-    };
-    chi2 + 2.0 * kf + correction
-}
-
 /// Evaluates models on the sessions, counting evaluations.
 struct Evaluator<'a> {
-    sessions: &'a [Session],
+    sessions: &'a [MeasuredSession],
     base: &'a Baseline,
     evaluations: usize,
     /// Predictions already made, by effects and sessions (exact parameters: a fit ends where
@@ -744,7 +589,11 @@ fn effect_spec(e: &Effect) -> String {
 
 /// The gap list of per-session observables `items` (the nominal model's or another's) with
 /// the diagnosis' total uncertainty.
-fn gap_entries(sessions: &[Session], items: &[Vec<GapItem>], base: &Baseline) -> Vec<GapEntry> {
+fn gap_entries(
+    sessions: &[MeasuredSession],
+    items: &[Vec<GapItem>],
+    base: &Baseline,
+) -> Vec<GapEntry> {
     let mut out = Vec::new();
     for (s, list) in items.iter().enumerate() {
         for i in list {
@@ -769,12 +618,12 @@ fn gap_entries(sessions: &[Session], items: &[Vec<GapItem>], base: &Baseline) ->
 }
 
 /// Diagnoses `sessions` against their nominal models.
-pub fn diagnose(sessions: &[Session]) -> Result<Diagnosis, String> {
+pub fn diagnose(sessions: &[MeasuredSession]) -> Result<Diagnosis, String> {
     diagnose_with(sessions, &Baseline::new(sessions)?)
 }
 
 /// `diagnose` with the sessions' baseline already computed.
-pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis, String> {
+pub fn diagnose_with(sessions: &[MeasuredSession], base: &Baseline) -> Result<Diagnosis, String> {
     let first = sessions.first().ok_or("no session to diagnose")?;
     let n = base.keys.len();
     let all = vec![true; n];
@@ -1001,7 +850,7 @@ pub fn diagnose_with(sessions: &[Session], base: &Baseline) -> Result<Diagnosis,
 /// effect at all), reported with the nominal chi-square and its parameters' penalty.
 fn idle_candidate(
     c: &Candidate,
-    sessions: &[Session],
+    sessions: &[MeasuredSession],
     base: &Baseline,
     significant: &[bool],
     nominal_chi2: f64,
@@ -1110,7 +959,7 @@ fn validate(
 /// The verdict from the ranked candidates; `nominal` is the nominal model's chi-square and
 /// its p-value.
 fn verdict(
-    sessions: &[Session],
+    sessions: &[MeasuredSession],
     (nominal_chi2, nominal_p): (f64, f64),
     candidates: &[CandidateReport],
     gap_present: bool,
@@ -1222,94 +1071,6 @@ fn verdict(
     )
 }
 
-impl Diagnosis {
-    /// `g`'s observable in `gap_after` (with the best candidate added).
-    pub fn after_of(&self, g: &GapEntry) -> Option<&GapEntry> {
-        self.gap_after
-            .iter()
-            .find(|a| a.session == g.session && a.item.observable == g.item.observable)
-    }
-}
-
-/// The diagnosis as text: the gap, the candidates ranked, the verdict.
-pub fn table(d: &Diagnosis) -> String {
-    use std::fmt::Write;
-    let mut o = String::new();
-    let _ = writeln!(o, "sessions: {}", d.sessions.join(", "));
-    let _ = writeln!(
-        o,
-        "gap: {} (nominal chi2 {:.1} for {} fitted observables)",
-        d.location.summary, d.nominal_chi2, d.observables
-    );
-    let _ = writeln!(
-        o,
-        "  {:<24} {:<38} {:>12} {:>12} {:>8} {:>7}{}",
-        "session",
-        "observable",
-        "measured",
-        "predicted",
-        "error %",
-        "sigma",
-        if d.gap_after.is_empty() {
-            ""
-        } else {
-            "  after %"
-        }
-    );
-    for g in &d.gap {
-        let after = d
-            .after_of(g)
-            .map_or(String::new(), |a| format!("  {:>+7.2}", a.item.error_pct));
-        let _ = writeln!(
-            o,
-            "  {:<24} {:<38} {:>12.5} {:>12.5} {:>+8.2} {:>7.1}{}{}",
-            g.session,
-            g.item.observable,
-            g.item.measured,
-            g.item.predicted,
-            g.item.error_pct,
-            g.item.sigmas,
-            after,
-            match (
-                g.item.significant,
-                g.fitted,
-                super::observe::located(&g.item.observable),
-            ) {
-                (true, true, _) => "  GAP",
-                (true, false, true) => "  GAP (not fitted)",
-                (true, false, false) => "  (not fitted)",
-                _ => "",
-            }
-        );
-    }
-    if !d.candidates.is_empty() {
-        let _ = writeln!(o, "candidates (ranked by AICc):");
-        for c in &d.candidates {
-            let pct = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
-            let _ = writeln!(
-                o,
-                "  {:<22} dAICc {:>+9.1} chi2 {:>9.1} p {:>8.1e}  gap {} -> {} %  held-out {} -> {} %  {}{}",
-                c.effect,
-                c.evidence.delta_aicc,
-                c.evidence.chi2,
-                c.evidence.p_value,
-                pct(c.gap_before_pct),
-                pct(c.gap_after_pct),
-                pct(c.heldout_gap_before_pct),
-                pct(c.heldout_gap_after_pct),
-                c.effect_spec,
-                if c.explains { "  explains" } else { "" }
-            );
-        }
-    }
-    let v = &d.verdict;
-    let _ = writeln!(o, "verdict: {}: {}", v.effect, v.explanation);
-    if let Some(t) = &v.suggested_test {
-        let _ = writeln!(o, "suggested test: {t}");
-    }
-    o
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1408,24 +1169,5 @@ mod tests {
         // no gap at all
         let v = verdict(&[], (3.0, 0.9), &[], false, &located(&[]));
         assert_eq!((v.kind, v.effect.as_str()), (VerdictKind::NoGap, "none"));
-    }
-
-    #[test]
-    fn erfc_meets_its_tabulated_values_within_the_fits_accuracy() {
-        // erfc to ten digits (Abramowitz and Stegun 7.1; scipy.special.erfc agrees)
-        for (x, exact) in [
-            (0.0, 1.0),
-            (0.5, 0.479_500_122_2),
-            (1.0, 0.157_299_207_1),
-            (2.0, 0.004_677_734_981),
-            (-1.0, 1.842_700_792_9),
-        ] {
-            let rel = (erfc(x) / exact - 1.0).abs();
-            assert!(
-                rel < 1.2e-7,
-                "erfc({x}) = {} vs {exact}: {rel:.1e}",
-                erfc(x)
-            );
-        }
     }
 }

@@ -14,11 +14,10 @@
 use super::gap::{GapItem, hammer_gap, runup_gap};
 use crate::analysis::hammer::PredictedMode;
 use crate::analysis::{HammerAnalysis, HammerResults, RunupAnalysis, RunupResults};
-use crate::compare::ModeComparison;
 use crate::config::RigConfig;
 use crate::dsp::modal::ModeEstimate;
 use crate::effects::Effect;
-use crate::record::TestKind;
+use crate::session::TestKind;
 use nalgebra::{DMatrix, DVector};
 
 /// One nuisance parameter's standard deviation, relative.
@@ -118,7 +117,7 @@ pub enum Measurement {
 
 /// A measured session and the model it is held against.
 #[derive(Clone, Debug)]
-pub struct Session {
+pub struct MeasuredSession {
     /// Where it came from (a file name).
     pub label: String,
     /// The nominal rig config (the recording's own, or the one given).
@@ -126,7 +125,7 @@ pub struct Session {
     pub measurement: Measurement,
 }
 
-impl Session {
+impl MeasuredSession {
     pub fn test(&self) -> TestKind {
         match self.measurement {
             Measurement::Hammer { .. }
@@ -149,8 +148,9 @@ impl Session {
                 let band = config.processing.hammer.band_hz;
                 // the model's modes a little past the band too: a measured mode near the
                 // band's top stays paired while a model with an effect moves its own out
-                let predicted = a.predicted_modes_to(PAIRING_REACH * band[1]);
-                let (comparison, pairs) = paired_in_order(&results.modes, &predicted, band);
+                let predicted = a.predicted_modes_to(crate::compare::PAIRING_REACH * band[1]);
+                let (comparison, pairs) =
+                    crate::compare::paired_in_order(&results.modes, &predicted, band);
                 let damping =
                     DampingEstimate::new(&pairs, config.diagnosis.free_free_damping_ratio_prior);
                 let mut r = a.repredicted(results, &|index| damping.of(index));
@@ -189,7 +189,7 @@ impl Session {
 /// The observables of the sessions in `which` with `effects` added: `None` for a session
 /// left out or whose model no effect changes (its nominal observables stand).
 pub fn observe_with(
-    sessions: &[Session],
+    sessions: &[MeasuredSession],
     effects: &[Effect],
     which: &[bool],
     scope: Scope,
@@ -205,22 +205,6 @@ pub fn observe_with(
             },
         })
         .collect()
-}
-
-/// How far past the hammer band's top the model's modes are paired with measured ones (the
-/// hammer analysis keeps the model's modes to four times the top).
-const PAIRING_REACH: f64 = 1.5;
-
-/// The model's free-free modes from the hammer band's bottom to `PAIRING_REACH` times its
-/// top, for values measured without a recording (`table`).
-pub(crate) fn free_free_modes(config: &RigConfig) -> Result<Vec<PredictedMode>, String> {
-    let rotor = crate::rig::RigModel::build(config)
-        .map_err(|e| e.to_string())?
-        .free_rotor();
-    let band = config.processing.hammer.band_hz;
-    let m = crate::fem::modes::FreeFreeModes::up_to(&rotor, 2.0 * PAIRING_REACH * band[1], &[])
-        .map_err(|e| e.to_string())?;
-    Ok(PredictedMode::of(&m, band[0], PAIRING_REACH * band[1]))
 }
 
 /// Which observables an evaluation of a model forms.
@@ -265,80 +249,6 @@ impl DampingEstimate {
             .map(|m| m.1)
             .or(self.others)
     }
-}
-
-/// Measured modes paired with predicted ones in order (the n-th measured mode never with a
-/// lower predicted one than the (n-1)-th's), the predicted modes free to go unpaired: the
-/// order-preserving assignment of least total `ln(f_measured / f_predicted)^2` (dynamic
-/// programming). Order, not nearness, is what survives an effect that moves a mode by more
-/// than the comparison's 15 % window; the skips let a mode the hammer test did not show (a
-/// heavy disk adds a low mode, and one of the others may sit at a node of the excitation)
-/// leave the next measured mode paired with its own prediction. Each comparison's `mode` is
-/// the measured mode's order in the band. A measured mode the assignment leaves out (a model
-/// with fewer modes about it: the nominal model of a rotor with a heavy disk, whose low mode
-/// is new) is held against the model's nearest mode: it stays an observable, and the most
-/// telling one, whatever the model (the fit's observables are the same for every model it
-/// evaluates). Returns the comparisons and the pairs the assignment made.
-pub(crate) fn paired_in_order(
-    measured: &[ModeEstimate],
-    predicted: &[PredictedMode],
-    band_hz: [f64; 2],
-) -> (Vec<ModeComparison>, Vec<(ModeEstimate, PredictedMode)>) {
-    // the cost of a measured mode left unpaired: more than any pair worth making
-    const LEFT_OUT: f64 = 1.0;
-    let mut m: Vec<&ModeEstimate> = measured
-        .iter()
-        .filter(|e| e.freq_hz >= band_hz[0] && e.freq_hz <= band_hz[1] && e.freq_hz > 0.0)
-        .collect();
-    m.sort_by(|a, b| a.freq_hz.total_cmp(&b.freq_hz));
-    let (nm, np) = (m.len(), predicted.len());
-    let pair = |i: usize, j: usize| (m[i].freq_hz / predicted[j].freq_hz).ln().powi(2);
-    // cost[i][j]: the first i measured modes placed among the first j predicted ones
-    let mut cost = vec![vec![0.0; np + 1]; nm + 1];
-    for i in 1..=nm {
-        cost[i][0] = i as f64 * LEFT_OUT;
-        for j in 1..=np {
-            cost[i][j] = cost[i][j - 1]
-                .min(cost[i - 1][j - 1] + pair(i - 1, j - 1))
-                .min(cost[i - 1][j] + LEFT_OUT);
-        }
-    }
-    // back through the table
-    let mut pairs = vec![None; nm];
-    let (mut i, mut j) = (nm, np);
-    while i > 0 {
-        if j > 0 && cost[i][j] == cost[i][j - 1] {
-            j -= 1;
-        } else if j > 0 && cost[i][j] == cost[i - 1][j - 1] + pair(i - 1, j - 1) {
-            pairs[i - 1] = Some(j - 1);
-            i -= 1;
-            j -= 1;
-        } else {
-            i -= 1;
-        }
-    }
-    let made: Vec<(ModeEstimate, PredictedMode)> = pairs
-        .iter()
-        .enumerate()
-        .filter_map(|(i, p)| p.map(|j| (m[i].clone(), predicted[j])))
-        .collect();
-    let nearest = |i: usize| (0..np).min_by(|&a, &b| pair(i, a).total_cmp(&pair(i, b)));
-    let comparisons = pairs
-        .iter()
-        .enumerate()
-        .filter_map(|(i, p)| p.or_else(|| nearest(i)).map(|j| (i, j)))
-        .map(|(i, j)| {
-            let p = predicted[j].freq_hz;
-            ModeComparison {
-                mode: i + 1,
-                measured_hz: Some(m[i].freq_hz),
-                predicted_hz: p,
-                error_pct: Some((m[i].freq_hz - p) / m[i].freq_hz * 100.0),
-                measured_damping_ratio: Some(m[i].damping_ratio),
-            }
-        })
-        .collect();
-    (comparisons, made)
 }
 
 /// Whether an observable enters the fit (and the evidence). The FRF band levels do not (the
@@ -425,7 +335,7 @@ fn predicted_of<'a>(
 /// `predicted`) when it moves by one standard deviation, on the sessions `on` selects (zero on
 /// the others, and for an observable the perturbed model loses).
 fn nuisance_column(
-    sessions: &[Session],
+    sessions: &[MeasuredSession],
     configs: &[&RigConfig],
     keys: &[(usize, String)],
     predicted: &DVector<f64>,
@@ -458,7 +368,7 @@ fn nuisance_column(
 
 impl Baseline {
     /// Observes every session against its nominal model and perturbs each nuisance once.
-    pub fn new(sessions: &[Session]) -> Result<Self, String> {
+    pub fn new(sessions: &[MeasuredSession]) -> Result<Self, String> {
         let items: Vec<Vec<GapItem>> = sessions
             .iter()
             .map(|s| {
@@ -542,7 +452,7 @@ impl Baseline {
     /// taken there, the others' kept. `None` if a perturbed model fails.
     pub fn covariance_with(
         &self,
-        sessions: &[Session],
+        sessions: &[MeasuredSession],
         effects: &[Effect],
         predicted: &DVector<f64>,
     ) -> Option<(DMatrix<f64>, usize)> {
@@ -627,7 +537,7 @@ impl Baseline {
     }
 }
 
-impl Session {
+impl MeasuredSession {
     /// The session a replayed and analysed recording holds, against the config it was
     /// analysed with.
     pub fn from_replay(report: &crate::replay::ReplayReport, label: &str) -> Result<Self, String> {
@@ -636,15 +546,14 @@ impl Session {
             .as_deref()
             .cloned()
             .ok_or("not analysed (no rig config)")?;
-        let measurement = match (&report.hammer, &report.runup) {
-            (Some(h), _) => {
-                let point = |key: &str| -> Result<f64, String> {
-                    report
-                        .session
-                        .get(key)
-                        .and_then(|v| v.parse().ok())
-                        .ok_or_else(|| format!("spinrig.session has no {key}"))
-                };
+        use crate::pipeline::SessionResults;
+        let measurement = match &report.analysis {
+            Some(SessionResults::Hammer(h)) => {
+                let (excitation_mm, response_mm) = report
+                    .contract
+                    .as_ref()
+                    .and_then(|s| s.points().ok().flatten())
+                    .ok_or("the hammer session names no excitation and response points")?;
                 if h.modes.is_empty() {
                     return Err(match &h.modes_limit {
                         Some(limit) => format!("the hammer test identified no mode: {limit}"),
@@ -652,21 +561,21 @@ impl Session {
                     });
                 }
                 Measurement::Hammer {
-                    results: Box::new(h.clone()),
-                    excitation_mm: point("excitation_point_mm")?,
-                    response_mm: point("response_point_mm")?,
+                    results: h.clone(),
+                    excitation_mm,
+                    response_mm,
                 }
             }
-            (_, Some(r)) => {
+            Some(SessionResults::Runup(r)) => {
                 if r.order_1x.len() < 8 {
                     return Err(format!(
                         "the run-up has no 1X cut to speak of ({} points)",
                         r.order_1x.len()
                     ));
                 }
-                Measurement::Runup(Box::new(r.clone()))
+                Measurement::Runup(r.clone())
             }
-            (None, None) => {
+            None => {
                 return Err(format!(
                     "the session's test is '{}'; diagnose reads hammer tests and run-ups",
                     report
@@ -681,57 +590,5 @@ impl Session {
             config,
             measurement,
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::paired_in_order;
-    use crate::analysis::hammer::PredictedMode;
-    use crate::dsp::modal::ModeEstimate;
-
-    fn measured(freqs_hz: &[f64]) -> Vec<ModeEstimate> {
-        freqs_hz
-            .iter()
-            .map(|&freq_hz| ModeEstimate {
-                freq_hz,
-                damping_ratio: 5e-4,
-                freq_std_hz: 1.0,
-                damping_ratio_std: 1e-5,
-                damping_ratio_windowed: 1e-3,
-            })
-            .collect()
-    }
-
-    fn pairs(measured_hz: &[f64], predicted_hz: &[f64]) -> Vec<(usize, f64)> {
-        let predicted: Vec<PredictedMode> = predicted_hz
-            .iter()
-            .enumerate()
-            .map(|(index, &freq_hz)| PredictedMode {
-                index,
-                freq_hz,
-                damping_ratio: 5e-4,
-            })
-            .collect();
-        let (c, _) = paired_in_order(&measured(measured_hz), &predicted, [200.0, 6500.0]);
-        c.iter().map(|m| (m.mode, m.predicted_hz)).collect()
-    }
-
-    #[test]
-    fn a_mode_the_test_did_not_show_is_skipped_and_one_the_model_lacks_is_kept() {
-        // the model's 5155 Hz mode at a node of the excitation: 6400 Hz pairs with its own
-        assert_eq!(
-            pairs(&[2970.0, 6400.0], &[2967.0, 5155.0, 6390.0]),
-            vec![(1, 2967.0), (2, 6390.0)]
-        );
-        // a heavy end disk: a new low mode (1683 Hz, from an independent tool's recording)
-        // that the nominal model has nothing near; it stays an observable, held against the
-        // nearest mode, while the other two pair with their own
-        assert_eq!(
-            pairs(&[1683.0, 2750.0, 4074.0], &[2967.0, 5155.0, 8988.0]),
-            vec![(1, 2967.0), (2, 2967.0), (3, 5155.0)]
-        );
-        // out of the band: not an observable
-        assert_eq!(pairs(&[150.0, 2970.0], &[2967.0]), vec![(1, 2967.0)]);
     }
 }

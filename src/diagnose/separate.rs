@@ -9,16 +9,16 @@
 //! sessions already hold (a hammer test, a spin-up) is not suggested: it is in the data that
 //! could not tell the candidates apart.
 
-use super::fit::CandidateReport;
 use super::gap::floor_rel;
-use super::observe::Session;
+use super::observe::MeasuredSession;
+use super::report::CandidateReport;
 use crate::analysis::runup::RunupModel;
 use crate::config::DiagnosisSection;
 use crate::config::RigConfig;
 use crate::effects::Effect;
 use crate::fem::modes::FreeFreeModes;
-use crate::record::TestKind;
 use crate::rig::RigModel;
+use crate::session::TestKind;
 
 /// Separation (in the model's standard deviations) a test must reach to be suggested.
 const MIN_SEPARATION_SIGMAS: f64 = 3.0;
@@ -127,7 +127,7 @@ fn separation(a: &[(String, f64)], b: &[(String, f64)], d: &DiagnosisSection) ->
 }
 
 /// The test to suggest for `confounded` candidates (two or more), as a sentence.
-pub fn suggest(sessions: &[Session], confounded: &[&CandidateReport]) -> String {
+pub fn suggest(sessions: &[MeasuredSession], confounded: &[&CandidateReport]) -> String {
     // a supported rig's config predicts every test; a free rotor's only the hammer test
     let config = sessions
         .iter()

@@ -205,6 +205,26 @@ fn top_rpm(config: &RigConfig, speed_rpm: f64) -> f64 {
     (2.0 * speed_rpm).min(max)
 }
 
+/// The model's free-free modes from the hammer band's bottom to `crate::compare::PAIRING_REACH` times its
+/// top, for values measured without a recording (`table`).
+fn free_free_modes(config: &RigConfig) -> Result<Vec<crate::compare::PredictedMode>, String> {
+    let rotor = crate::rig::RigModel::build(config)
+        .map_err(|e| e.to_string())?
+        .free_rotor();
+    let band = config.processing.hammer.band_hz;
+    let m = crate::fem::modes::FreeFreeModes::up_to(
+        &rotor,
+        2.0 * crate::compare::PAIRING_REACH * band[1],
+        &[],
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(crate::compare::PredictedMode::of(
+        &m,
+        band[0],
+        crate::compare::PAIRING_REACH * band[1],
+    ))
+}
+
 /// What `config` predicts of `entry`: its observables (the measured values against the
 /// model's).
 pub fn observe(entry: &Entry, config: &RigConfig) -> Result<Vec<GapItem>, String> {
@@ -222,9 +242,9 @@ pub fn observe(entry: &Entry, config: &RigConfig) -> Result<Vec<GapItem>, String
                     damping_ratio_windowed: f64::NAN,
                 })
                 .collect();
-            let predicted = super::observe::free_free_modes(config)?;
+            let predicted = free_free_modes(config)?;
             let band = config.processing.hammer.band_hz;
-            let (comparison, _) = super::observe::paired_in_order(&measured, &predicted, band);
+            let (comparison, _) = crate::compare::paired_in_order(&measured, &predicted, band);
             Ok(comparison
                 .iter()
                 .filter_map(|c| {

@@ -62,6 +62,7 @@ pub struct HammerProcessor {
     settings: HammerProcessing,
     sample_rate_hz: f64,
     force_channel: String,
+    response_channel: String,
     trigger: HitTrigger,
     spectra: CrossSpectra,
     force_window: Vec<f64>,
@@ -81,6 +82,7 @@ impl HammerProcessor {
         settings: &HammerProcessing,
         sample_rate_hz: f64,
         force_channel: &str,
+        response_channel: &str,
         force_range_n: f64,
         response_range: f64,
     ) -> Self {
@@ -116,6 +118,7 @@ impl HammerProcessor {
             settings: settings.clone(),
             sample_rate_hz,
             force_channel: force_channel.to_string(),
+            response_channel: response_channel.to_string(),
             spectra,
             force_window,
             response_window: exp,
@@ -140,9 +143,17 @@ impl HammerProcessor {
         self.spectra.freqs_hz()
     }
 
-    /// Feeds one block (force or response); verdicts on finished hits go to `out`.
+    pub fn response_channel(&self) -> &str {
+        &self.response_channel
+    }
+
+    /// Feeds one block (force or response; blocks of other channels are not the processor's);
+    /// verdicts on finished hits go to `out`.
     pub fn push(&mut self, block: &SampleBlock, out: &mut Vec<HitReport>) {
         let is_force = block.channel == self.force_channel;
+        if !is_force && block.channel != self.response_channel {
+            return;
+        }
         let e = self.pending.entry(block.first_sample).or_default();
         if is_force {
             e.0 = Some(block.samples.clone());

@@ -165,7 +165,10 @@ impl FrameDecoder {
             let c = &self.channels[i];
             (c.spec.name.clone(), c.layout.payload_len())
         };
-        if frame.data.len() != expected_len {
+        // CAN FD carries 0-8, 12, 16, 20, 24, 32, 48 or 64 bytes: a layout between those is
+        // padded to the next by the sender's driver, and a reader gets the padding too
+        let padded = frame.fd && frame.data.len() == fd_frame_len(expected_len);
+        if frame.data.len() != expected_len && !padded {
             self.stats.wrong_length += 1;
             tracing::warn!(channel = %name, id = frame.id, len = frame.data.len(), expected = expected_len, "CAN frame of the wrong length dropped");
             out.push(Decoded::Event(self.event(
@@ -337,6 +340,19 @@ pub enum CandumpError {
         message: String,
         text: String,
     },
+    #[error(
+        "{file}: rig '{rig}' defines no CAN layout for any channel (channels[].can): the log cannot be decoded"
+    )]
+    NoLayout { file: PathBuf, rig: String },
+}
+
+/// The data length of the CAN FD frame that carries `payload` bytes: the next length a DLC
+/// can code.
+pub fn fd_frame_len(payload: usize) -> usize {
+    [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64]
+        .into_iter()
+        .find(|&n| n >= payload)
+        .unwrap_or(payload)
 }
 
 /// Parses one `candump -l` line: `(1436509052.249713) can0 123#DEADBEEF` (classic),

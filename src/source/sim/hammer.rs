@@ -12,9 +12,9 @@ use super::{Common, Next, SimError, SimOptions, clip};
 use crate::config::{ChannelSpec, RigConfig, SimHammer};
 use crate::fem::eigen::C64;
 use crate::fem::modes::FreeFreeModes;
-use crate::record::{Session, TestKind};
 use crate::rig::RigModel;
 use crate::rng::Rng;
+use crate::session::{Session, TestKind};
 use crate::signal::ChannelRole;
 use serde_json::json;
 

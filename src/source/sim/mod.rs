@@ -15,7 +15,7 @@ use crate::config::{ChannelSpec, RigConfig};
 use crate::effects::{Effect, EffectError, magnetic_pull_limit_n_m};
 use crate::fem::FemError;
 use crate::proto::SampleBlock;
-use crate::record::{Session, TestKind};
+use crate::session::{Session, TestKind};
 use crate::signal::sample_time_ns;
 use std::collections::{BTreeMap, VecDeque};
 

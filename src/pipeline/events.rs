@@ -1,0 +1,225 @@
+//! What every source gives the pipeline, and how a source is driven: `SourceEvent`s in
+//! stream order, paced at a multiple of real time or as fast as possible, stopped after a
+//! given length of data, each stream ending with the reason it stopped.
+
+use crate::proto::{IngestEvent, SampleBlock};
+use crate::session::Session;
+use std::time::{Duration, Instant};
+
+/// One event of a source, in stream order.
+#[derive(Clone, Debug)]
+pub enum SourceEvent {
+    /// The source is open (READY=1 the first time, for the daemon).
+    Opened(String),
+    /// An acquisition starts: every block until the next `Session` belongs to it.
+    Session(Box<Session>),
+    /// The source holds no readable session (an external writer's recording): what is
+    /// wrong; its blocks follow.
+    NoSession(String),
+    Block(SampleBlock),
+    /// Lost, reordered or unknown frames and the like.
+    Ingest(IngestEvent),
+    /// A results message already in a recording (`/spinrig/...`), by topic.
+    Recorded {
+        topic: String,
+    },
+    /// The source failed; it is retried when `retrying`, otherwise it ends.
+    Failed {
+        message: String,
+        retrying: bool,
+    },
+    /// The stream ends, and why (`StopReason`).
+    End(StopReason),
+}
+
+/// Why a stream ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    EndOfRecording,
+    EndOfLog,
+    EndOfSimulation,
+    EndOfSource,
+    /// `--duration` of data passed.
+    Duration,
+    /// The source failed for good.
+    Failed,
+}
+
+impl StopReason {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StopReason::EndOfRecording => "end of the recording",
+            StopReason::EndOfLog => "end of the candump log",
+            StopReason::EndOfSimulation => "end of the simulated session",
+            StopReason::EndOfSource => "end of the source",
+            StopReason::Duration => "--duration",
+            StopReason::Failed => "the source's failure",
+        }
+    }
+}
+
+/// A source of events: an iterator that says why it ended.
+pub trait Source: Iterator<Item = SourceEvent> {
+    /// Why the stream ended, once `next` gave `None` (a failure is an event before it).
+    fn end_reason(&self) -> StopReason;
+}
+
+/// Sleeps so that data time `t_ns` is not delivered before its wall-clock moment, at
+/// `speed` times real time.
+#[derive(Clone, Debug)]
+pub struct Pacer {
+    speed: f64,
+    start_wall: Instant,
+    start_data_ns: Option<u64>,
+}
+
+impl Default for Pacer {
+    fn default() -> Self {
+        Self::new(1.0)
+    }
+}
+
+impl Pacer {
+    /// `speed` times real time (1: real time).
+    pub fn new(speed: f64) -> Self {
+        Self {
+            speed: if speed.is_finite() && speed > 0.0 {
+                speed
+            } else {
+                1.0
+            },
+            start_wall: Instant::now(),
+            start_data_ns: None,
+        }
+    }
+
+    pub fn wait_until(&mut self, t_ns: u64) {
+        let start = *self.start_data_ns.get_or_insert(t_ns);
+        let due = Duration::from_secs_f64(t_ns.saturating_sub(start) as f64 * 1e-9 / self.speed);
+        let now = self.start_wall.elapsed();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+    }
+}
+
+/// Ends a stream once `duration_s` of data has passed since its first block.
+#[derive(Clone, Copy, Debug)]
+pub struct DurationLimit {
+    duration_s: f64,
+    first_ns: Option<u64>,
+}
+
+impl DurationLimit {
+    pub fn new(duration_s: f64) -> Self {
+        Self {
+            duration_s,
+            first_ns: None,
+        }
+    }
+
+    /// Whether a block stamped `t0_ns` is past the limit.
+    pub fn reached(&mut self, t0_ns: u64) -> bool {
+        let first = *self.first_ns.get_or_insert(t0_ns);
+        t0_ns.saturating_sub(first) as f64 * 1e-9 >= self.duration_s
+    }
+}
+
+/// A source driven: paced (`pace`), cut at a length of data (`limit`), ending with
+/// `SourceEvent::End` and its reason.
+pub struct Driven<S> {
+    source: S,
+    pace: Option<Pacer>,
+    limit: Option<DurationLimit>,
+    ended: bool,
+}
+
+impl<S: Source> Driven<S> {
+    /// `speed`: times real time (`None`: as fast as possible); `duration_s`: data to pass.
+    pub fn new(source: S, speed: Option<f64>, duration_s: Option<f64>) -> Self {
+        Self {
+            source,
+            pace: speed.map(Pacer::new),
+            limit: duration_s.map(DurationLimit::new),
+            ended: false,
+        }
+    }
+
+    pub fn source(&self) -> &S {
+        &self.source
+    }
+
+    pub fn into_source(self) -> S {
+        self.source
+    }
+}
+
+impl<S: Source> Iterator for Driven<S> {
+    type Item = SourceEvent;
+    fn next(&mut self) -> Option<SourceEvent> {
+        if self.ended {
+            return None;
+        }
+        match self.source.next() {
+            None => {
+                self.ended = true;
+                Some(SourceEvent::End(self.source.end_reason()))
+            }
+            Some(SourceEvent::Block(b)) => {
+                if self.limit.as_mut().is_some_and(|l| l.reached(b.t0_ns)) {
+                    self.ended = true;
+                    return Some(SourceEvent::End(StopReason::Duration));
+                }
+                if let Some(p) = self.pace.as_mut() {
+                    p.wait_until(b.t0_ns);
+                }
+                Some(SourceEvent::Block(b))
+            }
+            Some(e) => Some(e),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Blocks(std::vec::IntoIter<SampleBlock>);
+    impl Iterator for Blocks {
+        type Item = SourceEvent;
+        fn next(&mut self) -> Option<SourceEvent> {
+            self.0.next().map(SourceEvent::Block)
+        }
+    }
+    impl Source for Blocks {
+        fn end_reason(&self) -> StopReason {
+            StopReason::EndOfRecording
+        }
+    }
+
+    fn blocks(n: u64, step_ns: u64) -> Blocks {
+        Blocks(
+            (0..n)
+                .map(|i| SampleBlock {
+                    t0_ns: 1_000 + i * step_ns,
+                    ..Default::default()
+                })
+                .collect::<Vec<_>>()
+                .into_iter(),
+        )
+    }
+
+    #[test]
+    fn a_stream_cut_by_its_duration_says_so_and_one_that_ran_out_says_that() {
+        // 10 blocks 0.2 s apart: 1 s of data admits the blocks at 0 to 0.8 s
+        let cut: Vec<SourceEvent> = Driven::new(blocks(10, 200_000_000), None, Some(1.0)).collect();
+        assert_eq!(cut.len(), 6);
+        assert!(matches!(cut[5], SourceEvent::End(StopReason::Duration)));
+        let all: Vec<SourceEvent> = Driven::new(blocks(3, 200_000_000), None, Some(1.0)).collect();
+        assert_eq!(all.len(), 4);
+        assert!(matches!(
+            all[3],
+            SourceEvent::End(StopReason::EndOfRecording)
+        ));
+    }
+}
