@@ -81,8 +81,12 @@ fn response_channel(config: &RigConfig) -> Result<&crate::config::ChannelSpec, S
     }
 }
 
-pub struct HammerAnalysis {
-    processor: HammerProcessor,
+/// The embedded model as a hammer session at given points sees it: the free-free modes
+/// (to `MODES_UP_TO_BAND_TOPS` times the band's top, the rest by their static flexibility),
+/// the excitation and response DOFs, the band and the limits. Holding a measurement against it
+/// is a pure function (`hold`).
+#[derive(Clone, Debug)]
+pub struct HammerModel {
     modes: FreeFreeModes,
     exc_dof: usize,
     resp_dof: usize,
@@ -92,6 +96,12 @@ pub struct HammerAnalysis {
     tau_s: f64,
 }
 
+/// A hammer session's streaming analysis: the hit processor and the model it is held against.
+pub struct HammerAnalysis {
+    processor: HammerProcessor,
+    model: HammerModel,
+}
+
 impl HammerAnalysis {
     /// Sets up from the rig config and the session's excitation and response points (mm).
     pub fn new(config: &RigConfig, excitation_mm: f64, response_mm: f64) -> Result<Self, String> {
@@ -99,6 +109,45 @@ impl HammerAnalysis {
             .channel(ChannelRole::Force)
             .ok_or("the rig config has no channel with role = \"force\"")?;
         let response = response_channel(config)?;
+        let p = &config.processing.hammer;
+        Ok(Self {
+            processor: HammerProcessor::new(
+                p,
+                config.daq.sample_rate_hz,
+                &force.name,
+                &response.name,
+                force.range,
+                response.range,
+            ),
+            model: HammerModel::new(config, excitation_mm, response_mm)?,
+        })
+    }
+
+    /// The model the session is held against.
+    pub fn model(&self) -> &HammerModel {
+        &self.model
+    }
+
+    pub fn results(&self) -> HammerResults {
+        self.model.results(&self.processor)
+    }
+
+    /// The response channel the FRF is of.
+    pub fn response_channel(&self) -> &str {
+        self.processor.response_channel()
+    }
+
+    /// Feeds a block; the verdicts on hits it finished.
+    pub fn push(&mut self, block: &SampleBlock) -> Vec<HitReport> {
+        let mut out = Vec::new();
+        self.processor.push(block, &mut out);
+        out
+    }
+}
+
+impl HammerModel {
+    /// The model of `config` at the excitation and response points (mm).
+    pub fn new(config: &RigConfig, excitation_mm: f64, response_mm: f64) -> Result<Self, String> {
         let model = RigModel::build(config).map_err(|e| e.to_string())?;
         let rotor = model.free_rotor();
         let node = |mm: f64| {
@@ -115,14 +164,6 @@ impl HammerAnalysis {
         )
         .map_err(|e| e.to_string())?;
         Ok(Self {
-            processor: HammerProcessor::new(
-                p,
-                config.daq.sample_rate_hz,
-                &force.name,
-                &response.name,
-                force.range,
-                response.range,
-            ),
             modes,
             exc_dof,
             resp_dof,
@@ -131,18 +172,6 @@ impl HammerAnalysis {
             min_coherence: p.min_coherence,
             tau_s: p.exponential_tau_s,
         })
-    }
-
-    /// The response channel the FRF is of.
-    pub fn response_channel(&self) -> &str {
-        self.processor.response_channel()
-    }
-
-    /// Feeds a block; the verdicts on hits it finished.
-    pub fn push(&mut self, block: &SampleBlock) -> Vec<HitReport> {
-        let mut out = Vec::new();
-        self.processor.push(block, &mut out);
-        out
     }
 
     /// Predicted free-free natural frequencies in the band.
@@ -202,7 +231,7 @@ impl HammerAnalysis {
     /// `results` reports the model's own accelerance), each model mode damped as `damping`
     /// says (`windowed_accelerance`), the measurement untouched. The diagnosis asks it of
     /// the nominal model and of models with a candidate effect added.
-    pub fn repredicted(
+    pub fn hold(
         &self,
         measured: &HammerResults,
         damping: &dyn Fn(usize) -> Option<f64>,
@@ -218,10 +247,11 @@ impl HammerAnalysis {
         r
     }
 
-    pub fn results(&self) -> HammerResults {
-        let modes = self.processor.modes();
+    /// A processor's results held against the model.
+    fn results(&self, processor: &HammerProcessor) -> HammerResults {
+        let modes = processor.modes();
         let comparison = compare_modes(&modes, &self.predicted_hz());
-        let frf = self.processor.frf().map(|e| {
+        let frf = processor.frf().map(|e| {
             let top = e.freq_hz.partition_point(|&f| f <= self.band_hz[1]);
             let predicted = self
                 .modes
@@ -252,10 +282,10 @@ impl HammerAnalysis {
             .as_ref()
             .map(|(_, c)| verdict(&comparison, *c, self.tolerance_pct));
         HammerResults {
-            hits: self.processor.hits().to_vec(),
+            hits: processor.hits().to_vec(),
             frf: frf.map(|(f, _)| f),
             modes,
-            modes_limit: self.processor.modes_limit(),
+            modes_limit: processor.modes_limit(),
             comparison,
             verdict,
             tolerance_pct: self.tolerance_pct,

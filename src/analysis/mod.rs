@@ -5,7 +5,7 @@
 pub mod hammer;
 pub mod runup;
 
-pub use hammer::{FrfReport, HammerAnalysis, HammerResults};
+pub use hammer::{FrfReport, HammerAnalysis, HammerModel, HammerResults};
 pub use runup::{RunupAnalysis, RunupResults};
 
 /// One results message, ready to record.

@@ -13,7 +13,7 @@
 
 use super::gap::{GapItem, hammer_gap, runup_gap};
 use crate::analysis::hammer::PredictedMode;
-use crate::analysis::{HammerAnalysis, HammerResults, RunupAnalysis, RunupResults};
+use crate::analysis::{HammerModel, HammerResults, RunupAnalysis, RunupResults};
 use crate::config::RigConfig;
 use crate::dsp::modal::ModeEstimate;
 use crate::effects::Effect;
@@ -144,7 +144,7 @@ impl MeasuredSession {
                 excitation_mm,
                 response_mm,
             } => {
-                let a = HammerAnalysis::new(config, *excitation_mm, *response_mm)?;
+                let a = HammerModel::new(config, *excitation_mm, *response_mm)?;
                 let band = config.processing.hammer.band_hz;
                 // the model's modes a little past the band too: a measured mode near the
                 // band's top stays paired while a model with an effect moves its own out
@@ -153,7 +153,7 @@ impl MeasuredSession {
                     crate::compare::paired_in_order(&results.modes, &predicted, band);
                 let damping =
                     DampingEstimate::new(&pairs, config.diagnosis.free_free_damping_ratio_prior);
-                let mut r = a.repredicted(results, &|index| damping.of(index));
+                let mut r = a.hold(results, &|index| damping.of(index));
                 r.comparison = comparison;
                 Ok(hammer_gap(&r, band, &config.diagnosis))
             }

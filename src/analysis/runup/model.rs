@@ -1,0 +1,549 @@
+//! The model a run-up is held against, and the holding: the 1X case response per unit
+//! unbalance in each plane on a speed grid, the design unbalance, the Campbell crossings and
+//! the burst speed (`RunupModel`, computed once at set-up); the plane unbalances fitted to a
+//! 1X cut, the critical speeds found and checked against the predicted ones, the predicted
+//! curve (`RunupModel::held`, a pure function of the measurement and the model).
+
+use super::results::{
+    BalanceReport, CriticalCheck, PlaneReport, RunupPrediction, RunupResults, SweepPeak,
+};
+use crate::config::{AcceptanceSection, RigConfig};
+use crate::dsp::critical::{CriticalSettings, MeasuredPeak, find_peaks};
+use crate::dsp::orders::OrderPoint;
+use crate::fem::eigen::C64;
+use crate::fem::response::transmitted_forces;
+use crate::fem::supported::Fidelity;
+use crate::predict::{CampbellReport, PredictOptions};
+use crate::rig::{Arrangement, RPM, RigModel};
+
+pub(super) const GRID_STEP_RPM: f64 = 200.0;
+
+/// A measured critical is matched to a predicted one within this share of its speed.
+const MATCH_SHARE: f64 = 0.15;
+/// The two planes are told apart when the sum of their unbalances' standard deviations is at
+/// most this share of their sum; otherwise one static unbalance is fitted.
+const MAX_RELATIVE_STD: f64 = 0.1;
+
+/// What the model predicts for the run-up, computed once at set-up.
+pub struct RunupModel {
+    pub(super) grid_rpm: Vec<f64>,
+    /// Case acceleration (response units) per kg m of unbalance at angle 0, per plane, per speed.
+    pub(super) unit_response: Vec<Vec<C64>>,
+    pub(super) planes_mm: Vec<f64>,
+    pub(super) rotor_mass_kg: f64,
+    pub(super) rated_speed_rpm: f64,
+    pub(super) forward_criticals_rpm: Vec<f64>,
+    pub(super) first_flexural_rpm: Option<f64>,
+    pub(super) burst_rpm: Option<f64>,
+    pub(super) campbell: CampbellReport,
+    pub(super) design_unbalance: Vec<C64>,
+    pub(super) design_grade_mm_s: f64,
+    /// The natural frequencies (whirl modes, Hz) at the speeds asked for (`for_response`).
+    pub(super) natural_hz: Vec<(f64, Vec<f64>)>,
+}
+
+/// Damping ratio above which a pole is no whirl mode the waterfall could show (the O-rings'
+/// relaxation poles are overdamped).
+const MAX_WHIRL_DAMPING: f64 = 0.3;
+
+impl RunupModel {
+    pub fn new(config: &RigConfig) -> Result<Self, String> {
+        Self::build(config, None, &[])
+    }
+
+    /// The model for holding a measured run-up against (`diagnose`): the unbalance response
+    /// only, on a grid to `top_rpm` (a tenth above the measured top speed is enough); no
+    /// Campbell diagram, burst or critical-speed prediction (half a second, and the diagnosis
+    /// evaluates many models).
+    pub fn for_response(config: &RigConfig, top_rpm: f64) -> Result<Self, String> {
+        Self::build(config, Some(top_rpm), &[])
+    }
+
+    /// `for_response` with the natural frequencies of the whirl modes at `natural_at_rpm` (the
+    /// speeds of the branches seen in a waterfall).
+    pub fn for_response_and_branches(
+        config: &RigConfig,
+        top_rpm: f64,
+        natural_at_rpm: &[f64],
+    ) -> Result<Self, String> {
+        Self::build(config, Some(top_rpm), natural_at_rpm)
+    }
+
+    pub(super) fn build(
+        config: &RigConfig,
+        response_only_to_rpm: Option<f64>,
+        natural_at_rpm: &[f64],
+    ) -> Result<Self, String> {
+        let rig = &config.rig.name;
+        let case_mass = config.rig.case_mass_kg.ok_or_else(|| {
+            format!("rig '{rig}': rig.case_mass_kg is needed to predict the case response")
+        })?;
+        let rated = config
+            .rig
+            .max_speed_rpm
+            .ok_or_else(|| format!("rig '{rig}': rig.max_speed_rpm is needed for a run-up"))?;
+        let model = RigModel::build(config).map_err(|e| e.to_string())?;
+        let supported = model
+            .supported
+            .as_ref()
+            .ok_or_else(|| format!("rig '{rig}' has no supports: it cannot run up"))?;
+        let (_, design) = model.unbalance(Arrangement::Static).ok_or_else(|| {
+            format!("rig '{rig}': [unbalance] (planes and balance grade) is needed for a run-up")
+        })?;
+        let grid_top = response_only_to_rpm.map_or(rated, |t| t.clamp(GRID_STEP_RPM, rated));
+        let n = (grid_top / GRID_STEP_RPM).ceil() as usize + 2;
+        let grid_rpm: Vec<f64> = (0..n).map(|i| i as f64 * GRID_STEP_RPM).collect();
+        let mut unit_response = vec![Vec::with_capacity(n); design.len()];
+        let mut solver = supported.system(Fidelity::Reduced).harmonic_solver();
+        for &rpm in &grid_rpm {
+            let w = rpm * RPM;
+            if w == 0.0 {
+                for row in &mut unit_response {
+                    row.push(C64::new(0.0, 0.0));
+                }
+                continue;
+            }
+            let loads: Vec<[(usize, C64); 1]> = design
+                .iter()
+                .map(|u| [(u.node, C64::new(w * w, 0.0))])
+                .collect();
+            let sets: Vec<&[(usize, C64)]> = loads.iter().map(|l| l.as_slice()).collect();
+            let forces = transmitted_forces(&mut solver, supported, Fidelity::Reduced, &sets, w, w)
+                .map_err(|e| e.to_string())?;
+            for (row, f) in unit_response.iter_mut().zip(forces) {
+                row.push(f / case_mass);
+            }
+        }
+        let (forward_criticals_rpm, first_flexural_rpm, burst_rpm, campbell) =
+            match response_only_to_rpm {
+                Some(_) => (Vec::new(), None, None, CampbellReport::default()),
+                None => {
+                    let prediction = crate::predict::predict(config, PredictOptions::default())
+                        .map_err(|e| e.to_string())?;
+                    let rd = prediction
+                        .rotordynamics
+                        .ok_or_else(|| format!("rig '{rig}': no rotordynamic prediction"))?;
+                    let forward = rd
+                        .critical_speeds
+                        .iter()
+                        .filter(|c| c.whirl == crate::fem::campbell::Whirl::Forward)
+                        .map(|c| c.rpm)
+                        .collect();
+                    (
+                        forward,
+                        rd.first_flexural_critical_rpm,
+                        prediction.burst_speed_rpm,
+                        rd.campbell,
+                    )
+                }
+            };
+        let planes_mm = config
+            .unbalance
+            .as_ref()
+            .map(|u| u.planes_mm.clone())
+            .unwrap_or_default();
+        Ok(Self {
+            grid_rpm,
+            unit_response,
+            planes_mm,
+            rotor_mass_kg: model.rotor_mass_kg(),
+            rated_speed_rpm: rated,
+            forward_criticals_rpm,
+            first_flexural_rpm,
+            burst_rpm,
+            campbell,
+            design_unbalance: design
+                .iter()
+                .map(|u| C64::from_polar(u.amount_kg_m, u.phase_rad))
+                .collect(),
+            design_grade_mm_s: config
+                .unbalance
+                .as_ref()
+                .map_or(0.0, |u| u.balance_grade_mm_s),
+            natural_hz: natural_at_rpm
+                .iter()
+                .map(|&rpm| {
+                    let modes = supported
+                        .system(Fidelity::Reduced)
+                        .eigenmodes(rpm * RPM)
+                        .map_err(|e| e.to_string())?;
+                    let mut hz: Vec<f64> = modes
+                        .iter()
+                        .filter(|m| m.eigenvalue.im.abs() > 0.0)
+                        .filter(|m| m.damping_ratio() < MAX_WHIRL_DAMPING)
+                        .map(|m| m.freq_hz().abs())
+                        .collect();
+                    hz.sort_by(f64::total_cmp);
+                    Ok((rpm, hz))
+                })
+                .collect::<Result<_, String>>()?,
+        })
+    }
+
+    /// The critical speeds of the 1X response to the design unbalance on the model's grid:
+    /// what a run-up of this rig would show (`diagnose` compares candidate models by it).
+    pub fn design_criticals(&self) -> Vec<MeasuredPeak> {
+        let top = self.grid_rpm.last().copied().unwrap_or(0.0);
+        find_peaks(
+            &self.curve(&self.design_unbalance, top),
+            &CriticalSettings {
+                smooth: 0,
+                ..Default::default()
+            },
+        )
+        .into_iter()
+        .filter(|k| k.critical)
+        .collect()
+    }
+
+    /// The unit responses at `rpm` (linear between grid speeds).
+    pub(super) fn unit_at(&self, rpm: f64) -> Vec<C64> {
+        let pos = (rpm / GRID_STEP_RPM).max(0.0);
+        let i = (pos.floor() as usize).min(self.grid_rpm.len() - 2);
+        let g = (pos - i as f64).clamp(0.0, 1.0);
+        self.unit_response
+            .iter()
+            .map(|row| row[i] + (row[i + 1] - row[i]) * g)
+            .collect()
+    }
+
+    /// The predicted 1X response at `rpm` for plane unbalances `u` (kg m).
+    pub(super) fn response(&self, u: &[C64], rpm: f64) -> C64 {
+        self.unit_at(rpm).iter().zip(u).map(|(h, x)| h * x).sum()
+    }
+
+    /// The predicted 1X curve for `u` on the grid up to `max_rpm`.
+    pub(super) fn curve(&self, u: &[C64], max_rpm: f64) -> Vec<(f64, C64)> {
+        self.grid_rpm
+            .iter()
+            .take_while(|&&r| r <= max_rpm)
+            .enumerate()
+            .map(|(i, &r)| {
+                (
+                    r,
+                    self.unit_response
+                        .iter()
+                        .zip(u)
+                        .map(|(h, x)| h[i] * x)
+                        .sum(),
+                )
+            })
+            .collect()
+    }
+
+    /// Balance grade of plane unbalances `u`: `e Omega_max`, `e = sum |U| / m`, mm/s.
+    pub(super) fn grade_mm_s(&self, u: &[C64]) -> f64 {
+        let total: f64 = u.iter().map(|x| x.norm()).sum();
+        total / self.rotor_mass_kg * self.rated_speed_rpm * RPM * 1e3
+    }
+
+    /// The nearest forward Campbell crossing to `rpm`.
+    pub(super) fn campbell_near(&self, rpm: f64) -> Option<f64> {
+        self.forward_criticals_rpm
+            .iter()
+            .copied()
+            .min_by(|a, b| (a - rpm).abs().total_cmp(&(b - rpm).abs()))
+    }
+}
+
+impl RunupModel {
+    /// A run-up's measurement (`measured`: its cuts, waterfall, alarms...) held against this
+    /// model with `limits`: the balance fitted to the 1X `cut`, the critical speeds found and
+    /// checked, the predicted 1X and curve, the model's predictions. A pure function of the
+    /// measurement and the model, live and in every diagnosis evaluation alike.
+    pub(super) fn held(
+        &self,
+        limits: &Limits<'_>,
+        cut: &Cut<'_>,
+        measured: RunupResults,
+    ) -> RunupResults {
+        let m = self;
+        let balance = balance_of(m, cut, limits.acceptance);
+        let end_s = cut.one_x.last().map_or(0.0, |p| p.time_s);
+        let mut peaks = Vec::new();
+        let mut critical_speeds = Vec::new();
+        for (sweep, pts) in sweeps(cut) {
+            for k in measured_peaks(limits.critical, cut.vibration, &pts) {
+                peaks.push(SweepPeak { sweep, peak: k });
+            }
+            critical_speeds.extend(checks(
+                m,
+                limits,
+                cut.vibration,
+                sweep,
+                &pts,
+                balance.as_ref(),
+                end_s,
+            ));
+        }
+        let u = balance
+            .as_ref()
+            .map_or(m.design_unbalance.clone(), |b| b.unbalance.clone());
+        let top = measured.speed.max_speed_rpm.max(1.0);
+        RunupResults {
+            predicted_1x: cut
+                .one_x
+                .iter()
+                .map(|p| m.response(&u, p.speed_rpm).norm())
+                .collect(),
+            peaks,
+            critical_speeds,
+            balance,
+            prediction: RunupPrediction {
+                rated_speed_rpm: m.rated_speed_rpm,
+                forward_critical_speeds_rpm: m.forward_criticals_rpm.clone(),
+                first_flexural_critical_rpm: m.first_flexural_rpm,
+                burst_speed_rpm: m.burst_rpm,
+                separation_margin_pct: m
+                    .first_flexural_rpm
+                    .map(|f| 100.0 * f / m.rated_speed_rpm - 100.0),
+                run_separation_margin_pct: m
+                    .first_flexural_rpm
+                    .filter(|_| measured.speed.max_speed_rpm > 0.0)
+                    .map(|f| 100.0 * f / top - 100.0),
+            },
+            campbell: m.campbell.clone(),
+            acceptance: limits.acceptance.clone(),
+            max_one_x_limit: limits.acceptance.max_one_x,
+            predicted_curve: m
+                .curve(&u, (1.1 * top).min(m.rated_speed_rpm))
+                .iter()
+                .map(|&(r, c)| (r, c.norm()))
+                .collect(),
+            ..measured
+        }
+    }
+}
+
+/// How a run-up's critical speeds are told from its 1X cut.
+pub(super) fn critical_settings(p: &crate::config::RunupProcessing) -> CriticalSettings {
+    CriticalSettings {
+        min_phase_shift_deg: p.min_phase_shift_deg,
+        ..Default::default()
+    }
+}
+
+/// The 1X cut the results are computed from, with the model's unit responses at each of its
+/// points, whether it has no phase (`vibration`: from the 1X line, no tacho), and the time
+/// and speed of its top.
+pub(super) struct Cut<'a> {
+    pub(super) one_x: &'a [OrderPoint],
+    pub(super) units: &'a [Vec<C64>],
+    pub(super) vibration: bool,
+    pub(super) max_point: Option<(f64, f64)>,
+}
+
+/// What a run-up is held to: how a critical speed is told, and the acceptance limits.
+pub(super) struct Limits<'a> {
+    pub(super) critical: &'a CriticalSettings,
+    pub(super) acceptance: &'a AcceptanceSection,
+}
+
+/// The plane unbalances fitted to the 1X cut through the model's unit responses (two planes
+/// when they are told apart, else one static unbalance); `None` without phase.
+pub(super) fn balance_of(
+    m: &RunupModel,
+    cut: &Cut<'_>,
+    acceptance: &AcceptanceSection,
+) -> Option<BalanceReport> {
+    if cut.vibration {
+        // the fit needs the 1X phase, which only the tacho gives
+        return None;
+    }
+    let top = cut.one_x.iter().map(|p| p.speed_rpm).fold(0.0, f64::max);
+    let grid_top = *m.grid_rpm.last()?;
+    let planes = m.unit_response.len();
+    // the unit responses were looked up as the points came
+    let rows: Vec<(&[C64], C64)> = cut
+        .one_x
+        .iter()
+        .zip(cut.units)
+        .filter(|(p, _)| p.speed_rpm >= 0.1 * top && p.speed_rpm <= grid_top)
+        .map(|(p, h)| (h.as_slice(), p.complex()))
+        .collect();
+    if rows.len() < 4 || planes == 0 {
+        return None;
+    }
+    // complex least squares; each parameter's standard deviation from the residual variance
+    let solve = |basis: &dyn Fn(&[C64]) -> Vec<C64>, k: usize| -> Option<(Vec<C64>, Vec<f64>)> {
+        let mut a = nalgebra::DMatrix::<C64>::zeros(k, k);
+        let mut b = nalgebra::DVector::<C64>::zeros(k);
+        for (h, x) in &rows {
+            let g = basis(h);
+            for i in 0..k {
+                for j in 0..k {
+                    a[(i, j)] += g[i].conj() * g[j];
+                }
+                b[i] += g[i].conj() * x;
+            }
+        }
+        let inv = a.try_inverse()?;
+        let u = &inv * b;
+        let res: f64 = rows
+            .iter()
+            .map(|(h, x)| {
+                let g = basis(h);
+                (x - g.iter().zip(u.iter()).map(|(p, q)| p * q).sum::<C64>()).norm_sqr()
+            })
+            .sum();
+        let sigma2 = res / (rows.len() as f64 - k as f64).max(1.0);
+        let std = (0..k)
+            .map(|i| (sigma2 * inv[(i, i)].re.abs()).sqrt())
+            .collect();
+        Some((u.iter().copied().collect(), std))
+    };
+    let two = solve(&|h: &[C64]| h.to_vec(), planes);
+    let identified = |u: &[C64], std: &[f64]| {
+        std.iter().sum::<f64>() <= MAX_RELATIVE_STD * u.iter().map(|x| x.norm()).sum::<f64>()
+    };
+    let (unbalance, std, fit) = match two {
+        Some((u, std)) if planes > 1 && identified(&u, &std) => (u, std, "two planes"),
+        _ => {
+            // one complex scale on the design arrangement (equal amounts, in phase)
+            let d = &m.design_unbalance;
+            let total: f64 = d
+                .iter()
+                .map(|x| x.norm())
+                .sum::<f64>()
+                .max(f64::MIN_POSITIVE);
+            let shape: Vec<C64> = d.iter().map(|x| x / total).collect();
+            let (s, std) = solve(
+                &|h: &[C64]| vec![h.iter().zip(&shape).map(|(a, b)| a * b).sum()],
+                1,
+            )?;
+            let fit = if planes > 1 { "static" } else { "one plane" };
+            (shape.iter().map(|x| x * s[0]).collect(), std, fit)
+        }
+    };
+    let (mut res, mut tot) = (0.0, 0.0);
+    for (h, x) in &rows {
+        let p: C64 = h.iter().zip(&unbalance).map(|(a, b)| a * b).sum();
+        res += (x - p).norm_sqr();
+        tot += x.norm_sqr();
+    }
+    Some(BalanceReport {
+        planes: unbalance
+            .iter()
+            .zip(&m.planes_mm)
+            .map(|(u, &z)| PlaneReport {
+                position_mm: z,
+                amount_g_mm: u.norm() * 1e6,
+                angle_deg: u.arg().to_degrees().rem_euclid(360.0),
+            })
+            .collect(),
+        balance_grade_mm_s: m.grade_mm_s(&unbalance),
+        balance_grade_std_mm_s: m
+            .grade_mm_s(&std.iter().map(|&x| C64::new(x, 0.0)).collect::<Vec<_>>()),
+        limit_mm_s: acceptance.max_balance_grade_mm_s,
+        design_grade_mm_s: m.design_grade_mm_s,
+        fit,
+        fit_error_pct: 100.0 * (res / tot.max(f64::MIN_POSITIVE)).sqrt(),
+        points: rows.len(),
+        predicted_one_x_at_max_speed: m.response(&unbalance, m.rated_speed_rpm).norm(),
+        unbalance,
+    })
+}
+
+/// The predicted critical speeds of the fitted response, within the sweep's speeds, each
+/// with the measured critical nearest to it.
+pub(super) fn checks(
+    m: &RunupModel,
+    limits: &Limits<'_>,
+    vibration: bool,
+    sweep: &'static str,
+    points: &[OrderPoint],
+    balance: Option<&BalanceReport>,
+    time_s: f64,
+) -> Vec<CriticalCheck> {
+    let u = balance.map_or(m.design_unbalance.clone(), |b| b.unbalance.clone());
+    let top = points.iter().map(|p| p.speed_rpm).fold(0.0, f64::max);
+    let bottom = points.iter().map(|p| p.speed_rpm).fold(top, f64::min);
+    let predicted: Vec<MeasuredPeak> = find_peaks(
+        &m.curve(&u, m.rated_speed_rpm),
+        &CriticalSettings {
+            smooth: 0,
+            ..limits.critical.clone()
+        },
+    )
+    .into_iter()
+    .filter(|k| k.critical && k.speed_rpm <= top && k.speed_rpm >= bottom)
+    .collect();
+    let measured = measured_peaks(limits.critical, vibration, points);
+    let tol = limits.acceptance.critical_speed_tolerance_pct;
+    predicted
+        .iter()
+        .map(|k| {
+            let found = measured
+                .iter()
+                .filter(|q| {
+                    q.critical && (q.speed_rpm - k.speed_rpm).abs() <= MATCH_SHARE * k.speed_rpm
+                })
+                .min_by(|a, b| {
+                    (a.speed_rpm - k.speed_rpm)
+                        .abs()
+                        .total_cmp(&(b.speed_rpm - k.speed_rpm).abs())
+                })
+                .cloned();
+            let error_pct = found
+                .as_ref()
+                .map(|q| 100.0 * (q.speed_rpm - k.speed_rpm) / k.speed_rpm);
+            CriticalCheck {
+                sweep,
+                predicted_rpm: k.speed_rpm,
+                campbell_rpm: m.campbell_near(k.speed_rpm),
+                measured: found,
+                error_pct,
+                tolerance_pct: tol,
+                passed: error_pct.is_some_and(|e| e.abs() <= tol),
+                time_s,
+            }
+        })
+        .collect()
+}
+
+/// The 1X cut's peaks (with their phase shift when the cut has phase).
+pub(super) fn measured_peaks(
+    critical: &CriticalSettings,
+    vibration: bool,
+    points: &[OrderPoint],
+) -> Vec<MeasuredPeak> {
+    let phase_known = !vibration;
+    let pts: Vec<(f64, C64)> = points
+        .iter()
+        .map(|p| match phase_known {
+            true => (p.speed_rpm, p.complex()),
+            false => (p.speed_rpm, C64::new(p.amplitude, 0.0)),
+        })
+        .collect();
+    find_peaks(
+        &pts,
+        &CriticalSettings {
+            phase_known,
+            ..critical.clone()
+        },
+    )
+}
+
+/// The run-up and coast-down parts of the 1X cut: before and after the highest speed.
+pub(super) fn sweeps(cut: &Cut<'_>) -> Vec<(&'static str, Vec<OrderPoint>)> {
+    let Some((t_max, _)) = cut.max_point else {
+        return Vec::new();
+    };
+    let up: Vec<OrderPoint> = cut
+        .one_x
+        .iter()
+        .filter(|p| p.time_s <= t_max)
+        .copied()
+        .collect();
+    let down: Vec<OrderPoint> = cut
+        .one_x
+        .iter()
+        .filter(|p| p.time_s > t_max)
+        .copied()
+        .collect();
+    let mut v = vec![("run-up", up)];
+    if down.len() > 10 {
+        v.push(("coast-down", down));
+    }
+    v
+}
