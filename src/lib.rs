@@ -1,12 +1,25 @@
 //! spinrig: data acquisition and processing for high-speed rotor test rigs, with an embedded
 //! rotordynamic finite-element model to hold every measurement against.
 //!
-//! `config` reads and validates rig configs, `rig` turns one into the embedded model, `fem` is
-//! that model (pure numerics), `optim` the least-squares fitter it and later diagnoses use,
-//! `predict` gathers the model's predictions for `spinrig predict`, `report` renders them for
-//! people. `signal` holds sample blocks and gap accounting, `source` the simulator, MCAP replay
-//! and CAN, `record` the MCAP recorder, `recover` the repair of recordings whose writer died,
-//! `proto` the recording schema, `rng` the simulator's deterministic random numbers.
+//! - The rig and its model: `config` reads and validates rig configs, `rig` turns one into
+//!   the embedded model, `fem` is that model (pure numerics), `optim` the least-squares
+//!   fitter it and the diagnosis use, `effects` the unmodelled effects as changes to a config,
+//!   `predict` gathers the model's predictions for `spinrig predict`.
+//! - The session pipeline: `session` is the session contract, `pipeline` the one path from
+//!   source events to results (its sources, the config rule, the dispatch by test kind);
+//!   `source` holds the simulator (`sim`), the MCAP reader and the CAN decoder and socket,
+//!   `signal` sample blocks and gap accounting, `proto` the recording schema, `rng` the
+//!   simulator's deterministic random numbers.
+//! - Processing, pure numerics: `dsp` (spectra, hits, modal fit, tacho, orders, waterfall,
+//!   critical speeds), `analysis` (a session's processors set up from its config and model,
+//!   and its results held against the model), `compare` (measured against predicted modes),
+//!   `diagnose` (the sim-to-real gap), `blind` (the diagnosis on simulated sessions whose
+//!   effect it is not told), `measured` (values measured elsewhere).
+//! - Drivers and sinks: `daemon` (`spinrig run`), `replay` (a file through the pipeline),
+//!   `simulate`, `record` (the MCAP recorder), `recover` (recordings whose writer died),
+//!   `live` (the Foxglove live view), `accept` (acceptance checks), `export` (UFF 58, CSV),
+//!   `plots`, `render` and `report` (the text people read), `fault` (which failures are the
+//!   machine's).
 
 pub mod accept;
 pub mod analysis;
