@@ -1,0 +1,219 @@
+//! One acquisition's sinks around the session pipeline: the session file (and the next on
+//! SIGHUP), the live view, the results messages, and the session report at the end.
+
+use super::{DaemonError, RunReport};
+use crate::analysis::ResultMessage;
+use crate::live::LiveView;
+use crate::pipeline::{ChosenConfig, Processing, SessionResults};
+use crate::proto::SampleBlock;
+use crate::record::Recorder;
+use crate::session::Session;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// One acquisition's sinks around the session pipeline: every block recorded, shown live and
+/// fed to the session's `Processing`, its results recorded and shown, the session report at
+/// the end. The daemon's loop drives one; benchmarks drive one directly.
+pub struct Acquisition {
+    session: Session,
+    processing: Processing,
+    pub(super) recorder: Recorder<BufWriter<File>>,
+    dir: PathBuf,
+    path: PathBuf,
+    file_index: usize,
+    files: Vec<String>,
+    last_t0_ns: u64,
+    blocks: u64,
+    skipped: u64,
+    messages: Vec<(&'static str, ResultMessage)>,
+    /// Set when the processing failed (a contradiction of source and config): the blocks are
+    /// still recorded, no longer analysed.
+    analysis_error: Option<String>,
+}
+
+impl Acquisition {
+    /// Starts the session's first file in `dir` and its processing (set up from `config`).
+    pub fn new(config: &ChosenConfig, session: Session, dir: &Path) -> Result<Self, DaemonError> {
+        let processing = Processing::new(config, &session, true)?;
+        Self::with_processing(session, processing, dir)
+    }
+
+    pub(super) fn with_processing(
+        session: Session,
+        processing: Processing,
+        dir: &Path,
+    ) -> Result<Self, DaemonError> {
+        let path = file_for(dir, &session, 1);
+        let recorder = Recorder::create(&path, &session)?;
+        tracing::info!(file = %path.display(), test = ?session.test, "recording");
+        Ok(Self {
+            session,
+            processing,
+            recorder,
+            dir: dir.to_path_buf(),
+            path,
+            file_index: 1,
+            files: Vec::new(),
+            last_t0_ns: 0,
+            blocks: 0,
+            skipped: 0,
+            messages: Vec::new(),
+            analysis_error: None,
+        })
+    }
+
+    /// Records a block (every block reaches the file, analysed or not).
+    pub(super) fn record(
+        &mut self,
+        b: &SampleBlock,
+        report: &mut RunReport,
+    ) -> Result<(), DaemonError> {
+        self.last_t0_ns = b.t0_ns;
+        self.recorder.write_block(b)?;
+        self.blocks += 1;
+        report.blocks += 1;
+        report.samples += b.samples.len() as u64;
+        Ok(())
+    }
+
+    /// One block: recorded, shown, and analysed unless `analyse` is false (the loop is
+    /// behind), the results recorded and shown.
+    pub fn block(
+        &mut self,
+        b: &SampleBlock,
+        analyse: bool,
+        live: &mut Option<LiveView>,
+        report: &mut RunReport,
+    ) -> Result<(), DaemonError> {
+        self.record(b, report)?;
+        if let Some(l) = live.as_mut() {
+            l.block(b)?;
+        }
+        if !analyse || self.analysis_error.is_some() {
+            self.skipped += 1;
+            report.skipped_analysis += 1;
+            return Ok(());
+        }
+        if let Err(e) = self.processing.push(b, &mut self.messages) {
+            tracing::error!("the session is recorded but no longer analysed: {e}");
+            self.analysis_error = Some(e.to_string());
+        }
+        self.emit(live, report, b.t0_ns)
+    }
+
+    /// The operator's line: speed, or hits and the comparison's verdict.
+    pub fn status(&self) -> &str {
+        self.processing.status()
+    }
+
+    /// Closes the current file and continues in the next (SIGHUP).
+    pub(super) fn next_file(&mut self) -> Result<(), DaemonError> {
+        let next = file_for(&self.dir, &self.session, self.file_index + 1);
+        let recorder = Recorder::create(&next, &self.session)?;
+        let stats = std::mem::replace(&mut self.recorder, recorder).finish()?;
+        tracing::info!(file = %self.path.display(), blocks = stats.blocks, "session file closed (SIGHUP)");
+        self.files.push(self.path.display().to_string());
+        self.file_index += 1;
+        self.path = next;
+        Ok(())
+    }
+
+    /// Results messages to the recorder and the live view.
+    fn emit(
+        &mut self,
+        live: &mut Option<LiveView>,
+        report: &mut RunReport,
+        t_ns: u64,
+    ) -> Result<(), DaemonError> {
+        for (topic, m) in self.messages.drain(..) {
+            if let ResultMessage::Critical(c) = &m {
+                tracing::info!(
+                    measured_rpm = c.measured_rpm,
+                    predicted_rpm = c.predicted_rpm,
+                    passed = c.passed,
+                    "critical speed"
+                );
+            }
+            self.recorder.write_result(topic, &m, t_ns)?;
+            if let Some(l) = live.as_mut() {
+                l.result(topic, &m, t_ns)?;
+            }
+            report.results_messages += 1;
+        }
+        Ok(())
+    }
+
+    /// Finishes the acquisition: the analysis' last results, the file's summary and index,
+    /// and the session report (`<first file>.report.json`).
+    pub fn finish(
+        mut self,
+        live: &mut Option<LiveView>,
+        report: &mut RunReport,
+    ) -> Result<(), DaemonError> {
+        // the results are written straight from their structs: a JSON tree of an hour's cuts
+        // would take hundreds of MB
+        let results = match &self.analysis_error {
+            Some(_) => None,
+            None => match self.processing.finish(&mut self.messages) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    tracing::error!("the session is recorded but not analysed: {e}");
+                    self.analysis_error = Some(e.to_string());
+                    None
+                }
+            },
+        };
+        let t = self.last_t0_ns;
+        self.emit(live, report, t)?;
+        let stats = self.recorder.finish()?;
+        tracing::info!(file = %self.path.display(), blocks = stats.blocks, "session file finished");
+        self.files.push(self.path.display().to_string());
+        let report_path = self
+            .files
+            .first()
+            .map_or_else(|| self.path.clone(), PathBuf::from)
+            .with_extension("report.json");
+        #[derive(serde::Serialize)]
+        struct SessionReport<'a> {
+            rig: &'a str,
+            test: &'a str,
+            source: &'a str,
+            start_ns: u64,
+            files: &'a [String],
+            blocks: u64,
+            skipped_analysis: u64,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            analysis_error: Option<&'a str>,
+            results: Option<&'a SessionResults>,
+        }
+        let doc = SessionReport {
+            rig: &self.session.rig,
+            test: self.session.test.as_str(),
+            source: &self.session.source,
+            start_ns: self.session.start_ns,
+            files: &self.files,
+            blocks: self.blocks,
+            skipped_analysis: self.skipped,
+            analysis_error: self.analysis_error.as_deref(),
+            results: results.as_ref(),
+        };
+        let write = || -> Result<(), String> {
+            let f = File::create(&report_path).map_err(|e| e.to_string())?;
+            let mut w = BufWriter::new(f);
+            serde_json::to_writer_pretty(&mut w, &doc).map_err(|e| e.to_string())?;
+            std::io::Write::flush(&mut w).map_err(|e| e.to_string())
+        };
+        write().map_err(|message| DaemonError::Report {
+            file: report_path.clone(),
+            message,
+        })?;
+        report.files.extend(self.files);
+        report.reports.push(report_path.display().to_string());
+        Ok(())
+    }
+}
+
+pub(super) fn file_for(dir: &Path, session: &Session, n: usize) -> PathBuf {
+    dir.join(format!("{}-{}-{n:03}.mcap", session.rig, session.start_ns))
+}
