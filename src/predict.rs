@@ -188,13 +188,19 @@ pub fn predict(config: &RigConfig, options: PredictOptions) -> Result<Prediction
     })
 }
 
-fn rotordynamics(
-    config: &RigConfig,
-    model: &RigModel,
-    sr: &SupportedRotor,
-) -> Result<Rotordynamics, FemError> {
+/// The Campbell diagram of the config's sweep (`analysis.campbell_*`), its critical speeds
+/// and the first flexural forward one: what a run-up's analysis reports beside its own.
+pub struct CampbellPrediction {
+    pub campbell: CampbellReport,
+    pub critical_speeds: Vec<CriticalSpeedReport>,
+    pub first_flexural_critical_rpm: Option<f64>,
+    /// Largest real part of any pole over the sweep (negative: stable).
+    pub max_real_part: f64,
+}
+
+/// The Campbell sweep and its critical speeds, for the supported rotor `sr` of `config`.
+pub fn campbell(config: &RigConfig, sr: &SupportedRotor) -> Result<CampbellPrediction, FemError> {
     let a = &config.analysis;
-    let max_rpm = config.rig.max_speed_rpm.unwrap_or(0.0);
     let top = config.campbell_max_speed_rpm() * RPM;
     let n = a.campbell_speeds;
     let speeds: Vec<f64> = (0..n).map(|i| top * i as f64 / (n - 1) as f64).collect();
@@ -204,19 +210,7 @@ fn rotordynamics(
         .iter()
         .find(|c| c.whirl == Whirl::Forward && c.kind.is_flexural())
         .map(|c| c.speed_rpm());
-    let unbalance = match &config.unbalance {
-        Some(u) => Some(unbalance(
-            model,
-            sr,
-            u.balance_grade_mm_s,
-            &u.planes_mm,
-            max_rpm,
-            a.unbalance_speeds,
-        )?),
-        None => None,
-    };
-    Ok(Rotordynamics {
-        max_speed_rpm: max_rpm,
+    Ok(CampbellPrediction {
         critical_speeds: crit
             .iter()
             .map(|c| CriticalSpeedReport {
@@ -228,12 +222,7 @@ fn rotordynamics(
             })
             .collect(),
         first_flexural_critical_rpm,
-        separation_margin_pct: first_flexural_critical_rpm.map(|f| 100.0 * f / max_rpm - 100.0),
-        stable: camp.max_real_part() < 0.0,
-        unbalance_peak_um: unbalance
-            .as_ref()
-            .and_then(|u| u.cases.iter().map(|c| c.peak_um).reduce(f64::max)),
-        unbalance,
+        max_real_part: camp.max_real_part(),
         campbell: CampbellReport {
             speeds_rpm: speeds.iter().map(|s| s / RPM).collect(),
             branches: camp
@@ -247,6 +236,44 @@ fn rotordynamics(
                 })
                 .collect(),
         },
+    })
+}
+
+fn rotordynamics(
+    config: &RigConfig,
+    model: &RigModel,
+    sr: &SupportedRotor,
+) -> Result<Rotordynamics, FemError> {
+    let a = &config.analysis;
+    let max_rpm = config.rig.max_speed_rpm.unwrap_or(0.0);
+    let CampbellPrediction {
+        campbell,
+        critical_speeds,
+        first_flexural_critical_rpm,
+        max_real_part,
+    } = self::campbell(config, sr)?;
+    let unbalance = match &config.unbalance {
+        Some(u) => Some(unbalance(
+            model,
+            sr,
+            u.balance_grade_mm_s,
+            &u.planes_mm,
+            max_rpm,
+            a.unbalance_speeds,
+        )?),
+        None => None,
+    };
+    Ok(Rotordynamics {
+        max_speed_rpm: max_rpm,
+        critical_speeds,
+        first_flexural_critical_rpm,
+        separation_margin_pct: first_flexural_critical_rpm.map(|f| 100.0 * f / max_rpm - 100.0),
+        stable: max_real_part < 0.0,
+        unbalance_peak_um: unbalance
+            .as_ref()
+            .and_then(|u| u.cases.iter().map(|c| c.peak_um).reduce(f64::max)),
+        unbalance,
+        campbell,
         reduced_model: ReducedModelReport {
             full_dofs: sr.full.dof_count(),
             reduced_dofs: sr.reduced.dof_count(),
@@ -303,7 +330,8 @@ fn unbalance(
     })
 }
 
-fn burst(config: &RigConfig) -> Option<BurstReport> {
+/// The burst speed of the rig's rotor, if its config gives what it needs.
+pub fn burst(config: &RigConfig) -> Option<BurstReport> {
     let a = config.active_part.as_ref()?;
     let m = config.materials.get(&a.material)?;
     let strength = m.tensile_strength_pa?;

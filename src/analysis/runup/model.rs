@@ -13,7 +13,7 @@ use crate::dsp::orders::OrderPoint;
 use crate::fem::eigen::C64;
 use crate::fem::response::transmitted_forces;
 use crate::fem::supported::Fidelity;
-use crate::predict::{CampbellReport, PredictOptions};
+use crate::predict::CampbellReport;
 use crate::rig::{Arrangement, RPM, RigModel};
 
 pub(super) const GRID_STEP_RPM: f64 = 200.0;
@@ -118,12 +118,11 @@ impl RunupModel {
             match response_only_to_rpm {
                 Some(_) => (Vec::new(), None, None, CampbellReport::default()),
                 None => {
-                    let prediction = crate::predict::predict(config, PredictOptions::default())
-                        .map_err(|e| e.to_string())?;
-                    let rd = prediction
-                        .rotordynamics
-                        .ok_or_else(|| format!("rig '{rig}': no rotordynamic prediction"))?;
-                    let forward = rd
+                    // from the model built above: the Campbell sweep and the burst speed,
+                    // not the whole of `spinrig predict`
+                    let c =
+                        crate::predict::campbell(config, supported).map_err(|e| e.to_string())?;
+                    let forward = c
                         .critical_speeds
                         .iter()
                         .filter(|c| c.whirl == crate::fem::campbell::Whirl::Forward)
@@ -131,9 +130,9 @@ impl RunupModel {
                         .collect();
                     (
                         forward,
-                        rd.first_flexural_critical_rpm,
-                        prediction.burst_speed_rpm,
-                        rd.campbell,
+                        c.first_flexural_critical_rpm,
+                        crate::predict::burst(config).map(|b| b.burst_speed_rpm),
+                        c.campbell,
                     )
                 }
             };
