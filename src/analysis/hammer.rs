@@ -85,6 +85,22 @@ fn response_channel(config: &RigConfig) -> Result<&crate::config::ChannelSpec, S
 /// (to `MODES_UP_TO_BAND_TOPS` times the band's top, the rest by their static flexibility),
 /// the excitation and response DOFs, the band and the limits. Holding a measurement against it
 /// is a pure function (`hold`).
+/// The hit processor of `config`'s force and response channels.
+fn processor(config: &RigConfig) -> Result<HammerProcessor, String> {
+    let force = config
+        .channel(ChannelRole::Force)
+        .ok_or("the rig config has no channel with role = \"force\"")?;
+    let response = response_channel(config)?;
+    Ok(HammerProcessor::new(
+        &config.processing.hammer,
+        config.daq.sample_rate_hz,
+        &force.name,
+        &response.name,
+        force.range,
+        response.range,
+    ))
+}
+
 #[derive(Clone, Debug)]
 pub struct HammerModel {
     modes: FreeFreeModes,
@@ -105,22 +121,17 @@ pub struct HammerAnalysis {
 impl HammerAnalysis {
     /// Sets up from the rig config and the session's excitation and response points (mm).
     pub fn new(config: &RigConfig, excitation_mm: f64, response_mm: f64) -> Result<Self, String> {
-        let force = config
-            .channel(ChannelRole::Force)
-            .ok_or("the rig config has no channel with role = \"force\"")?;
-        let response = response_channel(config)?;
-        let p = &config.processing.hammer;
         Ok(Self {
-            processor: HammerProcessor::new(
-                p,
-                config.daq.sample_rate_hz,
-                &force.name,
-                &response.name,
-                force.range,
-                response.range,
-            ),
+            processor: processor(config)?,
             model: HammerModel::new(config, excitation_mm, response_mm)?,
         })
+    }
+
+    /// The same session at `config`'s sample rate (the recording's): a new processor, the
+    /// model kept (it does not depend on the rate).
+    pub fn resample(&mut self, config: &RigConfig) -> Result<(), String> {
+        self.processor = processor(config)?;
+        Ok(())
     }
 
     /// The model the session is held against.

@@ -306,7 +306,12 @@ impl Processing {
                 );
                 self.config.daq.sample_rate_hz = b.sample_rate_hz;
                 self.rate_hz = b.sample_rate_hz;
-                self.analysis = Analysis::new(&self.config, &self.session)?;
+                // new processors at the recording's rate; the model does not depend on it
+                match &mut self.analysis {
+                    Analysis::Hammer(a) => a.resample(&self.config),
+                    Analysis::Runup(a) => a.resample(&self.config),
+                }
+                .map_err(PipelineError::Setup)?;
             }
         } else if self.needed.iter().any(|(_, n)| n == &b.channel)
             && b.sample_rate_hz != self.rate_hz

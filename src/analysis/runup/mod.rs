@@ -155,6 +155,14 @@ impl RunupAnalysis {
         Self::with_model(config, RunupModel::new(config)?)
     }
 
+    /// The same session at `config`'s sample rate (the recording's): new processors, the
+    /// model kept (it does not depend on the rate).
+    pub fn resample(&mut self, config: &RigConfig) -> Result<(), String> {
+        let model = std::mem::take(&mut self.model);
+        *self = Self::with_model(config, model)?;
+        Ok(())
+    }
+
     /// `measured` held against the unbalance response of the rig `config` describes (the
     /// diagnosis asks it of models with a candidate effect added): the balance refitted, the
     /// critical speeds and the predicted 1X recomputed from the measured 1X cut, everything

@@ -25,6 +25,7 @@ const MATCH_SHARE: f64 = 0.15;
 const MAX_RELATIVE_STD: f64 = 0.1;
 
 /// What the model predicts for the run-up, computed once at set-up.
+#[derive(Default)]
 pub struct RunupModel {
     pub(super) grid_rpm: Vec<f64>,
     /// Case acceleration (response units) per kg m of unbalance at angle 0, per plane, per speed.
