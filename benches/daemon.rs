@@ -76,11 +76,7 @@ fn real_time(dir: &Path) {
 }
 
 fn chosen(config: &spinrig::config::RigConfig, text: &str) -> ChosenConfig {
-    ChosenConfig {
-        config: config.clone(),
-        text: text.to_string(),
-        origin: "bench".into(),
-    }
+    ChosenConfig::new(config.clone(), text, "bench")
 }
 
 /// The pipeline's memory over an hour of data at speed, in this (so far clean) process.

@@ -6,6 +6,7 @@ use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use spinrig::analysis::HammerAnalysis;
 use spinrig::config::RigConfig;
 use spinrig::proto::SampleBlock;
+use spinrig::rig::RigModel;
 use spinrig::source::sim::{SimOptions, Simulation};
 use std::hint::black_box;
 use std::path::Path;
@@ -21,7 +22,8 @@ fn bench(c: &mut Criterion) {
     let blocks: Vec<SampleBlock> = Simulation::new(&cfg, &text, &options)
         .expect("simulation")
         .collect();
-    let new = || HammerAnalysis::new(&cfg, 0.0, 0.0).expect("analysis");
+    let rig = RigModel::build(&cfg).expect("model");
+    let new = || HammerAnalysis::new(&rig, 0.0, 0.0).expect("analysis");
     // the block that completes the sixth hit's record
     let mut a = new();
     let mut done = 0;

@@ -9,6 +9,7 @@ use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_mai
 use spinrig::analysis::RunupAnalysis;
 use spinrig::config::RigConfig;
 use spinrig::record::Recorder;
+use spinrig::rig::RigModel;
 use spinrig::source::mcap::{Item, McapReader};
 use spinrig::source::sim::{SimOptions, Simulation};
 use std::hint::black_box;
@@ -56,12 +57,14 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("runup");
     g.sample_size(10);
     g.throughput(Throughput::Elements(samples));
+    // the model's build and what the analysis computes of it, as a process pays them once
+    let set_up = || RunupAnalysis::new(&RigModel::build(&cfg).expect("model")).expect("analysis");
     g.bench_function("set-up: model prediction for the analysis", |b| {
-        b.iter(|| black_box(RunupAnalysis::new(&cfg).expect("analysis")))
+        b.iter(|| black_box(set_up()))
     });
     g.bench_function("decode + process 20.5 s of 3 channels at 51.2 kHz", |b| {
         b.iter_batched(
-            || RunupAnalysis::new(&cfg).expect("analysis"),
+            set_up,
             |mut a| {
                 let mut out = Vec::new();
                 let reader = McapReader::open(&file).expect("open");

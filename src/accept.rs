@@ -7,7 +7,62 @@
 //! mode in band against the model, and the coherence at the measured modes.
 
 use crate::analysis::{HammerResults, RunupResults};
+use crate::pipeline::{GivenConfig, SessionResults};
+use crate::replay::{ReplayError, replay_analysed};
 use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum AcceptError {
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    /// The session cannot be checked (not a hammer test or a run-up, no 1X cut).
+    #[error("{file}: {message}")]
+    Unfit { file: PathBuf, message: String },
+}
+
+/// Every check of every recording in `files`, analysed with the config the one rule gives
+/// each (`given`, else its own).
+pub fn accept(files: &[PathBuf], given: &GivenConfig) -> Result<AcceptReport, AcceptError> {
+    let mut report = AcceptReport::default();
+    for path in files {
+        let file = path.display().to_string();
+        let unfit = |path: &Path, message: String| AcceptError::Unfit {
+            file: path.to_path_buf(),
+            message,
+        };
+        let r = replay_analysed(path, given)?;
+        let test = r.session.get("test").cloned().unwrap_or_default();
+        let checks = match &r.analysis {
+            Some(SessionResults::Hammer(h)) => hammer_checks(&file, h),
+            Some(SessionResults::Runup(u)) if u.order_1x.is_empty() => {
+                return Err(unfit(
+                    path,
+                    format!(
+                        "no 1X cut: the recording has neither tacho edges nor a 1X line on '{}'",
+                        u.response_channel
+                    ),
+                ));
+            }
+            Some(SessionResults::Runup(u)) => runup_checks(&file, u),
+            None => {
+                return Err(unfit(
+                    path,
+                    format!(
+                        "the session's test is '{}'; accept checks hammer tests and run-ups",
+                        if test.is_empty() {
+                            "not recorded"
+                        } else {
+                            test.as_str()
+                        }
+                    ),
+                ));
+            }
+        };
+        report.add(&file, &test, checks);
+    }
+    Ok(report)
+}
 
 /// One check.
 #[derive(Clone, Debug, serde::Serialize)]

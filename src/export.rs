@@ -2,7 +2,124 @@
 //! software and pyuff read them) and CSV tables (hammer tests and run-ups).
 
 use crate::analysis::{FrfReport, HammerResults, RunupResults};
+use crate::pipeline::SessionResults;
+use crate::plots::PlotError;
+use crate::replay::ReplayReport;
 use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error("export: say what to write: --uff OUT, --csv DIR and/or --plots DIR")]
+    NothingAsked,
+    /// The session has nothing of the kind asked for.
+    #[error("{file}: {message}")]
+    Unfit { file: PathBuf, message: String },
+    #[error("{}: {source}", path.display())]
+    Write { path: PathBuf, source: io::Error },
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+/// What `spinrig export` is asked to write.
+#[derive(Clone, Debug, Default)]
+pub struct ExportTargets {
+    /// The averaged H1 and its coherence as UFF 58.
+    pub uff: Option<PathBuf>,
+    /// The CSV tables' directory.
+    pub csv: Option<PathBuf>,
+    /// The plots' directory.
+    pub plots: Option<PathBuf>,
+}
+
+/// Writes what `targets` asks of the analysed session `report` (of the recording `path`):
+/// the files written, in order.
+pub fn export_session(
+    path: &Path,
+    report: &ReplayReport,
+    targets: &ExportTargets,
+) -> Result<Vec<PathBuf>, ExportError> {
+    if targets.uff.is_none() && targets.csv.is_none() && targets.plots.is_none() {
+        return Err(ExportError::NothingAsked);
+    }
+    let unfit = |message: String| ExportError::Unfit {
+        file: path.to_path_buf(),
+        message,
+    };
+    let write = |p: &Path| {
+        let p = p.to_path_buf();
+        move |source: io::Error| ExportError::Write { path: p, source }
+    };
+    let mut title = format!(
+        "{} ({})",
+        report.session.get("rig").map_or("", String::as_str),
+        path.file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+    );
+    let mut written: Vec<PathBuf> = Vec::new();
+    match &report.analysis {
+        Some(SessionResults::Hammer(results)) => {
+            if let Some(out) = &targets.uff {
+                let frf = results
+                    .frf
+                    .as_ref()
+                    .ok_or_else(|| unfit("no accepted hit, so no FRF to export".into()))?;
+                let session = report
+                    .contract
+                    .as_ref()
+                    .ok_or_else(|| unfit("the recording holds no session".into()))?;
+                let (excitation_point_mm, response_point_mm) =
+                    session.points().ok().flatten().unwrap_or_default();
+                let info = UffInfo {
+                    rig: session.rig.clone(),
+                    excitation_point_mm,
+                    response_point_mm,
+                    date: match session.start_ns {
+                        0 => String::new(),
+                        t => utc_date(t),
+                    },
+                };
+                let mut w = io::BufWriter::new(std::fs::File::create(out).map_err(write(out))?);
+                write_uff58(&mut w, frf, &info).map_err(write(out))?;
+                w.flush().map_err(write(out))?;
+                written.push(out.clone());
+            }
+            if let Some(dir) = &targets.csv {
+                written.extend(write_csv(dir, results).map_err(write(dir))?);
+            }
+            if let Some(dir) = &targets.plots {
+                title += &format!(
+                    ": {}",
+                    results
+                        .verdict
+                        .as_ref()
+                        .map_or("no verdict", |v| v.reason.as_str())
+                );
+                written.extend(crate::plots::hammer_plots(dir, results, &title)?);
+            }
+        }
+        Some(SessionResults::Runup(r)) => {
+            if targets.uff.is_some() {
+                return Err(unfit(
+                    "a run-up has no FRF: --uff is for hammer tests (use --csv or --plots)".into(),
+                ));
+            }
+            if let Some(dir) = &targets.csv {
+                written.extend(write_runup_csv(dir, r).map_err(write(dir))?);
+            }
+            if let Some(dir) = &targets.plots {
+                written.extend(crate::plots::runup_plots(dir, r, &title)?);
+            }
+        }
+        None => {
+            return Err(unfit(format!(
+                "a {} session; export covers hammer tests and run-ups",
+                report.session.get("test").map_or("unknown", String::as_str)
+            )));
+        }
+    }
+    Ok(written)
+}
 
 /// Where the FRF was measured, for the UFF records' headers.
 #[derive(Clone, Debug)]

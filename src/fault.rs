@@ -15,9 +15,38 @@ pub fn is_machine_fault(e: &std::io::Error) -> bool {
     )
 }
 
-impl crate::record::RecordError {
+/// An error that knows whether it is the machine's fault or the input's: what a command's
+/// exit code is made of (`MACHINE_FAULT_EXIT`, or 2 for bad input).
+pub trait Fault: std::fmt::Display {
+    fn is_machine_fault(&self) -> bool;
+}
+
+/// Errors of reading, parsing and analysing what the user gave: never the machine's.
+macro_rules! input_faults {
+    ($($t:ty),* $(,)?) => {
+        $(impl Fault for $t {
+            fn is_machine_fault(&self) -> bool {
+                false
+            }
+        })*
+    };
+}
+
+input_faults!(
+    crate::config::ConfigError,
+    crate::pipeline::PipelineError,
+    crate::plots::PlotError,
+    crate::fem::FemError,
+    crate::effects::EffectError,
+    crate::analysis::AnalysisError,
+    crate::diagnose::DiagnoseError,
+    crate::blind::BlindError,
+    crate::measured::MeasuredError,
+);
+
+impl Fault for crate::record::RecordError {
     /// Writing the recording failed for a reason of the machine's.
-    pub fn is_machine_fault(&self) -> bool {
+    fn is_machine_fault(&self) -> bool {
         use crate::record::RecordError;
         match self {
             RecordError::Create { source, .. } => is_machine_fault(source),
@@ -27,5 +56,62 @@ impl crate::record::RecordError {
             },
             RecordError::BadBlock { .. } => false,
         }
+    }
+}
+
+impl Fault for crate::replay::ReplayError {
+    /// Only the re-recording (`--record`) writes; reading the input is the input's.
+    fn is_machine_fault(&self) -> bool {
+        match self {
+            crate::replay::ReplayError::Record(r) => r.is_machine_fault(),
+            _ => false,
+        }
+    }
+}
+
+impl Fault for crate::recover::RecoverError {
+    fn is_machine_fault(&self) -> bool {
+        match self {
+            crate::recover::RecoverError::Write {
+                source: mcap::McapError::Io(e),
+                ..
+            } => is_machine_fault(e),
+            _ => false,
+        }
+    }
+}
+
+impl Fault for crate::simulate::SimulateError {
+    fn is_machine_fault(&self) -> bool {
+        use crate::simulate::SimulateError;
+        match self {
+            SimulateError::Record(r) => r.is_machine_fault(),
+            SimulateError::Io { source, .. } => is_machine_fault(source),
+            _ => false,
+        }
+    }
+}
+
+impl Fault for crate::daemon::DaemonError {
+    fn is_machine_fault(&self) -> bool {
+        match self {
+            crate::daemon::DaemonError::Record(r) => r.is_machine_fault(),
+            _ => false,
+        }
+    }
+}
+
+impl Fault for crate::accept::AcceptError {
+    fn is_machine_fault(&self) -> bool {
+        match self {
+            crate::accept::AcceptError::Replay(r) => r.is_machine_fault(),
+            crate::accept::AcceptError::Unfit { .. } => false,
+        }
+    }
+}
+
+impl Fault for crate::export::ExportError {
+    fn is_machine_fault(&self) -> bool {
+        matches!(self, crate::export::ExportError::Write { source, .. } if is_machine_fault(source))
     }
 }

@@ -2,7 +2,8 @@
 //! rotordynamic finite-element model to hold every measurement against.
 //!
 //! - The rig and its model: `config` reads and validates rig configs, `rig` turns one into
-//!   the embedded model, `fem` is that model (pure numerics), `optim` the least-squares
+//!   the embedded model (built once per config and shared: `pipeline::ChosenConfig::model`,
+//!   `rig::Models`), `fem` is that model (pure numerics), `optim` the least-squares
 //!   fitter it and the diagnosis use, `effects` the unmodelled effects as changes to a config,
 //!   `predict` gathers the model's predictions for `spinrig predict`.
 //! - The session pipeline: `session` is the session contract, `pipeline` the one path from
@@ -19,7 +20,8 @@
 //!   `simulate`, `record` (the MCAP recorder), `recover` (recordings whose writer died),
 //!   `live` (the Foxglove live view), `accept` (acceptance checks), `export` (UFF 58, CSV),
 //!   `plots`, `render` and `report` (the text people read), `fault` (which failures are the
-//!   machine's).
+//!   machine's, for the exit code). The `spinrig` binary (`src/bin/spinrig`) parses, calls
+//!   these, renders and exits; every error it gets is a typed one of theirs.
 
 pub mod accept;
 pub mod analysis;

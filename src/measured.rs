@@ -6,14 +6,38 @@
 use crate::config::RigConfig;
 use crate::diagnose::table::{Entry, RigRef, TableFile};
 use crate::diagnose::{MeasuredSession, Measurement};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Why a table of measured values cannot be read; every one names the file (and the field).
+#[derive(Debug, thiserror::Error)]
+pub enum MeasuredError {
+    #[error("{}: cannot read: {source}", file.display())]
+    Read {
+        file: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {message}", file.display())]
+    Table { file: PathBuf, message: String },
+    #[error("{}: {source}", file.display())]
+    Entry {
+        file: PathBuf,
+        source: crate::diagnose::table::TableProblem,
+    },
+}
 
 /// One session per entry of the table at `path`, labelled by the file, the entry and its
 /// source; errors name the file and the field.
-pub fn sessions(path: &Path) -> Result<Vec<MeasuredSession>, String> {
+pub fn sessions(path: &Path) -> Result<Vec<MeasuredSession>, MeasuredError> {
     let file = path.display();
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
-    let table: TableFile = toml::from_str(&text).map_err(|e| format!("{file}: {e}"))?;
+    let text = std::fs::read_to_string(path).map_err(|source| MeasuredError::Read {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    let bad = |message: String| MeasuredError::Table {
+        file: path.to_path_buf(),
+        message,
+    };
+    let table: TableFile = toml::from_str(&text).map_err(|e| bad(e.to_string()))?;
     let dir = path.parent().unwrap_or(Path::new("."));
     let name = path
         .file_name()
@@ -36,9 +60,13 @@ pub fn sessions(path: &Path) -> Result<Vec<MeasuredSession>, String> {
             (field.clone(), &e.rig, &e.source, e.entry(&field))
         }));
     for (field, rig, source, entry) in entries {
-        let entry: Entry = entry.map_err(|e| format!("{file}: {e}"))?;
-        rig.check(&field).map_err(|e| format!("{file}: {e}"))?;
-        let config = config_of(rig, dir).map_err(|e| format!("{file}: {field}: {e}"))?;
+        let in_file = |source| MeasuredError::Entry {
+            file: path.to_path_buf(),
+            source,
+        };
+        let entry: Entry = entry.map_err(in_file)?;
+        rig.check(&field).map_err(in_file)?;
+        let config = config_of(rig, dir).map_err(|e| bad(format!("{field}: {e}")))?;
         out.push(MeasuredSession {
             label: format!("{name} {field} ({source})"),
             config,
@@ -46,8 +74,8 @@ pub fn sessions(path: &Path) -> Result<Vec<MeasuredSession>, String> {
         });
     }
     if out.is_empty() {
-        return Err(format!(
-            "{file}: no entry (give [[free_free]] or [[critical_speed]] tables)"
+        return Err(bad(
+            "no entry (give [[free_free]] or [[critical_speed]] tables)".into(),
         ));
     }
     Ok(out)

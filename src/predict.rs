@@ -159,21 +159,22 @@ pub struct Rotordynamics {
     pub reduced_model: ReducedModelReport,
 }
 
-/// Runs every analysis the config allows.
-pub fn predict(config: &RigConfig, options: PredictOptions) -> Result<Prediction, FemError> {
+/// Runs every analysis the rig's config allows on its model (`fit_supports`: on a model of
+/// its own, with the O-rings fitted to the data-driven law).
+pub fn predict(rig: &RigModel, options: PredictOptions) -> Result<Prediction, FemError> {
+    let config = &rig.config;
+    let fitted;
     let (model, support_fit) = if options.fit_supports && config.is_supported() {
         let (elements, reports) = fit_supports(config)?;
-        (
-            RigModel::build_with_orings(config, &elements)?,
-            Some(reports),
-        )
+        fitted = RigModel::build_with_orings(config, &elements)?;
+        (&fitted, Some(reports))
     } else {
-        (RigModel::build(config)?, None)
+        (rig, None)
     };
     let free = FreeFreeModes::of(&model.free_rotor())?;
     let burst = burst(config);
     let rotordynamics = match &model.supported {
-        Some(sr) => Some(rotordynamics(config, &model, sr)?),
+        Some(sr) => Some(rotordynamics(config, model, sr)?),
         None => None,
     };
     Ok(Prediction {

@@ -11,8 +11,11 @@ use std::path::{Path, PathBuf};
 pub enum RecoverError {
     #[error(transparent)]
     Read(#[from] McapReadError),
-    #[error("{file}: cannot write the recovered recording: {message}")]
-    Write { file: PathBuf, message: String },
+    #[error("{file}: cannot write the recovered recording: {source}")]
+    Write {
+        file: PathBuf,
+        source: mcap::McapError,
+    },
     #[error("{file}: refusing to overwrite the input")]
     SameFile { file: PathBuf },
 }
@@ -40,17 +43,17 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
         });
     }
     let mut reader = McapReader::open(input)?;
-    let werr = |message: String| RecoverError::Write {
+    let werr = |source: mcap::McapError| RecoverError::Write {
         file: output.to_path_buf(),
-        message,
+        source,
     };
-    let file = File::create(output).map_err(|e| werr(e.to_string()))?;
+    let file = File::create(output).map_err(|e| werr(mcap::McapError::Io(e)))?;
     let mut writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .profile("spinrig")
         .library(format!("spinrig {} (recover)", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::with_capacity(1 << 20, file))
-        .map_err(|e| werr(e.to_string()))?;
+        .map_err(werr)?;
     let mut report = RecoverReport {
         messages: 0,
         metadata: 0,
@@ -69,7 +72,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
                 break;
             }
         };
-        let w = |e: mcap::McapError| werr(e.to_string());
+        let w = werr;
         match record {
             Record::Schema { header, data } => {
                 writer
@@ -119,10 +122,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
         }
     }
     report.input_complete = reader.stats().complete && report.damage.is_none();
-    writer.finish().map_err(|e| werr(e.to_string()))?;
+    writer.finish().map_err(werr)?;
     writer
         .into_inner()
         .flush()
-        .map_err(|e| werr(e.to_string()))?;
+        .map_err(|e| werr(mcap::McapError::Io(e)))?;
     Ok(report)
 }

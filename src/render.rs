@@ -228,3 +228,16 @@ pub fn recover_summary(output: &Path, report: &RecoverReport) -> String {
     }
     s
 }
+
+/// One blind case of `diagnose --blind N --case K`: what was hidden, then its diagnosis'
+/// table.
+pub fn blind_case(k: usize, seed: u64, case: &crate::blind::CaseReport, diagnosis: &str) -> String {
+    format!(
+        "case {k} of seed {seed}: hidden {} (nuisance E {:+.2} %, density {:+.2} %, diameters {:+.2} %, noise x{:.2})\n{diagnosis}",
+        serde_json::to_string(&case.hidden).unwrap_or_default(),
+        100.0 * case.nuisance[0],
+        100.0 * case.nuisance[1],
+        100.0 * case.nuisance[2],
+        case.nuisance[3],
+    )
+}

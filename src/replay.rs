@@ -31,6 +31,16 @@ pub enum ReplayError {
     Pipeline(#[from] PipelineError),
     #[error("{file}: {message}")]
     Input { file: PathBuf, message: String },
+    /// The recording is damaged; what was read before the damage is in the report.
+    /// (`error` names the file.)
+    #[error("{error}\n  {explanation}")]
+    Damaged {
+        file: PathBuf,
+        error: String,
+        explanation: String,
+    },
+    #[error("{file}: cannot be analysed: {message}")]
+    NotAnalysed { file: PathBuf, message: String },
 }
 
 /// What a replay read, and what it could not.
@@ -95,6 +105,33 @@ pub struct ReplayOptions {
 }
 
 /// Replays a recording (`.mcap`) or a candump log (`.log`) through the session pipeline.
+/// A recording or candump log replayed and analysed with the config the one rule gives it
+/// (`given`, else attached, else embedded), for the commands that need its results
+/// (`accept`, `export`, `diagnose`): damage and an analysis that failed are errors naming the
+/// file.
+pub fn replay_analysed(path: &Path, given: &GivenConfig) -> Result<ReplayReport, ReplayError> {
+    let options = ReplayOptions {
+        analyse: true,
+        config: given.clone(),
+        ..Default::default()
+    };
+    let r = replay(path, &options)?;
+    if let Some(d) = &r.damage {
+        return Err(ReplayError::Damaged {
+            file: path.to_path_buf(),
+            error: d.error.clone(),
+            explanation: d.explanation.clone(),
+        });
+    }
+    if let Some(e) = &r.analysis_error {
+        return Err(ReplayError::NotAnalysed {
+            file: path.to_path_buf(),
+            message: e.clone(),
+        });
+    }
+    Ok(r)
+}
+
 pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     let started = Instant::now();
     let file = path.display().to_string();
@@ -115,7 +152,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
     let source = match &decode_config {
         Some(c) => {
             report.format = "candump".into();
-            FileSource::Candump(Box::new(CandumpSource::open(path, &c.config, &c.text)?))
+            FileSource::Candump(Box::new(CandumpSource::open(path, c.config(), c.text())?))
         }
         None => {
             report.format = "mcap".into();

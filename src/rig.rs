@@ -10,6 +10,7 @@ use crate::fem::rotor::{Layer, PointMass, Rotor, RotorGeometry};
 use crate::fem::support::{MaxwellBranch, MaxwellWiechert, Support};
 use crate::fem::supported::{ReductionOptions, SupportedRotor};
 use serde::Serialize;
+use std::sync::Arc;
 
 const MM: f64 = 1e-3;
 pub const RPM: f64 = 2.0 * std::f64::consts::PI / 60.0;
@@ -163,6 +164,25 @@ pub fn geometry(config: &RigConfig) -> Result<RotorGeometry, FemError> {
         required_nodes_m,
         max_element_length_m: config.mesh.max_element_length_mm * MM,
     })
+}
+
+/// The models of the configs asked for so far, each built once: the sessions of one rig in a
+/// diagnosis evaluation ask for the same candidate model.
+#[derive(Default)]
+pub struct Models {
+    built: Vec<Arc<RigModel>>,
+}
+
+impl Models {
+    /// The model of `config`: the one built before for an equal config, else a new one.
+    pub fn of(&mut self, config: &RigConfig) -> Result<Arc<RigModel>, FemError> {
+        if let Some(m) = self.built.iter().find(|m| m.config == *config) {
+            return Ok(Arc::clone(m));
+        }
+        let m = Arc::new(RigModel::build(config)?);
+        self.built.push(Arc::clone(&m));
+        Ok(m)
+    }
 }
 
 impl RigModel {

@@ -59,7 +59,7 @@ fn hammer_gap_against(r: &spinrig::replay::ReplayReport, effect: Option<&str>) -
     }
     MeasuredSession::from_replay(r, "hammer")
         .unwrap()
-        .observe(&cfg, Scope::All)
+        .observe(&spinrig::rig::RigModel::build(&cfg).unwrap(), Scope::All)
         .unwrap()
 }
 
@@ -200,7 +200,7 @@ fn runup_gap_is_empty_on_the_model_and_places_stiffer_supports_at_the_critical()
 fn branch_gap(r: &spinrig::replay::ReplayReport) -> Vec<GapItem> {
     let config = r.analysis_config.as_deref().unwrap();
     let again = spinrig::analysis::RunupAnalysis::repredicted(
-        config,
+        &spinrig::rig::RigModel::build(config).unwrap(),
         r.analysis.as_ref().and_then(|a| a.runup()).unwrap(),
     )
     .unwrap();

@@ -39,7 +39,7 @@ fn analyse_channels(
     };
     let sim = Simulation::new(&cfg, &text, &options).unwrap();
     let truth = sim.truth().unwrap();
-    let mut a = RunupAnalysis::new(&cfg).unwrap();
+    let mut a = RunupAnalysis::new(&spinrig::rig::RigModel::build(&cfg).unwrap()).unwrap();
     let mut messages = Vec::new();
     for b in sim.filter(|b| keep(&b.channel)) {
         a.push(&b, &mut messages);

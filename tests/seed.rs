@@ -17,7 +17,11 @@ fn load(name: &str) -> RigConfig {
 }
 
 fn prediction(name: &str) -> Prediction {
-    predict(&load(name), PredictOptions::default()).unwrap()
+    predict(
+        &RigModel::build(&load(name)).unwrap(),
+        PredictOptions::default(),
+    )
+    .unwrap()
 }
 
 fn check(what: &str, value: f64, target: f64, tolerance: f64) {
@@ -157,7 +161,7 @@ fn translational_critical_cannot_reach_the_seeds_45_krpm() {
         bound_rpm / 1e3
     );
     assert!(bound_rpm > 38e3 && bound_rpm < 42e3, "{bound_rpm}");
-    let p = predict(&cfg, PredictOptions::default()).unwrap();
+    let p = predict(&RigModel::build(&cfg).unwrap(), PredictOptions::default()).unwrap();
     let cyl = forward_critical_rpm(&p, "cylindrical");
     println!(
         "model: forward cylindrical critical {:.1} krpm ({:+.1} % from the seed's 45 krpm)",

@@ -2,7 +2,7 @@
 //! fed block by block, and its results held against the embedded model's prediction at the same
 //! excitation and response points (the accelerometer's mass is in the config's rotor).
 
-use super::ResultMessage;
+use super::{AnalysisError, ResultMessage};
 pub use crate::compare::PredictedMode;
 use crate::compare::{HammerVerdict, ModeComparison, compare_modes, frac, verdict};
 use crate::config::RigConfig;
@@ -54,7 +54,7 @@ const MODES_UP_TO_BAND_TOPS: f64 = 4.0;
 
 /// The accelerometer a hammer session's FRF is of: `processing.hammer.response_channel`, or
 /// the rig's only response channel.
-fn response_channel(config: &RigConfig) -> Result<&crate::config::ChannelSpec, String> {
+fn response_channel(config: &RigConfig) -> Result<&crate::config::ChannelSpec, AnalysisError> {
     let responses: Vec<&crate::config::ChannelSpec> = config
         .channels
         .iter()
@@ -66,18 +66,20 @@ fn response_channel(config: &RigConfig) -> Result<&crate::config::ChannelSpec, S
             .find(|c| &c.name == name)
             .copied()
             .ok_or_else(|| {
-                format!(
+                AnalysisError::Config(format!(
                     "processing.hammer.response_channel = '{name}' is no channel with role = \"response\" (those are: {})",
                     responses.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
-                )
+                ))
             }),
-        (None, []) => Err("the rig config has no channel with role = \"response\"".into()),
+        (None, []) => Err(AnalysisError::Config(
+            "the rig config has no channel with role = \"response\"".into(),
+        )),
         (None, [one]) => Ok(one),
-        (None, many) => Err(format!(
+        (None, many) => Err(AnalysisError::Config(format!(
             "the rig config has {} response channels ({}): a hammer session gives the FRF of one; name it with processing.hammer.response_channel",
             many.len(),
             many.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
-        )),
+        ))),
     }
 }
 
@@ -86,10 +88,10 @@ fn response_channel(config: &RigConfig) -> Result<&crate::config::ChannelSpec, S
 /// the excitation and response DOFs, the band and the limits. Holding a measurement against it
 /// is a pure function (`hold`).
 /// The hit processor of `config`'s force and response channels.
-fn processor(config: &RigConfig) -> Result<HammerProcessor, String> {
-    let force = config
-        .channel(ChannelRole::Force)
-        .ok_or("the rig config has no channel with role = \"force\"")?;
+fn processor(config: &RigConfig) -> Result<HammerProcessor, AnalysisError> {
+    let force = config.channel(ChannelRole::Force).ok_or_else(|| {
+        AnalysisError::Config("the rig config has no channel with role = \"force\"".into())
+    })?;
     let response = response_channel(config)?;
     Ok(HammerProcessor::new(
         &config.processing.hammer,
@@ -119,17 +121,22 @@ pub struct HammerAnalysis {
 }
 
 impl HammerAnalysis {
-    /// Sets up from the rig config and the session's excitation and response points (mm).
-    pub fn new(config: &RigConfig, excitation_mm: f64, response_mm: f64) -> Result<Self, String> {
+    /// Sets up from the rig's model (and its config) and the session's excitation and
+    /// response points (mm).
+    pub fn new(
+        rig: &RigModel,
+        excitation_mm: f64,
+        response_mm: f64,
+    ) -> Result<Self, AnalysisError> {
         Ok(Self {
-            processor: processor(config)?,
-            model: HammerModel::new(config, excitation_mm, response_mm)?,
+            processor: processor(&rig.config)?,
+            model: HammerModel::new(rig, excitation_mm, response_mm)?,
         })
     }
 
     /// The same session at `config`'s sample rate (the recording's): a new processor, the
     /// model kept (it does not depend on the rate).
-    pub fn resample(&mut self, config: &RigConfig) -> Result<(), String> {
+    pub fn resample(&mut self, config: &RigConfig) -> Result<(), AnalysisError> {
         self.processor = processor(config)?;
         Ok(())
     }
@@ -157,23 +164,22 @@ impl HammerAnalysis {
 }
 
 impl HammerModel {
-    /// The model of `config` at the excitation and response points (mm).
-    pub fn new(config: &RigConfig, excitation_mm: f64, response_mm: f64) -> Result<Self, String> {
-        let model = RigModel::build(config).map_err(|e| e.to_string())?;
-        let rotor = model.free_rotor();
-        let node = |mm: f64| {
-            rotor
-                .node_at(mm * 1e-3)
-                .ok_or_else(|| format!("no model node at {mm} mm"))
-        };
+    /// The rig's model at the excitation and response points (mm).
+    pub fn new(
+        rig: &RigModel,
+        excitation_mm: f64,
+        response_mm: f64,
+    ) -> Result<Self, AnalysisError> {
+        let config = &rig.config;
+        let rotor = rig.free_rotor();
+        let node = |mm: f64| rotor.node_at(mm * 1e-3).ok_or(AnalysisError::NoNode(mm));
         let (exc_dof, resp_dof) = (2 * node(excitation_mm)?, 2 * node(response_mm)?);
         let p = &config.processing.hammer;
         let modes = FreeFreeModes::up_to(
             &rotor,
             MODES_UP_TO_BAND_TOPS * p.band_hz[1],
             &[exc_dof, resp_dof],
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         Ok(Self {
             modes,
             exc_dof,

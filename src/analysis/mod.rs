@@ -8,6 +8,18 @@ pub mod runup;
 pub use hammer::{FrfReport, HammerAnalysis, HammerModel, HammerResults};
 pub use runup::{RunupAnalysis, RunupResults};
 
+/// Why a session's analysis, or its model, cannot be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    /// The rig config lacks what the analysis needs; the message names the field.
+    #[error("{0}")]
+    Config(String),
+    #[error("no model node at {0} mm")]
+    NoNode(f64),
+    #[error(transparent)]
+    Model(#[from] crate::fem::FemError),
+}
+
 /// One results message, ready to record.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ResultMessage {

@@ -6,19 +6,24 @@
 //! so a misspelt key is reported rather than silently ignored. Positions are measured along the
 //! shaft from the start of its first segment.
 //!
-//! Here: the rotor's sections and parsing; `acquisition` the channels, DAQ, test, processing,
-//! simulator, acceptance, diagnosis and daemon sections; `validate` the checks of the model's
-//! sections.
+//! Here: the rotor's sections and parsing; `acquisition` the channels, DAQ, CAN, test and
+//! simulator sections; `operation` the processing, acceptance, diagnosis and daemon sections;
+//! `validate` the checks of the model's sections, `check_sessions` those of the other two.
 
 mod acquisition;
+mod check_sessions;
+mod operation;
 mod validate;
 
 pub(crate) use validate::Validator;
 
 pub use acquisition::{
-    AcceptanceSection, CanLayout, CanSection, ChannelSpec, DaemonSection, DaemonSource, DaqSection,
-    DiagnosisSection, HammerProcessing, LiveSection, ProcessingSection, ProfileStep,
-    RunupProcessing, SampleFormat, SimHammer, SimRunup, SimulatorSection, TestSpec,
+    CanLayout, CanSection, ChannelSpec, DaqSection, ProfileStep, SampleFormat, SimHammer, SimRunup,
+    SimulatorSection, TestSpec,
+};
+pub use operation::{
+    AcceptanceSection, DaemonSection, DaemonSource, DiagnosisSection, HammerProcessing,
+    LiveSection, ProcessingSection, RunupProcessing,
 };
 use serde::Deserialize;
 use std::collections::BTreeMap;

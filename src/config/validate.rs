@@ -8,7 +8,7 @@ impl RigConfig {
     pub fn problems(&self) -> Vec<Problem> {
         let mut v = Validator::default();
         self.check(&mut v);
-        acquisition::check(self, &mut v);
+        check_sessions::check(self, &mut v);
         v.problems
     }
 

@@ -198,11 +198,7 @@ pub async fn run_with_source(
     // the model's set-up (most of a second for a run-up) is done before a live source
     // starts, so the first blocks find the analysis ready; a later session (a CAN interface
     // that came back) or a replayed one builds its own
-    let own = ChosenConfig {
-        config: config.clone(),
-        text: config_toml.to_string(),
-        origin: "the daemon's config".into(),
-    };
+    let own = ChosenConfig::new(config.clone(), config_toml, "the daemon's config");
     let (tx, mut rx) = tokio::sync::mpsc::channel::<SourceEvent>(CHANNEL_CAPACITY);
     let mut prepared: Option<Processing> = None;
     let mut replay_file: Option<PathBuf> = None;
@@ -211,8 +207,10 @@ pub async fn run_with_source(
     match source {
         SourceSpec::Simulator => {
             // a live source: stamped with the wall clock
-            let sim = Simulation::new(
-                config,
+            // one model for the simulated rig and the analysis of its session
+            let model = own.model().map_err(PipelineError::from)?;
+            let sim = Simulation::with_model(
+                &model,
                 config_toml,
                 &SimOptions {
                     start_ns: Some(wall_ns()),

@@ -17,3 +17,36 @@ pub mod table;
 
 pub use fit::{Diagnosis, diagnose};
 pub use observe::{MeasuredSession, Measurement};
+
+/// Why a diagnosis cannot be made.
+#[derive(Debug, thiserror::Error)]
+pub enum DiagnoseError {
+    #[error(transparent)]
+    Analysis(#[from] crate::analysis::AnalysisError),
+    #[error(transparent)]
+    Model(#[from] crate::fem::FemError),
+    #[error(transparent)]
+    Effect(#[from] crate::effects::EffectError),
+    /// A session the diagnosis cannot read (no mode identified, no 1X cut, not analysed).
+    #[error("{0}")]
+    Unfit(String),
+    /// The diagnosis' own bookkeeping broke (a bug, not the input's fault).
+    #[error("{0}")]
+    Internal(&'static str),
+    /// An error of one session, named by its label.
+    #[error("{label}: {source}")]
+    Session {
+        label: String,
+        source: Box<DiagnoseError>,
+    },
+}
+
+impl DiagnoseError {
+    /// This error, as one of the session `label`'s.
+    pub fn of(self, label: &str) -> Self {
+        DiagnoseError::Session {
+            label: label.to_string(),
+            source: Box::new(self),
+        }
+    }
+}

@@ -11,12 +11,14 @@
 //! observables is linearised: a column of sensitivities per nuisance parameter, from one
 //! model evaluation each.
 
+use super::DiagnoseError;
 use super::gap::{GapItem, hammer_gap, runup_gap};
 use crate::analysis::hammer::PredictedMode;
 use crate::analysis::{HammerModel, HammerResults, RunupAnalysis, RunupResults};
 use crate::config::RigConfig;
 use crate::dsp::modal::ModeEstimate;
 use crate::effects::Effect;
+use crate::rig::{Models, RigModel};
 use crate::session::TestKind;
 use nalgebra::{DMatrix, DVector};
 
@@ -136,15 +138,17 @@ impl MeasuredSession {
         }
     }
 
-    /// The observables held against `config`.
-    pub fn observe(&self, config: &RigConfig, scope: Scope) -> Result<Vec<GapItem>, String> {
+    /// The observables held against the model `rig` (of this session's config, or of it with
+    /// effects added).
+    pub fn observe(&self, rig: &RigModel, scope: Scope) -> Result<Vec<GapItem>, DiagnoseError> {
+        let config = &rig.config;
         match &self.measurement {
             Measurement::Hammer {
                 results,
                 excitation_mm,
                 response_mm,
             } => {
-                let a = HammerModel::new(config, *excitation_mm, *response_mm)?;
+                let a = HammerModel::new(rig, *excitation_mm, *response_mm)?;
                 let band = config.processing.hammer.band_hz;
                 // the model's modes a little past the band too: a measured mode near the
                 // band's top stays paired while a model with an effect moves its own out
@@ -159,23 +163,23 @@ impl MeasuredSession {
             }
             Measurement::Runup(r) => Ok(runup_gap(
                 &match scope {
-                    Scope::All => RunupAnalysis::repredicted(config, r)?,
-                    Scope::Fitted => RunupAnalysis::repredicted_response(config, r)?,
+                    Scope::All => RunupAnalysis::repredicted(rig, r)?,
+                    Scope::Fitted => RunupAnalysis::repredicted_response(rig, r)?,
                 },
                 &config.diagnosis,
             )),
-            Measurement::Table(entry) => super::table::observe(entry, config),
+            Measurement::Table(entry) => super::table::observe(entry, rig),
         }
     }
 
     /// The nominal config with `effects` added (as this session's test sees them); `None`
     /// when no effect changes the model of this test (a support effect on a free rotor, the
     /// magnetic pull at standstill).
-    pub fn model_with(&self, effects: &[Effect]) -> Result<Option<RigConfig>, String> {
+    pub fn model_with(&self, effects: &[Effect]) -> Result<Option<RigConfig>, DiagnoseError> {
         let mut c = self.config.clone();
         let mut changed = false;
         for e in effects {
-            changed |= e.apply(&mut c, self.test()).map_err(|e| e.to_string())?;
+            changed |= e.apply(&mut c, self.test())?;
         }
         Ok(changed.then_some(c))
     }
@@ -193,14 +197,18 @@ pub fn observe_with(
     effects: &[Effect],
     which: &[bool],
     scope: Scope,
-) -> Result<Vec<Option<Vec<GapItem>>>, String> {
+) -> Result<Vec<Option<Vec<GapItem>>>, DiagnoseError> {
+    let mut models = Models::default();
     sessions
         .iter()
         .zip(which)
         .map(|(s, &w)| match w {
             false => Ok(None),
             true => match s.model_with(effects)? {
-                Some(config) => s.observe(&config, scope).map(Some),
+                Some(config) => {
+                    let rig = models.of(&config)?;
+                    s.observe(&rig, scope).map(Some)
+                }
                 None => Ok(None),
             },
         })
@@ -341,8 +349,9 @@ fn nuisance_column(
     predicted: &DVector<f64>,
     nuisance: Nuisance,
     on: impl Fn(usize) -> bool,
-) -> Result<DVector<f64>, String> {
+) -> Result<DVector<f64>, DiagnoseError> {
     let mut perturbed = Vec::with_capacity(sessions.len());
+    let mut models = Models::default();
     for (i, (s, config)) in sessions.iter().zip(configs).enumerate() {
         if !on(i) {
             perturbed.push(Vec::new());
@@ -350,10 +359,12 @@ fn nuisance_column(
         }
         let mut c = (*config).clone();
         nuisance.apply(&mut c, NUISANCE_STD);
-        perturbed.push(
-            s.observe(&c, Scope::Fitted)
-                .map_err(|e| format!("{}: {e}", s.label))?,
-        );
+        let observed = models
+            .of(&c)
+            .map_err(DiagnoseError::from)
+            .and_then(|rig| s.observe(&rig, Scope::Fitted))
+            .map_err(|e| e.of(&s.label))?;
+        perturbed.push(observed);
     }
     Ok(DVector::from_iterator(
         keys.len(),
@@ -368,12 +379,16 @@ fn nuisance_column(
 
 impl Baseline {
     /// Observes every session against its nominal model and perturbs each nuisance once.
-    pub fn new(sessions: &[MeasuredSession]) -> Result<Self, String> {
+    pub fn new(sessions: &[MeasuredSession]) -> Result<Self, DiagnoseError> {
+        let mut models = Models::default();
         let items: Vec<Vec<GapItem>> = sessions
             .iter()
             .map(|s| {
-                s.observe(&s.config, Scope::All)
-                    .map_err(|e| format!("{}: {e}", s.label))
+                models
+                    .of(&s.config)
+                    .map_err(DiagnoseError::from)
+                    .and_then(|rig| s.observe(&rig, Scope::All))
+                    .map_err(|e| e.of(&s.label))
             })
             .collect::<Result<_, _>>()?;
         let keys: Vec<(usize, String)> = items
@@ -392,12 +407,12 @@ impl Baseline {
                 .map(|(s, n)| find(*s, n).map_or(f64::NAN, |i| i.measured)),
         );
         let predicted = predicted_of(&keys, |s| items.get(s).map(Vec::as_slice))
-            .ok_or("observables went missing")?;
+            .ok_or(DiagnoseError::Internal("observables went missing"))?;
         let n = keys.len();
         let mut measurement_var = DVector::zeros(n);
         for (k, (s, name)) in keys.iter().enumerate() {
             measurement_var[k] = find(*s, name)
-                .ok_or("observables went missing")?
+                .ok_or(DiagnoseError::Internal("observables went missing"))?
                 .std
                 .powi(2);
         }
@@ -427,7 +442,7 @@ impl Baseline {
         };
         base.cov = base.covariance(&base.predicted, &base.nuisance_cols);
         base.chol_l = nalgebra::Cholesky::new(base.cov.clone())
-            .ok_or("the observables' covariance is singular")?
+            .ok_or_else(|| DiagnoseError::Unfit("the observables' covariance is singular".into()))?
             .l();
         base.std = DVector::from_iterator(n, (0..n).map(|k| base.chol_l.row(k).norm()));
         Ok(base)
@@ -540,12 +555,16 @@ impl Baseline {
 impl MeasuredSession {
     /// The session a replayed and analysed recording holds, against the config it was
     /// analysed with.
-    pub fn from_replay(report: &crate::replay::ReplayReport, label: &str) -> Result<Self, String> {
+    pub fn from_replay(
+        report: &crate::replay::ReplayReport,
+        label: &str,
+    ) -> Result<Self, DiagnoseError> {
+        let unfit = DiagnoseError::Unfit;
         let config = report
             .analysis_config
             .as_deref()
             .cloned()
-            .ok_or("not analysed (no rig config)")?;
+            .ok_or_else(|| unfit("not analysed (no rig config)".into()))?;
         use crate::pipeline::SessionResults;
         let measurement = match &report.analysis {
             Some(SessionResults::Hammer(h)) => {
@@ -553,12 +572,14 @@ impl MeasuredSession {
                     .contract
                     .as_ref()
                     .and_then(|s| s.points().ok().flatten())
-                    .ok_or("the hammer session names no excitation and response points")?;
+                    .ok_or_else(|| {
+                        unfit("the hammer session names no excitation and response points".into())
+                    })?;
                 if h.modes.is_empty() {
-                    return Err(match &h.modes_limit {
+                    return Err(unfit(match &h.modes_limit {
                         Some(limit) => format!("the hammer test identified no mode: {limit}"),
                         None => "the hammer test identified no mode in its band".into(),
-                    });
+                    }));
                 }
                 Measurement::Hammer {
                     results: h.clone(),
@@ -568,21 +589,21 @@ impl MeasuredSession {
             }
             Some(SessionResults::Runup(r)) => {
                 if r.order_1x.len() < 8 {
-                    return Err(format!(
+                    return Err(unfit(format!(
                         "the run-up has no 1X cut to speak of ({} points)",
                         r.order_1x.len()
-                    ));
+                    )));
                 }
                 Measurement::Runup(r.clone())
             }
             None => {
-                return Err(format!(
+                return Err(unfit(format!(
                     "the session's test is '{}'; diagnose reads hammer tests and run-ups",
                     report
                         .session
                         .get("test")
                         .map_or("not recorded", |s| s.as_str())
-                ));
+                )));
             }
         };
         Ok(Self {

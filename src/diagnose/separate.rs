@@ -97,7 +97,7 @@ fn predict(config: &RigConfig, effects: &[Effect], test: Test) -> Option<Vec<(St
         return None;
     }
     let top = c.rig.max_speed_rpm?;
-    let model = RunupModel::for_response(&c, top).ok()?;
+    let model = RunupModel::for_response(&RigModel::build(&c).ok()?, top).ok()?;
     let mut out = Vec::new();
     for (i, k) in model.design_criticals().iter().enumerate() {
         out.push((format!("critical.{}.speed_rpm", i + 1), k.speed_rpm));

@@ -25,9 +25,11 @@
 //! the rig's hammer band (`observe`), a critical speed with the model's `order`-th critical
 //! of its design unbalance response at the case accelerometer (what a run-up's 1X shows).
 
+use super::DiagnoseError;
 use super::gap::{GapItem, Regime};
 use crate::analysis::runup::RunupModel;
 use crate::config::RigConfig;
+use crate::rig::RigModel;
 use serde::Deserialize;
 
 /// The table as written.
@@ -207,17 +209,15 @@ fn top_rpm(config: &RigConfig, speed_rpm: f64) -> f64 {
 
 /// The model's free-free modes from the hammer band's bottom to `crate::compare::PAIRING_REACH` times its
 /// top, for values measured without a recording (`table`).
-fn free_free_modes(config: &RigConfig) -> Result<Vec<crate::compare::PredictedMode>, String> {
-    let rotor = crate::rig::RigModel::build(config)
-        .map_err(|e| e.to_string())?
-        .free_rotor();
+fn free_free_modes(rig: &RigModel) -> Result<Vec<crate::compare::PredictedMode>, DiagnoseError> {
+    let config = &rig.config;
+    let rotor = rig.free_rotor();
     let band = config.processing.hammer.band_hz;
     let m = crate::fem::modes::FreeFreeModes::up_to(
         &rotor,
         2.0 * crate::compare::PAIRING_REACH * band[1],
         &[],
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     Ok(crate::compare::PredictedMode::of(
         &m,
         band[0],
@@ -227,7 +227,8 @@ fn free_free_modes(config: &RigConfig) -> Result<Vec<crate::compare::PredictedMo
 
 /// What `config` predicts of `entry`: its observables (the measured values against the
 /// model's).
-pub fn observe(entry: &Entry, config: &RigConfig) -> Result<Vec<GapItem>, String> {
+pub fn observe(entry: &Entry, rig: &RigModel) -> Result<Vec<GapItem>, DiagnoseError> {
+    let config = &rig.config;
     let d = &config.diagnosis;
     match entry {
         Entry::FreeFree { modes_hz, std_hz } => {
@@ -242,7 +243,7 @@ pub fn observe(entry: &Entry, config: &RigConfig) -> Result<Vec<GapItem>, String
                     damping_ratio_windowed: f64::NAN,
                 })
                 .collect();
-            let predicted = free_free_modes(config)?;
+            let predicted = free_free_modes(rig)?;
             let band = config.processing.hammer.band_hz;
             let (comparison, _) = crate::compare::paired_in_order(&measured, &predicted, band);
             Ok(comparison
@@ -266,12 +267,12 @@ pub fn observe(entry: &Entry, config: &RigConfig) -> Result<Vec<GapItem>, String
             std_rpm,
         } => {
             if config.supports.is_empty() {
-                return Err(format!(
+                return Err(DiagnoseError::Unfit(format!(
                     "rig '{}' has no supports: it has no critical speed",
                     config.rig.name
-                ));
+                )));
             }
-            let model = RunupModel::for_response(config, top_rpm(config, *speed_rpm))?;
+            let model = RunupModel::for_response(rig, top_rpm(config, *speed_rpm))?;
             let peaks = model.design_criticals();
             let criticals: Vec<f64> = peaks
                 .iter()

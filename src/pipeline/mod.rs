@@ -9,18 +9,21 @@
 //! analysis' rate, and a channel the processing needs that the recording lacks, or whose unit
 //! differs from the config's, is a `PipelineError::Contradiction`.
 
+pub mod config;
 pub mod events;
 pub mod sources;
 
+pub use config::{ChosenConfig, GivenConfig, choose_config};
 pub use events::{Driven, DurationLimit, Pacer, Source, SourceEvent, StopReason};
 
 use crate::analysis::{HammerAnalysis, HammerResults, ResultMessage, RunupAnalysis, RunupResults};
 use crate::config::{ConfigError, RigConfig};
+use crate::fem::FemError;
 use crate::proto::SampleBlock;
-use crate::session::{CONFIG_ATTACHMENT, Session, TestKind};
+use crate::rig::RigModel;
+use crate::session::{Session, TestKind};
 use crate::signal::ChannelRole;
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
@@ -28,125 +31,18 @@ pub enum PipelineError {
     Config(#[from] ConfigError),
     #[error("{0}")]
     Setup(String),
+    /// Options that contradict each other or name nothing.
+    #[error("{0}")]
+    Usage(String),
+    #[error("the rig's model: {0}")]
+    Model(#[from] FemError),
+    #[error(transparent)]
+    Analysis(#[from] crate::analysis::AnalysisError),
     #[error("{0}")]
     Session(#[from] crate::session::SessionError),
     /// The recording and the config disagree where the analysis cannot reconcile them.
     #[error("the recording and the rig config {config} disagree: {message}")]
     Contradiction { config: String, message: String },
-}
-
-/// The rig config a command was given for its recordings: a file (`--config`) and
-/// overrides (`--set`), either or both.
-#[derive(Clone, Debug, Default)]
-pub struct GivenConfig {
-    /// The file and its text.
-    pub file: Option<(PathBuf, String)>,
-    pub overrides: Vec<String>,
-}
-
-impl GivenConfig {
-    /// Reads `file` (if any): a missing or unreadable file is an error naming it.
-    pub fn load(file: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
-        let file = file
-            .map(|p| {
-                std::fs::read_to_string(p)
-                    .map(|t| (p.to_path_buf(), t))
-                    .map_err(|source| ConfigError::Read {
-                        file: p.to_path_buf(),
-                        source,
-                    })
-            })
-            .transpose()?;
-        Ok(Self {
-            file,
-            overrides: overrides.to_vec(),
-        })
-    }
-
-    /// A config given as a parsed value (tests, the blind cases).
-    pub fn text(origin: &Path, text: &str) -> Self {
-        Self {
-            file: Some((origin.to_path_buf(), text.to_string())),
-            overrides: Vec::new(),
-        }
-    }
-
-    pub fn is_given(&self) -> bool {
-        self.file.is_some() || !self.overrides.is_empty()
-    }
-}
-
-/// A rig config chosen for a session, with its text (what a re-recording attaches) and
-/// where it came from (for messages).
-#[derive(Clone, Debug)]
-pub struct ChosenConfig {
-    pub config: RigConfig,
-    pub text: String,
-    pub origin: String,
-}
-
-/// The one rule for which config analyses a session: the given file (`--config`), else
-/// the config attached to the recording, else the embedded config of the session's rig, else
-/// `fallback` (the daemon's own) or the embedded default rig; `--set` overrides apply to
-/// whichever it is. `recording` names the session's file in messages.
-pub fn choose_config(
-    recording: &Path,
-    session: Option<&Session>,
-    given: &GivenConfig,
-    fallback: Option<&ChosenConfig>,
-) -> Result<ChosenConfig, PipelineError> {
-    let embedded = |rig: &str| {
-        crate::config::EMBEDDED_CONFIGS
-            .iter()
-            .find(|(_, text)| embedded_rig_name(text).as_deref() == Some(rig))
-    };
-    let (text, origin) = if let Some((path, text)) = &given.file {
-        (text.clone(), path.clone())
-    } else if let Some(s) = session.filter(|s| !s.config_toml.is_empty()) {
-        (
-            s.config_toml.clone(),
-            PathBuf::from(format!("{}:{CONFIG_ATTACHMENT}", recording.display())),
-        )
-    } else if let Some((name, text)) = session.and_then(|s| embedded(&s.rig)) {
-        tracing::info!(file = %recording.display(), config = name, "no rig config attached: using the embedded config of the session's rig");
-        (
-            text.to_string(),
-            PathBuf::from(format!("{name} (embedded)")),
-        )
-    } else if let Some(f) = fallback {
-        if given.overrides.is_empty() {
-            return Ok(f.clone());
-        }
-        (f.text.clone(), PathBuf::from(&f.origin))
-    } else if let Some(s) = session {
-        let names: Vec<String> = crate::config::EMBEDDED_CONFIGS
-            .iter()
-            .filter_map(|(_, t)| embedded_rig_name(t))
-            .collect();
-        return Err(PipelineError::Setup(format!(
-            "no rig config: the recording has none attached, none was given (--config), and no embedded rig config is named '{}' (embedded: {})",
-            s.rig,
-            names.join(", ")
-        )));
-    } else {
-        (
-            crate::config::DEFAULT_CONFIG.to_string(),
-            PathBuf::from(crate::config::DEFAULT_CONFIG_NAME),
-        )
-    };
-    let text = crate::config::apply_overrides(&text, &origin, &given.overrides)?;
-    let config = RigConfig::parse(&text, &origin)?;
-    Ok(ChosenConfig {
-        config,
-        text,
-        origin: origin.display().to_string(),
-    })
-}
-
-/// `[rig] name` of an embedded config's text.
-fn embedded_rig_name(text: &str) -> Option<String> {
-    let value: toml::Table = toml::from_str(text).ok()?;
-    Some(value.get("rig")?.get("name")?.as_str()?.to_string())
 }
 
 /// A session's results, by test kind.
@@ -189,15 +85,14 @@ enum Analysis {
 }
 
 impl Analysis {
-    fn new(config: &RigConfig, session: &Session) -> Result<Self, PipelineError> {
+    fn new(rig: &RigModel, session: &Session) -> Result<Self, PipelineError> {
         Ok(match session.points()? {
-            None => Analysis::Runup(Box::new(
-                RunupAnalysis::new(config).map_err(PipelineError::Setup)?,
-            )),
-            Some((excitation_mm, response_mm)) => Analysis::Hammer(Box::new(
-                HammerAnalysis::new(config, excitation_mm, response_mm)
-                    .map_err(PipelineError::Setup)?,
-            )),
+            None => Analysis::Runup(Box::new(RunupAnalysis::new(rig)?)),
+            Some((excitation_mm, response_mm)) => Analysis::Hammer(Box::new(HammerAnalysis::new(
+                rig,
+                excitation_mm,
+                response_mm,
+            )?)),
         })
     }
 }
@@ -229,8 +124,8 @@ impl Processing {
         session: &Session,
         emit: bool,
     ) -> Result<Self, PipelineError> {
-        let config = &chosen.config;
-        let analysis = Analysis::new(config, session)?;
+        let config = chosen.config();
+        let analysis = Analysis::new(&*chosen.model()?, session)?;
         let mut needed = Vec::new();
         let roles: &[ChannelRole] = match session.test {
             TestKind::Hammer => &[ChannelRole::Force, ChannelRole::Response],
@@ -248,7 +143,7 @@ impl Processing {
         }
         Ok(Self {
             config: config.clone(),
-            origin: chosen.origin.clone(),
+            origin: chosen.origin().to_string(),
             session: session.clone(),
             analysis,
             rate_hz: config.daq.sample_rate_hz,
@@ -310,8 +205,7 @@ impl Processing {
                 match &mut self.analysis {
                     Analysis::Hammer(a) => a.resample(&self.config),
                     Analysis::Runup(a) => a.resample(&self.config),
-                }
-                .map_err(PipelineError::Setup)?;
+                }?;
             }
         } else if self.needed.iter().any(|(_, n)| n == &b.channel)
             && b.sample_rate_hz != self.rate_hz

@@ -11,7 +11,7 @@
 //! 1X curve whose peaks are the predicted critical speeds. The Campbell crossings are reported
 //! beside them.
 
-use super::ResultMessage;
+use super::{AnalysisError, ResultMessage};
 use crate::config::{AcceptanceSection, RigConfig};
 use crate::dsp::critical::{CriticalSettings, find_peaks};
 use crate::dsp::orders::{OrderPoint, OrderSettings, OrderTracker};
@@ -20,11 +20,15 @@ use crate::dsp::tacho::{SpeedEstimate, SpeedSource, TachoEdge, TachoEvent};
 use crate::dsp::waterfall::{Waterfall, WaterfallRow, WaterfallSettings, WaterfallStep, row_peaks};
 use crate::fem::eigen::C64;
 use crate::proto as pb;
+use crate::rig::RigModel;
 use crate::signal::ChannelRole;
 use std::collections::BTreeMap;
 
+mod messages;
 mod model;
+mod repredict;
 mod results;
+mod setup;
 
 pub use model::RunupModel;
 use model::{Cut, GRID_STEP_RPM, Limits, balance_of, checks, critical_settings};
@@ -151,199 +155,17 @@ pub struct RunupAnalysis {
 }
 
 impl RunupAnalysis {
-    pub fn new(config: &RigConfig) -> Result<Self, String> {
-        Self::with_model(config, RunupModel::new(config)?)
+    /// Sets up from the rig's model (and its config).
+    pub fn new(rig: &RigModel) -> Result<Self, AnalysisError> {
+        Self::with_model(&rig.config, RunupModel::new(rig)?)
     }
 
     /// The same session at `config`'s sample rate (the recording's): new processors, the
     /// model kept (it does not depend on the rate).
-    pub fn resample(&mut self, config: &RigConfig) -> Result<(), String> {
+    pub fn resample(&mut self, config: &RigConfig) -> Result<(), AnalysisError> {
         let model = std::mem::take(&mut self.model);
         *self = Self::with_model(config, model)?;
         Ok(())
-    }
-
-    /// `measured` held against the unbalance response of the rig `config` describes (the
-    /// diagnosis asks it of models with a candidate effect added): the balance refitted, the
-    /// critical speeds and the predicted 1X recomputed from the measured 1X cut, everything
-    /// measured kept. No Campbell or burst prediction (`RunupModel::for_response`), and no
-    /// streaming analysis: `RunupModel::held`, the function the live results use too.
-    pub fn repredicted(
-        config: &RigConfig,
-        measured: &RunupResults,
-    ) -> Result<RunupResults, String> {
-        Self::repredicted_with(config, measured, true)
-    }
-
-    /// `repredicted` without the waterfall's branches (no whirl modes solved at their speeds):
-    /// the 1X response and its critical speeds only, what the diagnosis' fit evaluates.
-    pub fn repredicted_response(
-        config: &RigConfig,
-        measured: &RunupResults,
-    ) -> Result<RunupResults, String> {
-        Self::repredicted_with(config, measured, false)
-    }
-
-    fn repredicted_with(
-        config: &RigConfig,
-        measured: &RunupResults,
-        with_branches: bool,
-    ) -> Result<RunupResults, String> {
-        let top = measured
-            .order_1x
-            .iter()
-            .map(|p| p.speed_rpm)
-            .fold(0.0, f64::max);
-        let branches = match with_branches {
-            true => crate::dsp::waterfall::branches(
-                &measured.waterfall_peaks,
-                branch_min_points(measured),
-            ),
-            false => Vec::new(),
-        };
-        let branch_rpm: Vec<f64> = branches.iter().map(|b| b.speed_rpm).collect();
-        let mut model = RunupModel::for_response_and_branches(
-            config,
-            1.15 * top + 2.0 * GRID_STEP_RPM,
-            &branch_rpm,
-        )?;
-        let natural = std::mem::take(&mut model.natural_hz);
-        let units: Vec<Vec<C64>> = measured
-            .order_1x
-            .iter()
-            .map(|p| model.unit_at(p.speed_rpm))
-            .collect();
-        let cut = Cut {
-            one_x: &measured.order_1x,
-            units: &units,
-            vibration: measured.one_x_source == "vibration",
-            max_point: measured
-                .order_1x
-                .iter()
-                .max_by(|x, y| x.speed_rpm.total_cmp(&y.speed_rpm))
-                .map(|p| (p.time_s, p.speed_rpm)),
-        };
-        let critical = critical_settings(&config.processing.runup);
-        let limits = Limits {
-            critical: &critical,
-            acceptance: &config.acceptance,
-        };
-        let mut r = model.held(&limits, &cut, measured.clone());
-        r.waterfall_branches = branches
-            .into_iter()
-            .zip(natural.into_iter().map(|(_, hz)| hz))
-            .collect();
-        Ok(r)
-    }
-
-    fn with_model(config: &RigConfig, model: RunupModel) -> Result<Self, String> {
-        let response = config
-            .channel(ChannelRole::Response)
-            .ok_or("the rig config has no channel with role = \"response\"")?;
-        let tacho = config.channel(ChannelRole::Tacho);
-        let ppr = tacho.map_or(1, |c| c.pulses_per_rev);
-        let p = &config.processing.runup;
-        let fs = config.daq.sample_rate_hz;
-        let design = model.curve(&model.design_unbalance, model.rated_speed_rpm);
-        let critical = critical_settings(p);
-        let triggers = find_peaks(
-            &design,
-            &CriticalSettings {
-                smooth: 0,
-                ..critical.clone()
-            },
-        )
-        .into_iter()
-        .filter(|k| k.critical)
-        .map(|k| {
-            let lower = k.half_power_rpm[0].unwrap_or(0.9 * k.speed_rpm);
-            (
-                k.speed_rpm,
-                k.speed_rpm + 1.5 * (k.speed_rpm - lower),
-                false,
-            )
-        })
-        .collect();
-        let orders = || {
-            OrderTracker::new(
-                OrderSettings {
-                    orders: vec![1, 2],
-                    block_revs: p.order_block_revs,
-                    max_block_s: p.order_max_block_s,
-                    min_block_revs: 2,
-                },
-                fs,
-                ppr,
-            )
-        };
-        let waterfall = || {
-            Waterfall::new(
-                WaterfallSettings {
-                    step: match p.waterfall_step_s {
-                        Some(s) => WaterfallStep::TimeS(s),
-                        None => WaterfallStep::SpeedRpm(p.waterfall_step_rpm),
-                    },
-                    frame: p.waterfall_frame,
-                    max_freq_hz: p.waterfall_max_hz.min(0.5 * fs),
-                },
-                fs,
-            )
-        };
-        let secondary = config
-            .channels
-            .iter()
-            .filter(|c| c.role == ChannelRole::Response && c.name != response.name)
-            .map(|c| SecondaryChannel {
-                name: c.name.clone(),
-                orders: orders(),
-                waterfall: waterfall(),
-                one_x: Vec::new(),
-                two_x: Vec::new(),
-                one_x_stride: Stride::default(),
-                two_x_stride: Stride::default(),
-                rows: 0,
-            })
-            .collect();
-        Ok(Self {
-            speed: SpeedMonitor::new(
-                tacho.map(|c| c.name.as_str()),
-                Some(&response.name),
-                fs,
-                ppr,
-            ),
-            orders: orders(),
-            waterfall: waterfall(),
-            secondary,
-            model,
-            acceptance: config.acceptance.clone(),
-            burst_margin_pct: p.burst_margin_pct,
-            critical,
-            tacho_channel: tacho.map(|c| c.name.clone()),
-            response_channel: response.name.clone(),
-            one_x: Vec::new(),
-            two_x: Vec::new(),
-            rows: Vec::new(),
-            summary: SpeedSummary::default(),
-            current: None,
-            max_point: None,
-            alarm_active: BTreeMap::new(),
-            alarms: Vec::new(),
-            triggers,
-            online: Vec::new(),
-            epoch_ns: None,
-            last_speed_pub_s: f64::NEG_INFINITY,
-            last_trace_s: f64::NEG_INFINITY,
-            max_one_x: 0.0,
-            vibration_cut: false,
-            one_x_units: Vec::new(),
-            one_x_stride: Stride::default(),
-            two_x_stride: Stride::default(),
-            trace_stride: Stride::default(),
-            scratch_speeds: Vec::new(),
-            scratch_events: Vec::new(),
-            scratch_edges: Vec::new(),
-            scratch_orders: Vec::new(),
-        })
     }
 
     fn t_ns(&self, time_s: f64) -> u64 {
@@ -461,19 +283,6 @@ impl RunupAnalysis {
         }
     }
 
-    fn order_message(&self, channel: &str, p: &OrderPoint) -> ResultMessage {
-        ResultMessage::Order(pb::OrderPoint {
-            t_ns: self.t_ns(p.time_s),
-            channel: channel.to_string(),
-            order: p.order,
-            time_s: p.time_s,
-            speed_rpm: p.speed_rpm,
-            amplitude: p.amplitude,
-            phase_deg: p.phase_deg,
-            predicted_amplitude: 0.0,
-        })
-    }
-
     fn on_speed(&mut self, s: SpeedEstimate, out: &mut Vec<(&'static str, ResultMessage)>) {
         let source = match s.source {
             SpeedSource::Tacho => "tacho",
@@ -554,52 +363,6 @@ impl RunupAnalysis {
                 msg,
                 out,
             );
-        }
-    }
-
-    fn alarm(
-        &mut self,
-        kind: &'static str,
-        (time_s, speed_rpm): (f64, f64),
-        value: f64,
-        limit: f64,
-        message: impl FnOnce() -> String,
-        out: &mut Vec<(&'static str, ResultMessage)>,
-    ) {
-        let active = self.alarm_active.entry(kind).or_insert(false);
-        let on = value > limit;
-        if on && !*active {
-            // the message is written only when the alarm is raised
-            let message = message();
-            tracing::warn!(kind, speed_rpm, "alarm: {message}");
-            out.push((
-                "/spinrig/alarms",
-                ResultMessage::Alarm(pb::Alarm {
-                    t_ns: self.t_ns(time_s),
-                    kind: kind.into(),
-                    time_s,
-                    speed_rpm,
-                    value,
-                    limit,
-                    message: message.clone(),
-                }),
-            ));
-            self.alarms.push(AlarmReport {
-                kind,
-                time_s,
-                speed_rpm,
-                value,
-                limit,
-                message,
-            });
-        }
-        // raised above the limit, cleared only below ALARM_CLEAR of it (noise at the limit
-        // raises an alarm once, not at every point)
-        let active = self.alarm_active.entry(kind).or_insert(false);
-        if on {
-            *active = true;
-        } else if value < ALARM_CLEAR * limit {
-            *active = false;
         }
     }
 
@@ -716,85 +479,6 @@ impl RunupAnalysis {
             && let Some(b) = self.balance()
         {
             self.publish_balance(&b, p, out);
-        }
-    }
-
-    fn publish_balance(
-        &mut self,
-        b: &BalanceReport,
-        p: OrderPoint,
-        out: &mut Vec<(&'static str, ResultMessage)>,
-    ) {
-        out.push((
-            "/spinrig/balance",
-            ResultMessage::Balance(self.balance_message(b, p.time_s)),
-        ));
-        let s = (p.time_s, p.speed_rpm);
-        let rated = self.model.rated_speed_rpm;
-        let msg = || {
-            format!(
-                "residual unbalance G {:.1} mm/s is over the limit G {} ({} fit, misfit {:.0} %); \
-                 the 1X would reach {:.2} at the rated {rated:.0} rpm: balance the rotor before \
-                 going higher",
-                b.balance_grade_mm_s,
-                b.limit_mm_s,
-                b.fit,
-                b.fit_error_pct,
-                b.predicted_one_x_at_max_speed,
-            )
-        };
-        self.alarm(
-            "balance_grade",
-            s,
-            b.balance_grade_mm_s,
-            b.limit_mm_s,
-            msg,
-            out,
-        );
-    }
-
-    fn balance_message(&self, b: &BalanceReport, time_s: f64) -> pb::BalanceEstimate {
-        pb::BalanceEstimate {
-            t_ns: self.t_ns(time_s),
-            planes: b
-                .planes
-                .iter()
-                .map(|q| pb::PlaneUnbalance {
-                    position_mm: q.position_mm,
-                    amount_g_mm: q.amount_g_mm,
-                    angle_deg: q.angle_deg,
-                })
-                .collect(),
-            balance_grade_mm_s: b.balance_grade_mm_s,
-            limit_mm_s: b.limit_mm_s,
-            predicted_one_x_at_max_speed: b.predicted_one_x_at_max_speed,
-            fit_error_pct: b.fit_error_pct,
-        }
-    }
-
-    /// Residual unbalance fitted to the 1X cut so far: two planes when the data tell them apart, else one
-    /// static unbalance (the planes' design arrangement, scaled and turned).
-    fn check_message(&self, c: &CriticalCheck) -> pb::CriticalSpeedCheck {
-        pb::CriticalSpeedCheck {
-            t_ns: self.t_ns(c.time_s),
-            sweep: c.sweep.into(),
-            found: c.measured.is_some(),
-            measured_rpm: c.measured.as_ref().map_or(0.0, |m| m.speed_rpm),
-            predicted_rpm: c.predicted_rpm,
-            campbell_rpm: c.campbell_rpm.unwrap_or(0.0),
-            error_pct: c.error_pct.unwrap_or(0.0),
-            amplification_factor: c
-                .measured
-                .as_ref()
-                .and_then(|m| m.amplification_factor)
-                .unwrap_or(0.0),
-            phase_shift_deg: c
-                .measured
-                .as_ref()
-                .and_then(|m| m.phase_shift_deg)
-                .unwrap_or(0.0),
-            tolerance_pct: c.tolerance_pct,
-            passed: c.passed,
         }
     }
 

@@ -4,10 +4,11 @@
 //! 1X cut, the critical speeds found and checked against the predicted ones, the predicted
 //! curve (`RunupModel::held`, a pure function of the measurement and the model).
 
+use super::super::AnalysisError;
 use super::results::{
     BalanceReport, CriticalCheck, PlaneReport, RunupPrediction, RunupResults, SweepPeak,
 };
-use crate::config::{AcceptanceSection, RigConfig};
+use crate::config::AcceptanceSection;
 use crate::dsp::critical::{CriticalSettings, MeasuredPeak, find_peaks};
 use crate::dsp::orders::OrderPoint;
 use crate::fem::eigen::C64;
@@ -48,48 +49,52 @@ pub struct RunupModel {
 const MAX_WHIRL_DAMPING: f64 = 0.3;
 
 impl RunupModel {
-    pub fn new(config: &RigConfig) -> Result<Self, String> {
-        Self::build(config, None, &[])
+    pub fn new(rig: &RigModel) -> Result<Self, AnalysisError> {
+        Self::build(rig, None, &[])
     }
 
     /// The model for holding a measured run-up against (`diagnose`): the unbalance response
     /// only, on a grid to `top_rpm` (a tenth above the measured top speed is enough); no
     /// Campbell diagram, burst or critical-speed prediction (half a second, and the diagnosis
     /// evaluates many models).
-    pub fn for_response(config: &RigConfig, top_rpm: f64) -> Result<Self, String> {
-        Self::build(config, Some(top_rpm), &[])
+    pub fn for_response(rig: &RigModel, top_rpm: f64) -> Result<Self, AnalysisError> {
+        Self::build(rig, Some(top_rpm), &[])
     }
 
     /// `for_response` with the natural frequencies of the whirl modes at `natural_at_rpm` (the
     /// speeds of the branches seen in a waterfall).
     pub fn for_response_and_branches(
-        config: &RigConfig,
+        rig: &RigModel,
         top_rpm: f64,
         natural_at_rpm: &[f64],
-    ) -> Result<Self, String> {
-        Self::build(config, Some(top_rpm), natural_at_rpm)
+    ) -> Result<Self, AnalysisError> {
+        Self::build(rig, Some(top_rpm), natural_at_rpm)
     }
 
     pub(super) fn build(
-        config: &RigConfig,
+        model: &RigModel,
         response_only_to_rpm: Option<f64>,
         natural_at_rpm: &[f64],
-    ) -> Result<Self, String> {
+    ) -> Result<Self, AnalysisError> {
+        let config = &model.config;
         let rig = &config.rig.name;
         let case_mass = config.rig.case_mass_kg.ok_or_else(|| {
-            format!("rig '{rig}': rig.case_mass_kg is needed to predict the case response")
+            AnalysisError::Config(format!(
+                "rig '{rig}': rig.case_mass_kg is needed to predict the case response"
+            ))
         })?;
-        let rated = config
-            .rig
-            .max_speed_rpm
-            .ok_or_else(|| format!("rig '{rig}': rig.max_speed_rpm is needed for a run-up"))?;
-        let model = RigModel::build(config).map_err(|e| e.to_string())?;
-        let supported = model
-            .supported
-            .as_ref()
-            .ok_or_else(|| format!("rig '{rig}' has no supports: it cannot run up"))?;
+        let rated = config.rig.max_speed_rpm.ok_or_else(|| {
+            AnalysisError::Config(format!(
+                "rig '{rig}': rig.max_speed_rpm is needed for a run-up"
+            ))
+        })?;
+        let supported = model.supported.as_ref().ok_or_else(|| {
+            AnalysisError::Config(format!("rig '{rig}' has no supports: it cannot run up"))
+        })?;
         let (_, design) = model.unbalance(Arrangement::Static).ok_or_else(|| {
-            format!("rig '{rig}': [unbalance] (planes and balance grade) is needed for a run-up")
+            AnalysisError::Config(format!(
+                "rig '{rig}': [unbalance] (planes and balance grade) is needed for a run-up"
+            ))
         })?;
         let grid_top = response_only_to_rpm.map_or(rated, |t| t.clamp(GRID_STEP_RPM, rated));
         let n = (grid_top / GRID_STEP_RPM).ceil() as usize + 2;
@@ -109,8 +114,8 @@ impl RunupModel {
                 .map(|u| [(u.node, C64::new(w * w, 0.0))])
                 .collect();
             let sets: Vec<&[(usize, C64)]> = loads.iter().map(|l| l.as_slice()).collect();
-            let forces = transmitted_forces(&mut solver, supported, Fidelity::Reduced, &sets, w, w)
-                .map_err(|e| e.to_string())?;
+            let forces =
+                transmitted_forces(&mut solver, supported, Fidelity::Reduced, &sets, w, w)?;
             for (row, f) in unit_response.iter_mut().zip(forces) {
                 row.push(f / case_mass);
             }
@@ -121,8 +126,7 @@ impl RunupModel {
                 None => {
                     // from the model built above: the Campbell sweep and the burst speed,
                     // not the whole of `spinrig predict`
-                    let c =
-                        crate::predict::campbell(config, supported).map_err(|e| e.to_string())?;
+                    let c = crate::predict::campbell(config, supported)?;
                     let forward = c
                         .critical_speeds
                         .iter()
@@ -163,10 +167,7 @@ impl RunupModel {
             natural_hz: natural_at_rpm
                 .iter()
                 .map(|&rpm| {
-                    let modes = supported
-                        .system(Fidelity::Reduced)
-                        .eigenmodes(rpm * RPM)
-                        .map_err(|e| e.to_string())?;
+                    let modes = supported.system(Fidelity::Reduced).eigenmodes(rpm * RPM)?;
                     let mut hz: Vec<f64> = modes
                         .iter()
                         .filter(|m| m.eigenvalue.im.abs() > 0.0)
@@ -176,7 +177,7 @@ impl RunupModel {
                     hz.sort_by(f64::total_cmp);
                     Ok((rpm, hz))
                 })
-                .collect::<Result<_, String>>()?,
+                .collect::<Result<_, AnalysisError>>()?,
         })
     }
 

@@ -17,6 +17,7 @@ use crate::rng::Rng;
 use crate::session::{Session, TestKind};
 use crate::signal::ChannelRole;
 use serde_json::json;
+use std::sync::Arc;
 
 /// One force pulse (a hit, or the bounce of a double hit).
 #[derive(Clone, Copy, Debug, serde::Serialize)]
@@ -82,13 +83,14 @@ pub struct HammerSim {
     exc_mm: f64,
     resp_mm: f64,
     truth_modes: Vec<(f64, f64)>,
-    effective: RigConfig,
+    /// The model of the simulated rig (the config with the effects added).
+    model: Arc<RigModel>,
 }
 
 impl HammerSim {
     pub(super) fn new(
         config: &RigConfig,
-        effective: &RigConfig,
+        model: Arc<RigModel>,
         options: &SimOptions,
         common: Common,
     ) -> Result<Self, SimError> {
@@ -142,10 +144,6 @@ impl HammerSim {
             .channel(ChannelRole::Response)
             .ok_or_else(|| setup("no channel with role = \"response\"".into()))?
             .clone();
-        let model = RigModel::build(effective).map_err(|source| SimError::Model {
-            rig: config.rig.name.clone(),
-            source,
-        })?;
         let rotor = model.free_rotor();
         let node = |mm: f64| {
             rotor
@@ -265,7 +263,7 @@ impl HammerSim {
             exc_mm,
             resp_mm,
             truth_modes,
-            effective: effective.clone(),
+            model,
             common,
         })
     }
@@ -293,7 +291,7 @@ impl HammerSim {
             "response_point_mm": self.resp_mm,
             "sample_rate_hz": self.common.sample_rate_hz,
             "duration_s": self.duration_s(),
-            "rotor_mass_kg": RigModel::build(&self.effective).map(|m| m.rotor_mass_kg()).ok(),
+            "rotor_mass_kg": self.model.rotor_mass_kg(),
             "modes": self.truth_modes.iter().map(|&(f, z)| json!({"freq_hz": f, "damping_ratio": z})).collect::<Vec<_>>(),
             "hits": self.hits,
             "model": "modal sum of the free-free modes below 0.45 fs, viscous zeta = eta/2, rigid modes included",

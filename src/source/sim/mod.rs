@@ -15,9 +15,11 @@ use crate::config::{ChannelSpec, RigConfig};
 use crate::effects::{Effect, EffectError, magnetic_pull_limit_n_m};
 use crate::fem::FemError;
 use crate::proto::SampleBlock;
+use crate::rig::RigModel;
 use crate::session::{Session, TestKind};
 use crate::signal::sample_time_ns;
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 
 /// 2026-01-01T00:00:00Z: the default start of a simulated session, so that a seed repeats it
 /// exactly.
@@ -58,6 +60,25 @@ impl Simulation {
     /// Sets up the test that the config's `[test]` names.
     pub fn new(
         config: &RigConfig,
+        config_toml: &str,
+        options: &SimOptions,
+    ) -> Result<Self, SimError> {
+        Self::set_up(config, None, config_toml, options)
+    }
+
+    /// `new` with the config's model already built (`model.config` is the config): the
+    /// simulated rig shares it unless the effects change it.
+    pub fn with_model(
+        model: &Arc<RigModel>,
+        config_toml: &str,
+        options: &SimOptions,
+    ) -> Result<Self, SimError> {
+        Self::set_up(&model.config, Some(model), config_toml, options)
+    }
+
+    fn set_up(
+        config: &RigConfig,
+        nominal: Option<&Arc<RigModel>>,
         config_toml: &str,
         options: &SimOptions,
     ) -> Result<Self, SimError> {
@@ -144,11 +165,20 @@ impl Simulation {
             produced: 0,
             queue: VecDeque::new(),
         };
+        let model = match nominal.filter(|m| m.config == effective) {
+            Some(m) => Arc::clone(m),
+            None => Arc::new(
+                RigModel::build(&effective).map_err(|source| SimError::Model {
+                    rig: config.rig.name.clone(),
+                    source,
+                })?,
+            ),
+        };
         Ok(match kind {
-            TestKind::Hammer => Simulation::Hammer(Box::new(HammerSim::new(
-                config, &effective, options, common,
-            )?)),
-            TestKind::Runup => Simulation::Runup(Box::new(RunupSim::new(&effective, common)?)),
+            TestKind::Hammer => {
+                Simulation::Hammer(Box::new(HammerSim::new(config, model, options, common)?))
+            }
+            TestKind::Runup => Simulation::Runup(Box::new(RunupSim::new(model, common)?)),
         })
     }
 

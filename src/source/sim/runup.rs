@@ -10,7 +10,7 @@
 //! 2500 rpm, by overlap-save filtering in blocks of 4096 samples.
 
 use super::{Common, Next, SimError, clip};
-use crate::config::{ChannelSpec, ProfileStep, RigConfig, SimRunup};
+use crate::config::{ChannelSpec, ProfileStep, SimRunup};
 use crate::fem::campbell::Campbell;
 use crate::fem::eigen::C64;
 use crate::fem::response::transmitted_forces;
@@ -153,12 +153,14 @@ pub struct RunupSim {
     ols_spec: Vec<C64>,
     ols_out: Vec<f64>,
     unbalance_planes: Vec<serde_json::Value>,
-    effective: RigConfig,
+    /// The model of the simulated rig (the config with the effects added).
+    model: Arc<RigModel>,
     pulses_per_rev: u32,
 }
 
 impl RunupSim {
-    pub(super) fn new(config: &RigConfig, common: Common) -> Result<Self, SimError> {
+    pub(super) fn new(model: Arc<RigModel>, common: Common) -> Result<Self, SimError> {
+        let config = &model.config;
         let rig = config.rig.name.clone();
         let setup = |message: &str| SimError::Setup {
             rig: rig.clone(),
@@ -185,7 +187,6 @@ impl RunupSim {
                 roles.push(c.role);
             }
         }
-        let model = RigModel::build(config).map_err(model_err)?;
         let supported = model
             .supported
             .as_ref()
@@ -299,7 +300,7 @@ impl RunupSim {
             pulses_per_rev: config
                 .channel(ChannelRole::Tacho)
                 .map_or(1, |c| c.pulses_per_rev),
-            effective: config.clone(),
+            model: Arc::clone(&model),
             common,
         })
     }
@@ -322,7 +323,7 @@ impl RunupSim {
             rig: rig.clone(),
             source,
         };
-        let model = RigModel::build(&self.effective).map_err(model_err)?;
+        let model = &self.model;
         let mut criticals = Vec::new();
         if let Some(s) = &model.supported {
             let top = self.profile.max_speed_rad_s.max(1.0) * 1.05;

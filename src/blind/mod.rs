@@ -30,8 +30,14 @@ use crate::source::sim::{SimOptions, Simulation};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-const HAMMER_TOML: &str = include_str!("../rig-configs/free-free.toml");
-const RUNUP_TOML: &str = include_str!("../rig-configs/etc-prototype.toml");
+mod draw;
+mod score;
+
+use draw::*;
+use score::score;
+
+const HAMMER_TOML: &str = include_str!("../../rig-configs/free-free.toml");
+const RUNUP_TOML: &str = include_str!("../../rig-configs/etc-prototype.toml");
 /// Spin-ups of the cases: to 60 krpm (past the first critical near 38.5 krpm) at about
 /// 3000 rpm/s, and the withheld one to 55 krpm at 2000 rpm/s.
 const RAMPS: [&str; 2] = [
@@ -183,114 +189,33 @@ pub struct BlindReport {
     pub wall_time_s: f64,
 }
 
-fn parse(text: &str, name: &str) -> Result<RigConfig, String> {
-    RigConfig::parse(text, std::path::Path::new(name)).map_err(|e| e.to_string())
+/// Why a blind case, or the run, failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BlindError {
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    #[error(transparent)]
+    Effect(#[from] crate::effects::EffectError),
+    #[error(transparent)]
+    Sim(#[from] crate::source::sim::SimError),
+    #[error(transparent)]
+    Pipeline(#[from] crate::pipeline::PipelineError),
+    #[error(transparent)]
+    Diagnose(#[from] crate::diagnose::DiagnoseError),
+    /// The embedded nominal configs do not describe the session a case needs.
+    #[error("{0}")]
+    Setup(&'static str),
+    #[error("blind case {index}: {source}")]
+    Case {
+        index: usize,
+        source: Box<BlindError>,
+    },
+    #[error("a blind worker panicked")]
+    Worker,
 }
 
-fn log_uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
-    (rng.range(lo.ln(), hi.ln())).exp()
-}
-
-/// An index below `n`, uniform.
-fn pick(rng: &mut Rng, n: usize) -> usize {
-    (rng.uniform() * n as f64) as usize % n.max(1)
-}
-
-/// A size from `below` with probability `p_below`, else from `above`, drawn by `draw`: an
-/// effect either way from the model, never next to none.
-fn either_side(
-    rng: &mut Rng,
-    p_below: f64,
-    below: (f64, f64),
-    above: (f64, f64),
-    draw: fn(&mut Rng, f64, f64) -> f64,
-) -> f64 {
-    let (lo, hi) = if rng.chance(p_below) { below } else { above };
-    draw(rng, lo, hi)
-}
-
-/// A library effect of random kind (index `kind`) and size.
-fn draw_effect(rng: &mut Rng, kind: usize, shaft_mm: f64) -> Effect {
-    match kind {
-        0 => Effect::ActivePartStiffness {
-            scale: either_side(rng, 0.5, (0.4, 0.85), (1.2, 2.5), log_uniform),
-        },
-        1 => Effect::AddedMass {
-            mass_kg: log_uniform(rng, 1.0, 20.0) * 1e-3,
-            position_mm: rng.range(0.05, 0.95) * shaft_mm,
-        },
-        2 => Effect::SupportTemperature {
-            delta_c: either_side(rng, 0.3, (-15.0, -3.0), (3.0, 40.0), Rng::range),
-        },
-        3 => Effect::SupportStiffness {
-            scale: either_side(rng, 0.5, (0.6, 0.92), (1.08, 1.6), log_uniform),
-        },
-        4 => Effect::MagneticPull {
-            stiffness_n_m: log_uniform(rng, 3e4, 4e5),
-        },
-        5 => Effect::BearingStiffness {
-            stiffness_n_m: log_uniform(rng, 1e6, 3e7),
-        },
-        _ => {
-            let mass_kg = log_uniform(rng, 5.0, 60.0) * 1e-3;
-            let radius_m = rng.range(0.008, 0.02);
-            Effect::OverhungDisk {
-                mass_kg,
-                transverse_inertia_kg_m2: 0.25 * mass_kg * radius_m * radius_m,
-                polar_inertia_kg_m2: 0.5 * mass_kg * radius_m * radius_m,
-                end: if rng.chance(0.5) {
-                    End::Start
-                } else {
-                    End::End
-                },
-            }
-        }
-    }
-}
-
-/// The first parameter of an effect (the one the parameter error is taken on).
-fn first_parameter(e: &Effect) -> f64 {
-    match *e {
-        Effect::ActivePartStiffness { scale } | Effect::SupportStiffness { scale } => scale,
-        Effect::AddedMass { mass_kg, .. } | Effect::OverhungDisk { mass_kg, .. } => mass_kg,
-        Effect::SupportTemperature { delta_c } => delta_c,
-        Effect::MagneticPull { stiffness_n_m } | Effect::BearingStiffness { stiffness_n_m } => {
-            stiffness_n_m
-        }
-    }
-}
-
-/// The true rig of a case for a test: nominal, nuisance, hidden effect.
-fn true_config(
-    nominal: &RigConfig,
-    hidden: &Hidden,
-    nuisance: &[f64; 4],
-    test: TestKind,
-) -> Result<RigConfig, String> {
-    let mut c = nominal.clone();
-    // the drawn spread of E, density and diameters (the sensors' placement is `Realism`'s)
-    for (n, rel) in NUISANCES.iter().take(3).zip(nuisance) {
-        n.apply(&mut c, *rel);
-    }
-    for ch in &mut c.channels {
-        ch.noise_rms *= nuisance[3];
-    }
-    let effects: Vec<&Effect> = match hidden {
-        Hidden::Single(e) => vec![e],
-        Hidden::Two(a, b) => vec![a, b],
-        Hidden::ThinSegment { segment, thinner } => {
-            if let Some(s) = c.shaft.segments.get_mut(*segment) {
-                s.outer_diameter_mm *= 1.0 - thinner;
-                s.inner_diameter_mm = s.inner_diameter_mm.min(0.9 * s.outer_diameter_mm);
-            }
-            vec![]
-        }
-        Hidden::None => vec![],
-    };
-    for e in effects {
-        e.apply(&mut c, test).map_err(|e| e.to_string())?;
-    }
-    Ok(c)
+fn parse(text: &str, name: &str) -> Result<RigConfig, BlindError> {
+    Ok(RigConfig::parse(text, std::path::Path::new(name))?)
 }
 
 /// Simulates one session of the true rig and analyses it against the nominal config, at the
@@ -303,7 +228,7 @@ fn session(
     seed: u64,
     label: &str,
     gain: f64,
-) -> Result<MeasuredSession, String> {
+) -> Result<MeasuredSession, BlindError> {
     let hammer = truth
         .test
         .as_ref()
@@ -313,7 +238,7 @@ fn session(
         hits: hammer.then_some(6),
         ..Default::default()
     };
-    let sim = Simulation::new(truth, nominal_toml, &options).map_err(|e| e.to_string())?;
+    let sim = Simulation::new(truth, nominal_toml, &options)?;
     let response = nominal
         .channel(crate::signal::ChannelRole::Response)
         .map(|c| c.name.clone())
@@ -324,21 +249,19 @@ fn session(
     if session.test == TestKind::Hammer {
         let point = |name: Option<&String>| {
             name.and_then(|n| nominal.point_mm(n))
-                .ok_or("the nominal config names no such test point")
+                .ok_or(BlindError::Setup(
+                    "the nominal config names no such test point",
+                ))
         };
         let t = nominal
             .test
             .as_ref()
-            .ok_or("the nominal config has no [test]")?;
+            .ok_or(BlindError::Setup("the nominal config has no [test]"))?;
         session.excitation_point_mm = Some(point(t.excitation_point.as_ref())?);
         session.response_point_mm = Some(point(t.response_point.as_ref())?);
     }
-    let chosen = ChosenConfig {
-        config: nominal.clone(),
-        text: nominal_toml.to_string(),
-        origin: "the nominal config".into(),
-    };
-    let mut processing = Processing::new(&chosen, &session, false).map_err(|e| e.to_string())?;
+    let chosen = ChosenConfig::new(nominal.clone(), nominal_toml, "the nominal config");
+    let mut processing = Processing::new(&chosen, &session, false)?;
     let mut out = Vec::new();
     for mut block in sim {
         if block.channel == response && gain != 1.0 {
@@ -347,17 +270,15 @@ fn session(
                 .iter_mut()
                 .for_each(|x| *x = (f64::from(*x) * gain) as f32);
         }
-        processing
-            .push(&block, &mut out)
-            .map_err(|e| e.to_string())?;
+        processing.push(&block, &mut out)?;
     }
-    let measurement = match processing.finish(&mut out).map_err(|e| e.to_string())? {
+    let measurement = match processing.finish(&mut out)? {
         SessionResults::Hammer(results) => {
             let (excitation_mm, response_mm) = session
                 .points()
                 .ok()
                 .flatten()
-                .ok_or("the hammer session has no points")?;
+                .ok_or(BlindError::Setup("the hammer session has no points"))?;
             Measurement::Hammer {
                 results,
                 excitation_mm,
@@ -373,14 +294,13 @@ fn session(
     })
 }
 
-fn with_ramp(toml_text: &str, ramp: &str) -> Result<(RigConfig, String), String> {
+fn with_ramp(toml_text: &str, ramp: &str) -> Result<(RigConfig, String), BlindError> {
     let origin = std::path::PathBuf::from("etc-prototype.toml");
     let text = crate::config::apply_overrides(
         toml_text,
         &origin,
         &[format!("simulator.runup.profile={ramp}")],
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
     Ok((parse(&text, "etc-prototype.toml")?, text))
 }
 
@@ -400,7 +320,7 @@ struct Rigs {
 }
 
 impl Rigs {
-    fn new() -> Result<Self, String> {
+    fn new() -> Result<Self, BlindError> {
         Ok(Self {
             hammer: parse(HAMMER_TOML, "free-free.toml")?,
             runups: [
@@ -417,7 +337,7 @@ fn run_case(
     seed: u64,
     rigs: &Rigs,
     realistic: bool,
-) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), String> {
+) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), BlindError> {
     let started = std::time::Instant::now();
     let mut rng = Rng::fork(seed, index as u64);
     let hammer = &rigs.hammer;
@@ -456,7 +376,7 @@ fn run_case(
             hammer.measurement_points.len(),
         )
     });
-    let truth = |nominal: &RigConfig, test| -> Result<RigConfig, String> {
+    let truth = |nominal: &RigConfig, test| -> Result<RigConfig, BlindError> {
         let mut c = true_config(nominal, &hidden, &nuisance, test)?;
         if let Some(r) = &realism {
             r.apply(&mut c);
@@ -532,7 +452,7 @@ pub fn case(
     index: usize,
     seed: u64,
     realistic: bool,
-) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), String> {
+) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), BlindError> {
     run_case(index, seed, &Rigs::new()?, realistic)
 }
 
@@ -559,7 +479,7 @@ fn shift_chi2(sessions: &[MeasuredSession], base: &Baseline, e: &Effect) -> Opti
 fn withheld_gap(
     withheld: &[MeasuredSession],
     effects: &[Effect],
-) -> Result<(Option<f64>, Option<f64>), String> {
+) -> Result<(Option<f64>, Option<f64>), BlindError> {
     let base = Baseline::new(withheld)?;
     let significant = base.significant();
     let Some(before) = gap_pct(&base, &base.predicted, &significant) else {
@@ -581,7 +501,7 @@ fn withheld_gap(
 }
 
 /// Runs `n` cases from `seed` (two at a time), realistic or ideal, and scores them.
-pub fn run(n: usize, seed: u64, realistic: bool) -> Result<BlindReport, String> {
+pub fn run(n: usize, seed: u64, realistic: bool) -> Result<BlindReport, BlindError> {
     let started = std::time::Instant::now();
     let workers = std::thread::available_parallelism()
         .map_or(1, |p| p.get())
@@ -616,201 +536,14 @@ pub fn run(n: usize, seed: u64, realistic: bool) -> Result<BlindReport, String> 
             });
         }
     });
-    let mut results = results
-        .into_inner()
-        .map_err(|_| "a blind worker panicked")?;
+    let mut results = results.into_inner().map_err(|_| BlindError::Worker)?;
     results.sort_by_key(|(i, _)| *i);
     let mut cases = Vec::new();
     for (i, r) in results {
-        cases.push(r.map_err(|e| format!("blind case {i}: {e}"))?);
+        cases.push(r.map_err(|e| BlindError::Case {
+            index: i,
+            source: Box::new(e),
+        })?);
     }
     Ok(score(seed, cases, started.elapsed().as_secs_f64()))
-}
-
-fn score(seed: u64, cases: Vec<CaseReport>, wall_time_s: f64) -> BlindReport {
-    let outside: Vec<&CaseReport> = cases
-        .iter()
-        .filter(|c| matches!(c.hidden, Hidden::ThinSegment { .. }))
-        .collect();
-    let outside_named = outside
-        .iter()
-        .filter(|c| !matches!(c.verdict.as_str(), "none" | "ambiguous" | "unexplained"))
-        .count();
-    let realistic = cases.first().is_some_and(|c| c.realism.is_some());
-    let mut confusion: BTreeMap<String, BTreeMap<String, usize>> = BTreeMap::new();
-    for c in &cases {
-        let shown = if c.verdict == "ambiguous" {
-            format!("ambiguous ({})", c.best.as_deref().unwrap_or("-"))
-        } else {
-            c.verdict.clone()
-        };
-        *confusion
-            .entry(c.class.clone())
-            .or_default()
-            .entry(shown)
-            .or_default() += 1;
-    }
-    let single: Vec<&CaseReport> = cases
-        .iter()
-        .filter(|c| matches!(c.hidden, Hidden::Single(_)) && c.detectable)
-        .collect();
-    // named: explained by the truth, or ambiguous with the truth ranked first
-    let named = |c: &CaseReport| {
-        c.best.as_deref() == Some(c.class.as_str())
-            && (c.verdict == c.class || c.verdict == "ambiguous")
-    };
-    let hits = single.iter().filter(|c| named(c)).count();
-    let undeclared = single
-        .iter()
-        .filter(|c| !named(c) && !c.confounded_with.contains(&c.class))
-        .count();
-    let named_right: Vec<&&CaseReport> = single.iter().filter(|c| named(c)).collect();
-    let shrink: Vec<f64> = named_right
-        .iter()
-        .filter_map(
-            |c| match (c.withheld_gap_before_pct, c.withheld_gap_after_pct) {
-                (Some(b), Some(a)) if b > 0.0 => Some(1.0 - a / b),
-                _ => None,
-            },
-        )
-        .collect();
-    let no_effect: Vec<&CaseReport> = cases
-        .iter()
-        .filter(|c| matches!(c.hidden, Hidden::None))
-        .collect();
-    let two: Vec<(&CaseReport, [&str; 2])> = cases
-        .iter()
-        .filter_map(|c| match &c.hidden {
-            Hidden::Two(a, b) => Some((c, [a.name(), b.name()])),
-            _ => None,
-        })
-        .collect();
-    let is_pair = |name: &str, truth: &[&str; 2]| {
-        name.split_once('+').is_some_and(|(a, b)| {
-            (a == truth[0] && b == truth[1]) || (a == truth[1] && b == truth[0])
-        })
-    };
-    let count =
-        |f: &dyn Fn(&CaseReport, &[&str; 2]) -> bool| two.iter().filter(|(c, t)| f(c, t)).count();
-    BlindReport {
-        seed,
-        two_effect_cases: two.len(),
-        two_effects_pair_named: count(&|c, t| is_pair(&c.verdict, t)),
-        two_effects_other_pair: count(&|c, t| c.verdict.contains('+') && !is_pair(&c.verdict, t)),
-        two_effects_one_named: count(&|c, t| t.contains(&c.verdict.as_str())),
-        two_effects_pair_first_ambiguous: count(&|c, t| {
-            c.verdict == "ambiguous" && c.best.as_deref().is_some_and(|b| is_pair(b, t))
-        }),
-        identifiable_single: single.len(),
-        top1_accuracy: (!single.is_empty()).then(|| hits as f64 / single.len() as f64),
-        undeclared_confusions: undeclared,
-        median_parameter_error: median(
-            named_right
-                .iter()
-                .filter_map(|c| c.parameter_error)
-                .collect(),
-        ),
-        median_withheld_shrink: median(shrink),
-        no_effect_cases: no_effect.len(),
-        none_rate: (!no_effect.is_empty()).then(|| {
-            no_effect.iter().filter(|c| c.verdict == "none").count() as f64 / no_effect.len() as f64
-        }),
-        outside_library_cases: outside.len(),
-        outside_library_named: outside_named,
-        realistic,
-        confusion,
-        cases,
-        wall_time_s,
-    }
-}
-
-impl BlindReport {
-    /// The scores and the confusion matrix as text.
-    pub fn table(&self) -> String {
-        use std::fmt::Write;
-        let mut o = String::new();
-        let _ = writeln!(
-            o,
-            "blind diagnosis: {} {} cases, seed {}, {:.0} s",
-            self.cases.len(),
-            if self.realistic { "realistic" } else { "ideal" },
-            self.seed,
-            self.wall_time_s
-        );
-        for c in &self.cases {
-            let _ = writeln!(
-                o,
-                "  case {:>3} {:<22} chi2 {:>9} -> {:<10} best {:<22} param err {:>7} withheld gap {} -> {} %  {}",
-                c.case,
-                c.class,
-                c.effect_chi2.map_or("-".into(), |x| format!("{x:.0}")),
-                c.verdict,
-                c.best.as_deref().unwrap_or("-"),
-                c.parameter_error
-                    .map_or("-".into(), |x| format!("{:.1}%", 100.0 * x)),
-                c.withheld_gap_before_pct
-                    .map_or("-".into(), |x| format!("{x:.2}")),
-                c.withheld_gap_after_pct
-                    .map_or("-".into(), |x| format!("{x:.2}")),
-                if matches!(c.hidden, Hidden::Single(_)) && !c.detectable {
-                    "(not detectable)"
-                } else {
-                    ""
-                }
-            );
-        }
-        let _ = writeln!(o, "confusion matrix (hidden -> verdict: count):");
-        for (truth, row) in &self.confusion {
-            let cells: Vec<String> = row.iter().map(|(v, n)| format!("{v}: {n}")).collect();
-            let _ = writeln!(o, "  {truth:<22} {}", cells.join(", "));
-        }
-        let pct = |v: Option<f64>| v.map_or("-".into(), |x| format!("{:.1} %", 100.0 * x));
-        let _ = writeln!(
-            o,
-            "top-1 on detectable single-effect cases: {} of {} ({}; target 90 %)",
-            self.top1_accuracy
-                .map_or(0, |a| (a * self.identifiable_single as f64).round()
-                    as usize),
-            self.identifiable_single,
-            pct(self.top1_accuracy)
-        );
-        let _ = writeln!(
-            o,
-            "confusions outside the declared confounded sets: {}",
-            self.undeclared_confusions
-        );
-        let _ = writeln!(
-            o,
-            "median parameter error: {} (target 10 %)",
-            pct(self.median_parameter_error)
-        );
-        let _ = writeln!(
-            o,
-            "median gap shrink on the withheld sessions: {} (target 70 %)",
-            pct(self.median_withheld_shrink)
-        );
-        let _ = writeln!(
-            o,
-            "none on no-effect cases: {} of {} ({}; target 90 %)",
-            self.none_rate
-                .map_or(0, |a| (a * self.no_effect_cases as f64).round() as usize),
-            self.no_effect_cases,
-            pct(self.none_rate)
-        );
-        let _ = writeln!(
-            o,
-            "outside the library named as one library effect: {} of {} (target 0)",
-            self.outside_library_named, self.outside_library_cases
-        );
-        let _ = writeln!(
-            o,
-            "two effects (no target): {} cases, the pair named {}, another pair {}, one of the two {}, ambiguous with the pair first {}",
-            self.two_effect_cases,
-            self.two_effects_pair_named,
-            self.two_effects_other_pair,
-            self.two_effects_one_named,
-            self.two_effects_pair_first_ambiguous
-        );
-        o
-    }
 }

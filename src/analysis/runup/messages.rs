@@ -1,0 +1,145 @@
+//! What a run-up's analysis publishes as it goes: order points, the alarms (raised over
+//! their limit, cleared below `ALARM_CLEAR` of it), the balance estimate and the critical
+//! speeds' checks, as results messages.
+
+use super::*;
+
+impl RunupAnalysis {
+    pub(super) fn order_message(&self, channel: &str, p: &OrderPoint) -> ResultMessage {
+        ResultMessage::Order(pb::OrderPoint {
+            t_ns: self.t_ns(p.time_s),
+            channel: channel.to_string(),
+            order: p.order,
+            time_s: p.time_s,
+            speed_rpm: p.speed_rpm,
+            amplitude: p.amplitude,
+            phase_deg: p.phase_deg,
+            predicted_amplitude: 0.0,
+        })
+    }
+
+    pub(super) fn alarm(
+        &mut self,
+        kind: &'static str,
+        (time_s, speed_rpm): (f64, f64),
+        value: f64,
+        limit: f64,
+        message: impl FnOnce() -> String,
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) {
+        let active = self.alarm_active.entry(kind).or_insert(false);
+        let on = value > limit;
+        if on && !*active {
+            // the message is written only when the alarm is raised
+            let message = message();
+            tracing::warn!(kind, speed_rpm, "alarm: {message}");
+            out.push((
+                "/spinrig/alarms",
+                ResultMessage::Alarm(pb::Alarm {
+                    t_ns: self.t_ns(time_s),
+                    kind: kind.into(),
+                    time_s,
+                    speed_rpm,
+                    value,
+                    limit,
+                    message: message.clone(),
+                }),
+            ));
+            self.alarms.push(AlarmReport {
+                kind,
+                time_s,
+                speed_rpm,
+                value,
+                limit,
+                message,
+            });
+        }
+        // raised above the limit, cleared only below ALARM_CLEAR of it (noise at the limit
+        // raises an alarm once, not at every point)
+        let active = self.alarm_active.entry(kind).or_insert(false);
+        if on {
+            *active = true;
+        } else if value < ALARM_CLEAR * limit {
+            *active = false;
+        }
+    }
+
+    pub(super) fn publish_balance(
+        &mut self,
+        b: &BalanceReport,
+        p: OrderPoint,
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) {
+        out.push((
+            "/spinrig/balance",
+            ResultMessage::Balance(self.balance_message(b, p.time_s)),
+        ));
+        let s = (p.time_s, p.speed_rpm);
+        let rated = self.model.rated_speed_rpm;
+        let msg = || {
+            format!(
+                "residual unbalance G {:.1} mm/s is over the limit G {} ({} fit, misfit {:.0} %); \
+                 the 1X would reach {:.2} at the rated {rated:.0} rpm: balance the rotor before \
+                 going higher",
+                b.balance_grade_mm_s,
+                b.limit_mm_s,
+                b.fit,
+                b.fit_error_pct,
+                b.predicted_one_x_at_max_speed,
+            )
+        };
+        self.alarm(
+            "balance_grade",
+            s,
+            b.balance_grade_mm_s,
+            b.limit_mm_s,
+            msg,
+            out,
+        );
+    }
+
+    pub(super) fn balance_message(&self, b: &BalanceReport, time_s: f64) -> pb::BalanceEstimate {
+        pb::BalanceEstimate {
+            t_ns: self.t_ns(time_s),
+            planes: b
+                .planes
+                .iter()
+                .map(|q| pb::PlaneUnbalance {
+                    position_mm: q.position_mm,
+                    amount_g_mm: q.amount_g_mm,
+                    angle_deg: q.angle_deg,
+                })
+                .collect(),
+            balance_grade_mm_s: b.balance_grade_mm_s,
+            limit_mm_s: b.limit_mm_s,
+            predicted_one_x_at_max_speed: b.predicted_one_x_at_max_speed,
+            fit_error_pct: b.fit_error_pct,
+        }
+    }
+
+    /// Residual unbalance fitted to the 1X cut so far: two planes when the data tell them apart, else one
+    /// static unbalance (the planes' design arrangement, scaled and turned).
+    pub(super) fn check_message(&self, c: &CriticalCheck) -> pb::CriticalSpeedCheck {
+        pb::CriticalSpeedCheck {
+            t_ns: self.t_ns(c.time_s),
+            sweep: c.sweep.into(),
+            found: c.measured.is_some(),
+            measured_rpm: c.measured.as_ref().map_or(0.0, |m| m.speed_rpm),
+            predicted_rpm: c.predicted_rpm,
+            campbell_rpm: c.campbell_rpm.unwrap_or(0.0),
+            error_pct: c.error_pct.unwrap_or(0.0),
+            amplification_factor: c
+                .measured
+                .as_ref()
+                .and_then(|m| m.amplification_factor)
+                .unwrap_or(0.0),
+            phase_shift_deg: c
+                .measured
+                .as_ref()
+                .and_then(|m| m.phase_shift_deg)
+                .unwrap_or(0.0),
+            tolerance_pct: c.tolerance_pct,
+            passed: c.passed,
+        }
+    }
+}

@@ -1,0 +1,118 @@
+//! The `spinrig` command line, a thin shell over the library: parses the arguments (`args`),
+//! runs one command (`commands`: call, render), prints its result on stdout (a table, or one
+//! JSON document with `--json`), logs on stderr, and turns the outcome into the exit code.
+//!
+//! Exit codes: 0 success, 1 an acceptance check failed, 2 bad input or usage, 74 a fault of
+//! the machine (a full disk, a refused permission).
+
+mod args;
+mod commands;
+
+use args::{Cli, Command};
+use clap::Parser;
+use spinrig::fault::Fault;
+use std::process::ExitCode;
+
+/// Writes to stdout; a reader that went away (a closed pipe, `| head`) is not an error of ours.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = write!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+pub(crate) use {out, outln};
+
+/// How a command ended, when not well: its exit code is a value, not a panic or a print.
+pub enum Failure {
+    /// Bad input or usage (exit 2): the message names the file, field or option.
+    BadInput(String),
+    /// An acceptance check failed (exit 1); the report was printed.
+    Rejected,
+    /// A fault of the machine (exit 74): a full disk, a refused permission.
+    Machine(String),
+}
+
+/// Every library error knows whose fault it is.
+impl<E: Fault> From<E> for Failure {
+    fn from(e: E) -> Self {
+        match e.is_machine_fault() {
+            true => Failure::Machine(e.to_string()),
+            false => Failure::BadInput(e.to_string()),
+        }
+    }
+}
+
+impl Failure {
+    /// A failure to write `path`.
+    pub fn write(path: &std::path::Path, e: &std::io::Error) -> Self {
+        let message = format!("{}: {e}", path.display());
+        match spinrig::fault::is_machine_fault(e) {
+            true => Failure::Machine(message),
+            false => Failure::BadInput(message),
+        }
+    }
+}
+
+/// Logs to stderr, or to journald when systemd runs the daemon and journald answers.
+fn init_logging(cli: &Cli) {
+    use tracing_subscriber::prelude::*;
+    // the daemon tells what it is doing; one-shot commands speak only of trouble
+    let default = if matches!(cli.command, Command::Run(_)) {
+        "info"
+    } else {
+        "warn"
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_env("SPINRIG_LOG")
+        .unwrap_or_else(|_| default.into());
+    let journald = (matches!(cli.command, Command::Run(_)) && spinrig::daemon::under_systemd())
+        .then(|| tracing_journald::layer().ok())
+        .flatten();
+    let registry = tracing_subscriber::registry().with(filter);
+    match journald {
+        Some(j) => registry
+            .with(j.with_syslog_identifier("spinrig".into()))
+            .init(),
+        None => registry
+            .with(
+                tracing_subscriber::fmt::layer()
+                    .with_writer(std::io::stderr)
+                    .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())),
+            )
+            .init(),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(&cli);
+    let result = match &cli.command {
+        Command::Predict(args) => commands::predict(args),
+        Command::Simulate(args) => commands::simulate(args),
+        Command::Replay(args) => commands::replay(args),
+        Command::Recover(args) => commands::recover(args),
+        Command::Export(args) => commands::export(args),
+        Command::Accept(args) => commands::accept(args),
+        Command::Diagnose(args) => commands::diagnose(args),
+        Command::Run(args) => commands::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::BadInput(message)) => {
+            eprintln!("spinrig: {message}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Rejected) => ExitCode::from(1),
+        Err(Failure::Machine(message)) => {
+            eprintln!("spinrig: {message}");
+            ExitCode::from(spinrig::fault::MACHINE_FAULT_EXIT)
+        }
+    }
+}
