@@ -70,6 +70,7 @@ pub fn sessions(path: &Path) -> Result<Vec<MeasuredSession>, MeasuredError> {
         out.push(MeasuredSession {
             label: format!("{name} {field} ({source})"),
             config,
+            nominal: None,
             measurement: Measurement::Table(entry),
         });
     }

@@ -9,6 +9,7 @@ use crate::pipeline::{
     Driven, GivenConfig, PipelineError, Processing, SessionResults, SourceEvent, choose_config,
 };
 use crate::record::Recorder;
+use crate::rig::RigModel;
 use crate::session::Session;
 use crate::signal::Tallies;
 use crate::source::can::{CandumpError, DecodeStats};
@@ -17,6 +18,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
@@ -76,6 +78,9 @@ pub struct ReplayReport {
     /// recording's channel facts.
     #[serde(skip)]
     pub analysis_config: Option<Box<RigConfig>>,
+    /// The model the session was held against, for a diagnosis to hold it against again.
+    #[serde(skip)]
+    pub analysis_model: Option<Arc<RigModel>>,
 }
 
 /// Where a file was damaged and what is known to be lost.
@@ -186,10 +191,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                     let set_up = chosen
                         .and_then(|c| Processing::new(&c, &session, options.record.is_some()));
                     match set_up {
-                        Ok(p) => {
-                            report.analysis_config = Some(Box::new(p.config().clone()));
-                            processing = Some(p);
-                        }
+                        Ok(p) => processing = Some(p),
                         Err(e) => not_analysed(&mut report, &e),
                     }
                 }
@@ -247,7 +249,11 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
     }
     if let Some(p) = &processing {
         match p.finish(&mut messages) {
-            Ok(r) => report.analysis = Some(r),
+            Ok(r) => {
+                report.analysis = Some(r);
+                report.analysis_config = Some(Box::new(p.config().clone()));
+                report.analysis_model = Some(Arc::clone(p.model()));
+            }
             Err(e) => not_analysed(&mut report, &e),
         }
     }

@@ -29,6 +29,7 @@ use crate::session::TestKind;
 use crate::source::sim::{SimOptions, Simulation};
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 mod draw;
 mod score;
@@ -290,6 +291,7 @@ fn session(
     Ok(MeasuredSession {
         label: label.into(),
         config: nominal.clone(),
+        nominal: Some(Arc::clone(processing.model())),
         measurement,
     })
 }

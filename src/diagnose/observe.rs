@@ -21,6 +21,7 @@ use crate::effects::Effect;
 use crate::rig::{Models, RigModel};
 use crate::session::TestKind;
 use nalgebra::{DMatrix, DVector};
+use std::sync::Arc;
 
 /// One nuisance parameter's standard deviation, relative.
 pub const NUISANCE_STD: f64 = 0.01;
@@ -124,6 +125,8 @@ pub struct MeasuredSession {
     pub label: String,
     /// The nominal rig config (the recording's own, or the one given).
     pub config: RigConfig,
+    /// Its model, when the session's analysis already built it (else the diagnosis does).
+    pub nominal: Option<Arc<RigModel>>,
     pub measurement: Measurement,
 }
 
@@ -384,8 +387,9 @@ impl Baseline {
         let items: Vec<Vec<GapItem>> = sessions
             .iter()
             .map(|s| {
-                models
-                    .of(&s.config)
+                s.nominal
+                    .clone()
+                    .map_or_else(|| models.of(&s.config), Ok)
                     .map_err(DiagnoseError::from)
                     .and_then(|rig| s.observe(&rig, Scope::All))
                     .map_err(|e| e.of(&s.label))
@@ -609,6 +613,7 @@ impl MeasuredSession {
         Ok(Self {
             label: label.to_string(),
             config,
+            nominal: report.analysis_model.clone(),
             measurement,
         })
     }

@@ -24,6 +24,7 @@ use crate::rig::RigModel;
 use crate::session::{Session, TestKind};
 use crate::signal::ChannelRole;
 use std::collections::BTreeSet;
+use std::sync::Arc;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
@@ -101,6 +102,7 @@ impl Analysis {
 /// messages and the operator's status line as it goes, its results at the end.
 pub struct Processing {
     config: RigConfig,
+    model: Arc<RigModel>,
     origin: String,
     session: Session,
     analysis: Analysis,
@@ -125,7 +127,8 @@ impl Processing {
         emit: bool,
     ) -> Result<Self, PipelineError> {
         let config = chosen.config();
-        let analysis = Analysis::new(&*chosen.model()?, session)?;
+        let model = chosen.model()?;
+        let analysis = Analysis::new(&model, session)?;
         let mut needed = Vec::new();
         let roles: &[ChannelRole] = match session.test {
             TestKind::Hammer => &[ChannelRole::Force, ChannelRole::Response],
@@ -143,6 +146,7 @@ impl Processing {
         }
         Ok(Self {
             config: config.clone(),
+            model,
             origin: chosen.origin().to_string(),
             session: session.clone(),
             analysis,
@@ -162,6 +166,12 @@ impl Processing {
 
     pub fn config(&self) -> &RigConfig {
         &self.config
+    }
+
+    /// The model the session is held against (the chosen config's; the recording's sample
+    /// rate, which may differ from the config's, does not change it).
+    pub fn model(&self) -> &Arc<RigModel> {
+        &self.model
     }
 
     /// The config as the analysis uses it: the chosen one with the recording's channel facts.
