@@ -15,6 +15,15 @@ pub fn is_machine_fault(e: &std::io::Error) -> bool {
     )
 }
 
+/// An MCAP writer's error as people read it: its I/O error itself ("No space left on device")
+/// rather than the crate's wrapper text.
+pub fn mcap_message(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
+    }
+}
+
 /// An error that knows whether it is the machine's fault or the input's: what a command's
 /// exit code is made of (`MACHINE_FAULT_EXIT`, or 2 for bad input).
 pub trait Fault: std::fmt::Display {

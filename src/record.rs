@@ -28,7 +28,10 @@ pub enum RecordError {
         file: PathBuf,
         source: std::io::Error,
     },
-    #[error("{file}: writing the recording failed: {source}")]
+    #[error(
+        "{file}: writing the recording failed: {}",
+        crate::fault::mcap_message(source)
+    )]
     Write {
         file: PathBuf,
         source: mcap::McapError,

@@ -11,7 +11,10 @@ use std::path::{Path, PathBuf};
 pub enum RecoverError {
     #[error(transparent)]
     Read(#[from] McapReadError),
-    #[error("{file}: cannot write the recovered recording: {source}")]
+    #[error(
+        "{file}: cannot write the recovered recording: {}",
+        crate::fault::mcap_message(source)
+    )]
     Write {
         file: PathBuf,
         source: mcap::McapError,
