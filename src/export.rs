@@ -79,9 +79,14 @@ pub fn export_session(
                         t => utc_date(t),
                     },
                 };
-                let mut w = io::BufWriter::new(std::fs::File::create(out).map_err(write(out))?);
+                // in place of `out` only once it is whole
+                let staged = crate::output::Staged::new(out);
+                let file = std::fs::File::create(staged.partial()).map_err(write(out))?;
+                let mut w = io::BufWriter::new(file);
                 write_uff58(&mut w, frf, &info).map_err(write(out))?;
                 w.flush().map_err(write(out))?;
+                drop(w);
+                staged.commit().map_err(write(out))?;
                 written.push(out.clone());
             }
             if let Some(dir) = &targets.csv {
@@ -371,7 +376,7 @@ impl<'a> CsvDir<'a> {
     }
     fn write(&mut self, name: &str, text: String) -> io::Result<()> {
         let p = self.dir.join(name);
-        std::fs::write(&p, text)?;
+        crate::output::write_staged(&p, text.as_bytes())?;
         self.written.push(p);
         Ok(())
     }

@@ -20,7 +20,8 @@
 //!   `simulate`, `record` (the MCAP recorder), `recover` (recordings whose writer died),
 //!   `live` (the Foxglove live view), `accept` (acceptance checks), `export` (UFF 58, CSV),
 //!   `plots`, `render` and `report` (the text people read), `fault` (which failures are the
-//!   machine's, for the exit code). The `spinrig` binary (`src/bin/spinrig`) parses, calls
+//!   machine's, for the exit code), `output` (outputs staged beside their destination and
+//!   renamed into place, so that no command destroys good data). The `spinrig` binary (`src/bin/spinrig`) parses, calls
 //!   these, renders and exits; every error it gets is a typed one of theirs.
 
 pub mod accept;
@@ -38,6 +39,7 @@ pub mod fem;
 pub mod live;
 pub mod measured;
 pub mod optim;
+pub mod output;
 pub mod pipeline;
 pub mod plots;
 pub mod predict;

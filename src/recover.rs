@@ -21,6 +21,9 @@ pub enum RecoverError {
     },
     #[error("{file}: refusing to overwrite the input")]
     SameFile { file: PathBuf },
+    /// Not one record could be read: the input is no MCAP recording (nothing is written).
+    #[error("not an MCAP recording, nothing to recover: {message}")]
+    NotRecording { file: PathBuf, message: String },
 }
 
 /// What a recovery kept and what it found.
@@ -38,9 +41,7 @@ pub struct RecoverReport {
 }
 
 pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverError> {
-    if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize())
-        && a == b
-    {
+    if crate::output::same_file(input, output) {
         return Err(RecoverError::SameFile {
             file: output.to_path_buf(),
         });
@@ -50,7 +51,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
         file: output.to_path_buf(),
         source,
     };
-    let file = File::create(output).map_err(|e| werr(mcap::McapError::Io(e)))?;
+    // the output takes the place of `output` only once it is whole
+    let staged = crate::output::Staged::new(output);
+    let file = File::create(staged.partial()).map_err(|e| werr(mcap::McapError::Io(e)))?;
     let mut writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .profile("spinrig")
@@ -67,14 +70,22 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
         damage: None,
     };
     let mut schemas_in_output = std::collections::HashSet::new();
+    let mut records = 0u64;
     while let Some(record) = reader.next_record() {
         let record = match record {
             Ok(r) => r,
+            Err(e) if records == 0 => {
+                return Err(RecoverError::NotRecording {
+                    file: input.to_path_buf(),
+                    message: e.to_string(),
+                });
+            }
             Err(e) => {
                 report.damage = Some(e.to_string());
                 break;
             }
         };
+        records += 1;
         let w = werr;
         match record {
             Record::Schema { header, data } => {
@@ -130,5 +141,6 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
         .into_inner()
         .flush()
         .map_err(|e| werr(mcap::McapError::Io(e)))?;
+    staged.commit().map_err(|e| werr(mcap::McapError::Io(e)))?;
     Ok(report)
 }

@@ -139,6 +139,17 @@ pub fn replay_analysed(path: &Path, given: &GivenConfig) -> Result<ReplayReport,
 
 pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
     let started = Instant::now();
+    if let Some(out) = &options.record
+        && crate::output::same_file(path, out)
+    {
+        return Err(ReplayError::Input {
+            file: out.clone(),
+            message: "--record names the file being replayed: refusing to overwrite the input"
+                .into(),
+        });
+    }
+    // the re-recording takes the place of its destination only once it is whole
+    let staged = options.record.as_deref().map(crate::output::Staged::new);
     let file = path.display().to_string();
     let mut report = ReplayReport {
         file: file.clone(),
@@ -195,8 +206,8 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                         Err(e) => not_analysed(&mut report, &e),
                     }
                 }
-                if let Some(out) = &options.record {
-                    recorder = Some(Recorder::create(out, &session)?);
+                if let Some(out) = &staged {
+                    recorder = Some(Recorder::create(out.partial(), &session)?);
                 }
                 report.contract = Some(*session);
             }
@@ -204,14 +215,14 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                 if options.analyse {
                     not_analysed(&mut report, &reason);
                 }
-                if let Some(out) = &options.record {
+                if let Some(out) = &staged {
                     // re-recorded as it is: the record as written, no config
                     let mut meta = report.session.clone();
                     meta.insert(
                         "writer".into(),
                         format!("spinrig {}", env!("CARGO_PKG_VERSION")),
                     );
-                    recorder = Some(Recorder::create_with(out, meta, "", 0)?);
+                    recorder = Some(Recorder::create_with(out.partial(), meta, "", 0)?);
                 }
             }
             SourceEvent::Block(b) => {
@@ -262,6 +273,11 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
             rec.write_result(topic, &m, last_t0_ns)?;
         }
         rec.finish()?;
+        if let Some(out) = staged {
+            let dest = out.dest().to_path_buf();
+            out.commit()
+                .map_err(|source| crate::record::RecordError::Create { file: dest, source })?;
+        }
     }
     match events.into_source() {
         FileSource::Mcap(s) => {

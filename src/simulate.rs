@@ -67,15 +67,17 @@ pub fn simulate(
     }
     let mut sim = Simulation::new(config, config_toml, &options)?;
     let session = sim.session();
-    if let Some(path) = truth {
-        let t = sim.truth()?;
-        let io = |source| SimulateError::Io {
-            file: path.to_path_buf(),
-            source,
-        };
-        let text = serde_json::to_string_pretty(&t).map_err(|e| io(e.into()))?;
-        std::fs::write(path, text + "\n").map_err(io)?;
-    }
+    // the truth is computed before the session runs, and written after it is in place
+    let truth_text = match truth {
+        Some(path) => Some((
+            path,
+            serde_json::to_string_pretty(&sim.truth()?).map_err(|e| SimulateError::Io {
+                file: path.to_path_buf(),
+                source: e.into(),
+            })? + "\n",
+        )),
+        None => None,
+    };
     let mut pacer = Pacer::new(1.0);
     let (mut blocks, mut samples, mut frames) = (0u64, 0u64, 0u64);
     let path = match output {
@@ -85,9 +87,11 @@ pub fn simulate(
         file: path.clone(),
         source,
     };
+    // the session takes the place of its destination only once it is whole
+    let staged = crate::output::Staged::new(&path);
     match output {
-        Output::Mcap(p) => {
-            let mut rec = Recorder::create(p, &session)?;
+        Output::Mcap(_) => {
+            let mut rec = Recorder::create(staged.partial(), &session)?;
             for block in sim.by_ref() {
                 if realtime {
                     pacer.wait_until(block.t0_ns);
@@ -102,7 +106,7 @@ pub fn simulate(
             blocks = b;
             samples = s;
         }
-        Output::Candump(p) => {
+        Output::Candump(_) => {
             let mut enc = FrameEncoder::new(config);
             if !config.channels.iter().any(|c| c.can.is_some()) {
                 return Err(SimulateError::NoCanLayout(config.rig.name.clone()));
@@ -111,7 +115,7 @@ pub fn simulate(
                 .can
                 .as_ref()
                 .map_or("can0".to_string(), |c| c.interface.clone());
-            let mut w = BufWriter::new(File::create(p).map_err(io)?);
+            let mut w = BufWriter::new(File::create(staged.partial()).map_err(io)?);
             let mut out = Vec::new();
             let per_round = sim.channels().len().max(1) as u64;
             let mut produced = 0u64;
@@ -136,6 +140,15 @@ pub fn simulate(
             }
             w.flush().map_err(io)?;
         }
+    }
+    staged.commit().map_err(io)?;
+    if let Some((truth_path, text)) = truth_text {
+        crate::output::write_staged(truth_path, text.as_bytes()).map_err(|source| {
+            SimulateError::Io {
+                file: truth_path.to_path_buf(),
+                source,
+            }
+        })?;
     }
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     Ok(SimulateReport {

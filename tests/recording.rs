@@ -329,6 +329,10 @@ fn sigkill_loses_at_most_the_last_second_and_recover_reads_whole() {
     child.kill().unwrap(); // SIGKILL
     let elapsed_s = started.elapsed().as_secs_f64();
     child.wait().unwrap();
+    // the recording under way streams into its partial file, renamed into place only once
+    // whole: the killed one is there, and nothing took the destination's place
+    assert!(!path.exists());
+    let path = dir.path().join("killed.mcap.partial");
 
     let out = spinrig().arg("replay").arg(&path).output().unwrap();
     assert_eq!(

@@ -222,7 +222,8 @@ pub fn diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
 pub fn accept(args: &AcceptArgs) -> Result<(), Failure> {
     let report = spinrig::accept::accept(&args.files, &args.config.given()?)?;
     if let Some(out) = &args.junit {
-        std::fs::write(out, report.junit()).map_err(|e| Failure::write(out, &e))?;
+        spinrig::output::write_staged(out, report.junit().as_bytes())
+            .map_err(|e| Failure::write(out, &e))?;
     }
     if args.json {
         print_json(&report)?;

@@ -1,0 +1,106 @@
+//! Outputs that never destroy good data: a file is written to a partial file beside its
+//! destination and renamed into place only once it is complete, so a failed or killed write
+//! (a full disk, a bad input found half way) leaves whatever was at the destination as it
+//! was; and an output that is one of the command's inputs is refused before anything is
+//! written.
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+/// A file being written for `dest`: write to `partial()`, then `commit()`. Dropped without a
+/// commit, the partial file is removed and the destination is untouched.
+#[derive(Debug)]
+pub struct Staged {
+    dest: PathBuf,
+    partial: PathBuf,
+    committed: bool,
+}
+
+impl Staged {
+    /// The partial file for `dest`: `NAME.partial` in the same directory (a rename within a
+    /// directory is atomic on POSIX file systems). It is not hidden: a recording whose writer
+    /// was killed stays there under that name, for `spinrig recover`.
+    pub fn new(dest: &Path) -> Self {
+        let name = dest
+            .file_name()
+            .map_or_else(|| "output".into(), |n| n.to_string_lossy().into_owned());
+        let partial = dest.with_file_name(format!("{name}.partial"));
+        Self {
+            dest: dest.to_path_buf(),
+            partial,
+            committed: false,
+        }
+    }
+
+    /// Where to write.
+    pub fn partial(&self) -> &Path {
+        &self.partial
+    }
+
+    pub fn dest(&self) -> &Path {
+        &self.dest
+    }
+
+    /// Puts the complete file in place of the destination.
+    pub fn commit(mut self) -> io::Result<()> {
+        std::fs::rename(&self.partial, &self.dest)?;
+        self.committed = true;
+        Ok(())
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        if !self.committed {
+            // nothing to keep: the destination still holds what it held
+            let _ = std::fs::remove_file(&self.partial);
+        }
+    }
+}
+
+/// Writes `bytes` to `dest` through a staged file.
+pub fn write_staged(dest: &Path, bytes: &[u8]) -> io::Result<()> {
+    let staged = Staged::new(dest);
+    std::fs::write(staged.partial(), bytes)?;
+    staged.commit()
+}
+
+/// Whether `output` is the same file as `input` (both existing, one file after links).
+pub fn same_file(input: &Path, output: &Path) -> bool {
+    match (input.canonicalize(), output.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_uncommitted_write_leaves_the_destination_as_it_was() {
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("good.mcap");
+        std::fs::write(&dest, b"good data").unwrap();
+        {
+            let staged = Staged::new(&dest);
+            std::fs::write(staged.partial(), b"half").unwrap();
+            // dropped: a failure half way
+        }
+        assert_eq!(std::fs::read(&dest).unwrap(), b"good data");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        write_staged(&dest, b"new data").unwrap();
+        assert_eq!(std::fs::read(&dest).unwrap(), b"new data");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn the_same_file_by_another_path_is_the_same() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = dir.path().join("a.mcap");
+        std::fs::write(&a, b"x").unwrap();
+        let again = dir.path().join(".").join("a.mcap");
+        assert!(same_file(&a, &again));
+        assert!(!same_file(&a, &dir.path().join("b.mcap")));
+    }
+}
