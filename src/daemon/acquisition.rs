@@ -214,6 +214,68 @@ impl Acquisition {
     }
 }
 
+/// Session file `n` of `session` in `dir`. The rig's name comes from a config or a recording:
+/// only its letters, digits, `.`, `_` and `-` are kept (any other character becomes `-`, and
+/// leading dots and dashes go), so that the file stays in `dir` and needs no quoting.
 pub(super) fn file_for(dir: &Path, session: &Session, n: usize) -> PathBuf {
-    dir.join(format!("{}-{}-{n:03}.mcap", session.rig, session.start_ns))
+    dir.join(format!(
+        "{}-{}-{n:03}.mcap",
+        file_part(&session.rig),
+        session.start_ns
+    ))
+}
+
+/// `name` as a plain file-name part (see `file_for`); `session` when nothing is left.
+fn file_part(name: &str) -> String {
+    let kept: String = name
+        .chars()
+        .map(
+            |c| match c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') {
+                true => c,
+                false => '-',
+            },
+        )
+        .collect();
+    match kept.trim_start_matches(['.', '-']) {
+        "" => "session".into(),
+        rest => rest.into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rig_name_never_takes_a_session_file_out_of_its_directory() {
+        let dir = Path::new("/var/lib/spinrig");
+        for (rig, part) in [
+            ("etc-prototype", "etc-prototype"),
+            ("../escaped", "escaped"),
+            ("../../etc/cron.d/x", "etc-cron.d-x"),
+            ("/abs/path", "abs-path"),
+            ("..", "session"),
+            ("", "session"),
+            ("rig with spaces", "rig-with-spaces"),
+            ("-rf", "rf"),
+        ] {
+            let session = Session {
+                test: crate::session::TestKind::Runup,
+                rig: rig.into(),
+                excitation_point_mm: None,
+                response_point_mm: None,
+                source: "sim".into(),
+                start_ns: 7,
+                config_toml: String::new(),
+                extra: Default::default(),
+            };
+            let path = file_for(dir, &session, 1);
+            assert_eq!(path.parent(), Some(dir), "{rig}");
+            assert_eq!(
+                path.file_name().and_then(|n| n.to_str()),
+                Some(format!("{part}-7-001.mcap").as_str()),
+                "{rig}"
+            );
+        }
+    }
 }
