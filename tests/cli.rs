@@ -120,7 +120,7 @@ fn simulate_refuses_a_bad_effect_and_a_bad_override_with_exit_2() {
         (vec!["--effect", "warp:x=1"], "effect 'warp': unknown"),
         (
             vec!["--set", "daq.sample_rate_hz=-5"],
-            "daq.sample_rate_hz: must be positive",
+            "daq.sample_rate_hz: -5 is outside 100 to 10000000 Hz",
         ),
         (vec!["--set", "nonsense"], "expected key.path=value"),
         (vec!["--hits", "3"], "--hits applies to hammer tests"),

@@ -213,7 +213,7 @@ fn acquisition_mistakes_are_named() {
         (
             "sample_rate_hz = 51200.0",
             "sample_rate_hz = 0.0",
-            "daq.sample_rate_hz: must be positive",
+            "daq.sample_rate_hz: 0 is outside 100 to 10000000 Hz",
         ),
         (
             "pulse_ms = 0.2",

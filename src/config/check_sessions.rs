@@ -9,7 +9,11 @@ use crate::signal::ChannelRole;
 /// Validation of the acquisition sections, called from `RigConfig::check`.
 pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
     let daq = &config.daq;
-    v.positive("daq.sample_rate_hz", daq.sample_rate_hz);
+    v.within(
+        "daq.sample_rate_hz",
+        daq.sample_rate_hz,
+        super::validate::LIMITS.sample_rate_hz,
+    );
     if !(16..=1 << 20).contains(&daq.block_size) {
         v.add(
             "daq.block_size",
@@ -300,7 +304,11 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
                         }
                         v.positive(&format!("{g}.rate_rad_s2"), *rate_rad_s2);
                     }
-                    ProfileStep::Hold { hold_s } => v.non_negative(&format!("{g}.hold_s"), *hold_s),
+                    ProfileStep::Hold { hold_s } => v.within(
+                        &format!("{g}.hold_s"),
+                        *hold_s,
+                        super::validate::LIMITS.hold_s,
+                    ),
                 }
             }
             v.positive(&format!("{f}.tacho_rise_time_us"), r.tacho_rise_time_us);

@@ -3,6 +3,27 @@
 
 use super::*;
 
+/// The physical ranges of values a config (or `--set`) can give, `(lowest, highest, unit)`:
+/// wide round bounds around every rotor this rig could be, so that no value that loads can
+/// make the model or a session unbounded.
+pub(crate) struct Limits {
+    pub speed_rpm: (f64, f64, &'static str),
+    pub sample_rate_hz: (f64, f64, &'static str),
+    pub youngs_modulus_pa: (f64, f64, &'static str),
+    pub density_kg_m3: (f64, f64, &'static str),
+    pub element_length_mm: (f64, f64, &'static str),
+    pub hold_s: (f64, f64, &'static str),
+}
+
+pub(crate) const LIMITS: Limits = Limits {
+    speed_rpm: (1.0, 1e6, "rpm"),
+    sample_rate_hz: (100.0, 10e6, "Hz"),
+    youngs_modulus_pa: (1e5, 1e13, "Pa"),
+    density_kg_m3: (1.0, 1e5, "kg/m3"),
+    element_length_mm: (0.01, 1000.0, "mm"),
+    hold_s: (0.0, 86_400.0, "s"),
+};
+
 impl RigConfig {
     /// Every problem found, in file order.
     pub fn problems(&self) -> Vec<Problem> {
@@ -17,21 +38,30 @@ impl RigConfig {
             v.add("rig.name", "must not be empty");
         }
         if let Some(s) = self.rig.max_speed_rpm {
-            v.positive("rig.max_speed_rpm", s);
+            v.within("rig.max_speed_rpm", s, LIMITS.speed_rpm);
         } else if self.is_supported() {
             v.add(
                 "rig.max_speed_rpm",
                 "required for a supported rotor (it has supports)",
             );
         }
-        v.positive(
+        v.within(
             "mesh.max_element_length_mm",
             self.mesh.max_element_length_mm,
+            LIMITS.element_length_mm,
         );
         for (name, m) in &self.materials {
             let f = format!("materials.{name}");
-            v.positive(&format!("{f}.youngs_modulus_pa"), m.youngs_modulus_pa);
-            v.positive(&format!("{f}.density_kg_m3"), m.density_kg_m3);
+            v.within(
+                &format!("{f}.youngs_modulus_pa"),
+                m.youngs_modulus_pa,
+                LIMITS.youngs_modulus_pa,
+            );
+            v.within(
+                &format!("{f}.density_kg_m3"),
+                m.density_kg_m3,
+                LIMITS.density_kg_m3,
+            );
             if !(m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5) {
                 v.add(
                     &format!("{f}.poisson_ratio"),
@@ -277,6 +307,15 @@ impl Validator {
     pub(crate) fn positive(&mut self, field: &str, x: f64) {
         if !(x.is_finite() && x > 0.0) {
             self.add(field, format!("must be positive, got {x}"));
+        }
+    }
+    /// `x` within the physical range `(lo, hi, unit)` (`LIMITS`), ends included.
+    pub(crate) fn within(&mut self, field: &str, x: f64, (lo, hi, unit): (f64, f64, &str)) {
+        if !(x.is_finite() && (lo..=hi).contains(&x)) {
+            self.add(
+                field,
+                format!("{x} is outside {lo} to {hi} {unit}, the range spinrig accepts"),
+            );
         }
     }
     pub(crate) fn non_negative(&mut self, field: &str, x: f64) {

@@ -173,6 +173,13 @@ pub async fn run_with_source(
 ) -> Result<RunReport, DaemonError> {
     use tokio::signal::unix::{SignalKind, signal};
     let started = Instant::now();
+    if let Some(d) = options.duration_s
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(DaemonError::Setup(format!(
+            "--duration: {d} is no positive number of seconds"
+        )));
+    }
     // handlers first: a signal during the set-up must not kill the process half-made
     let mut sigterm = signal(SignalKind::terminate())
         .map_err(|e| DaemonError::Setup(format!("SIGTERM handler: {e}")))?;

@@ -128,6 +128,12 @@ impl HammerSim {
             .and_then(|s| s.hammer.clone())
             .ok_or_else(|| setup("the config has no [simulator.hammer] section".into()))?;
         if let Some(h) = options.hits {
+            // the same range as the config's simulator.hammer.hits
+            if !(1..=10_000).contains(&h) {
+                return Err(setup(format!(
+                    "--hits: {h} is outside 1 to 10000 (as simulator.hammer.hits)"
+                )));
+            }
             hammer.hits = h;
         }
         if let Some(r) = options.double_hit_rate {
