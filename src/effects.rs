@@ -112,7 +112,11 @@ impl Effect {
             let (k, v) = kv
                 .split_once('=')
                 .ok_or_else(|| perr(format!("'{kv}' is not param=value")))?;
-            p.insert(k.trim().to_string(), v.trim().to_string());
+            if p.insert(k.trim().to_string(), v.trim().to_string())
+                .is_some()
+            {
+                return Err(perr(format!("{} is given twice", k.trim())));
+            }
         }
         let end_param = p.remove("end");
         let mut take = |key: &str, default: Option<f64>, lo: f64, hi: f64| {
@@ -347,6 +351,9 @@ mod tests {
         assert!(e.to_string().contains("unknown"), "{e}");
         let e = Effect::parse("magnetic_pull:stiffness_n_m=1e4,colour=red").unwrap_err();
         assert!(e.to_string().contains("unknown parameter 'colour'"), "{e}");
+        // a parameter given twice is a mistake, not the last one winning
+        let e = Effect::parse("added_mass:mass_g=5,mass_g=6,position_mm=20").unwrap_err();
+        assert!(e.to_string().contains("mass_g is given twice"), "{e}");
     }
 
     #[test]
