@@ -19,6 +19,8 @@ pub enum ExportError {
     Write { path: PathBuf, source: io::Error },
     #[error(transparent)]
     Plot(#[from] PlotError),
+    #[error(transparent)]
+    Replay(#[from] crate::replay::ReplayError),
 }
 
 /// What `spinrig export` is asked to write.
@@ -32,16 +34,27 @@ pub struct ExportTargets {
     pub plots: Option<PathBuf>,
 }
 
-/// Writes what `targets` asks of the analysed session `report` (of the recording `path`):
-/// the files written, in order.
-pub fn export_session(
+/// `spinrig export`: the recording at `path` analysed with the config the one rule gives it
+/// (`given`, else its own), and what `targets` asks of it written; the files written, in
+/// order. Nothing asked is an error before anything is read.
+pub fn export(
     path: &Path,
-    report: &ReplayReport,
+    given: &crate::pipeline::GivenConfig,
     targets: &ExportTargets,
 ) -> Result<Vec<PathBuf>, ExportError> {
     if targets.uff.is_none() && targets.csv.is_none() && targets.plots.is_none() {
         return Err(ExportError::NothingAsked);
     }
+    let report = crate::replay::replay_analysed(path, given)?;
+    export_session(path, &report, targets)
+}
+
+/// Writes what `targets` asks of the analysed session `report` (of the recording `path`).
+fn export_session(
+    path: &Path,
+    report: &ReplayReport,
+    targets: &ExportTargets,
+) -> Result<Vec<PathBuf>, ExportError> {
     let unfit = |message: String| ExportError::Unfit {
         file: path.to_path_buf(),
         message,

@@ -121,6 +121,11 @@ impl Fault for crate::accept::AcceptError {
 
 impl Fault for crate::export::ExportError {
     fn is_machine_fault(&self) -> bool {
-        matches!(self, crate::export::ExportError::Write { source, .. } if is_machine_fault(source))
+        use crate::export::ExportError;
+        match self {
+            ExportError::Write { source, .. } => is_machine_fault(source),
+            ExportError::Replay(r) => r.is_machine_fault(),
+            _ => false,
+        }
     }
 }

@@ -115,11 +115,7 @@ pub fn export(args: &ExportArgs) -> Result<(), Failure> {
         csv: args.csv.clone(),
         plots: args.plots.clone(),
     };
-    if targets.uff.is_none() && targets.csv.is_none() && targets.plots.is_none() {
-        return Err(spinrig::export::ExportError::NothingAsked.into());
-    }
-    let report = replay_analysed(&args.file, &args.config.given()?)?;
-    let written = spinrig::export::export_session(&args.file, &report, &targets)?;
+    let written = spinrig::export::export(&args.file, &args.config.given()?, &targets)?;
     let written: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
     if args.json {
         return print_json(&serde_json::json!({ "written": written }));
