@@ -22,46 +22,82 @@ pub enum AcceptError {
 }
 
 /// Every check of every recording in `files`, analysed with the config the one rule gives
-/// each (`given`, else its own).
-pub fn accept(files: &[PathBuf], given: &GivenConfig) -> Result<AcceptReport, AcceptError> {
+/// each (`given`, else its own). A file that cannot be judged (unreadable, damaged, or with
+/// too little usable data) is listed in `not_analysable` and never passes or fails; the other
+/// files are still checked.
+pub fn accept(files: &[PathBuf], given: &GivenConfig) -> AcceptReport {
     let mut report = AcceptReport::default();
     for path in files {
-        let file = path.display().to_string();
-        let unfit = |path: &Path, message: String| AcceptError::Unfit {
-            file: path.to_path_buf(),
-            message,
-        };
-        let r = replay_analysed(path, given)?;
-        let test = r.session.get("test").cloned().unwrap_or_default();
-        let checks = match &r.analysis {
-            Some(SessionResults::Hammer(h)) => hammer_checks(&file, h),
-            Some(SessionResults::Runup(u)) if u.order_1x.is_empty() => {
-                return Err(unfit(
-                    path,
-                    format!(
-                        "no 1X cut: the recording has neither tacho edges nor a 1X line on '{}'",
-                        u.response_channel
-                    ),
-                ));
+        match file_checks(path, given) {
+            Ok((test, checks)) => report.add(&path.display().to_string(), &test, checks),
+            Err(e) => {
+                report.not_analysable.push(NotAnalysable {
+                    file: path.display().to_string(),
+                    message: e.to_string(),
+                });
+                report.errors.push(e);
+                report.passed = false;
             }
-            Some(SessionResults::Runup(u)) => runup_checks(&file, u),
-            None => {
-                return Err(unfit(
-                    path,
-                    format!(
-                        "the session's test is '{}'; accept checks hammer tests and run-ups",
-                        if test.is_empty() {
-                            "not recorded"
-                        } else {
-                            test.as_str()
-                        }
-                    ),
-                ));
-            }
-        };
-        report.add(&file, &test, checks);
+        }
     }
-    Ok(report)
+    report
+}
+
+/// The checks of one file: its test kind and checks, or why it cannot be judged.
+fn file_checks(path: &Path, given: &GivenConfig) -> Result<(String, Vec<Check>), AcceptError> {
+    let file = path.display().to_string();
+    let unfit = |message: String| AcceptError::Unfit {
+        file: path.to_path_buf(),
+        message: format!("not analysable: {message}"),
+    };
+    let r = replay_analysed(path, given)?;
+    let test = r.session.get("test").cloned().unwrap_or_default();
+    let checks = match &r.analysis {
+        Some(SessionResults::Hammer(h)) if !h.hits.iter().any(|x| x.accepted) => {
+            let mut reasons = std::collections::BTreeMap::<&str, usize>::new();
+            for x in &h.hits {
+                *reasons
+                    .entry(x.reason.as_deref().unwrap_or("rejected"))
+                    .or_default() += 1;
+            }
+            let reasons: Vec<String> = reasons.iter().map(|(r, n)| format!("{n} x {r}")).collect();
+            return Err(unfit(format!(
+                "no accepted hit ({} hits{}{})",
+                h.hits.len(),
+                if reasons.is_empty() { "" } else { ": " },
+                reasons.join("; ")
+            )));
+        }
+        Some(SessionResults::Hammer(h)) => hammer_checks(&file, h),
+        Some(SessionResults::Runup(u)) if u.order_1x.is_empty() => {
+            return Err(unfit(format!(
+                "no 1X cut: the recording has neither tacho edges nor a 1X line on '{}'",
+                u.response_channel
+            )));
+        }
+        Some(SessionResults::Runup(u)) => runup_checks(&file, u),
+        None => {
+            return Err(AcceptError::Unfit {
+                file: path.to_path_buf(),
+                message: format!(
+                    "the session's test is '{}'; accept checks hammer tests and run-ups",
+                    if test.is_empty() {
+                        "not recorded"
+                    } else {
+                        test.as_str()
+                    }
+                ),
+            });
+        }
+    };
+    Ok((test, checks))
+}
+
+/// A file that could not be judged, and why.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct NotAnalysable {
+    pub file: String,
+    pub message: String,
 }
 
 /// One check.
@@ -79,11 +115,16 @@ pub struct Check {
 }
 
 /// Everything `spinrig accept` reports.
-#[derive(Clone, Debug, Default, serde::Serialize)]
+#[derive(Debug, Default, serde::Serialize)]
 pub struct AcceptReport {
     pub files: Vec<FileResult>,
     pub checks: Vec<Check>,
+    /// Files that could not be judged: the run is bad input (exit 2), never a pass.
+    pub not_analysable: Vec<NotAnalysable>,
     pub passed: bool,
+    /// The errors behind `not_analysable`, for the caller's exit code.
+    #[serde(skip)]
+    pub errors: Vec<AcceptError>,
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -103,7 +144,9 @@ impl AcceptReport {
             failed: checks.iter().filter(|c| !c.passed).count(),
         });
         self.checks.extend(checks);
-        self.passed = self.checks.iter().all(|c| c.passed) && !self.checks.is_empty();
+        self.passed = self.checks.iter().all(|c| c.passed)
+            && !self.checks.is_empty()
+            && self.not_analysable.is_empty();
     }
 
     pub fn table(&self) -> String {
@@ -134,7 +177,15 @@ impl AcceptReport {
                 );
             }
         }
-        let _ = writeln!(s, "{}", if self.passed { "ACCEPTED" } else { "REJECTED" });
+        for n in &self.not_analysable {
+            let _ = writeln!(s, "{}: NOT ANALYSABLE: {}", n.file, n.message);
+        }
+        let verdict = match (self.passed, self.not_analysable.is_empty()) {
+            (true, _) => "ACCEPTED",
+            (false, true) => "REJECTED",
+            (false, false) => "NOT JUDGED: some files could not be analysed",
+        };
+        let _ = writeln!(s, "{verdict}");
         s
     }
 
@@ -149,8 +200,9 @@ impl AcceptReport {
         let failures = self.checks.iter().filter(|c| !c.passed).count();
         let _ = writeln!(
             s,
-            "<testsuites name=\"spinrig accept\" tests=\"{}\" failures=\"{failures}\">",
-            self.checks.len()
+            "<testsuites name=\"spinrig accept\" tests=\"{}\" failures=\"{failures}\" errors=\"{}\">",
+            self.checks.len() + self.not_analysable.len(),
+            self.not_analysable.len()
         );
         for f in &self.files {
             let _ = writeln!(
@@ -178,6 +230,14 @@ impl AcceptReport {
                 }
             }
             let _ = writeln!(s, "  </testsuite>");
+        }
+        for n in &self.not_analysable {
+            let _ = writeln!(
+                s,
+                "  <testsuite name=\"{}\" tests=\"1\" errors=\"1\">\n    <testcase classname=\"spinrig.accept\" name=\"analysable\">\n      <error message=\"{}\"/>\n    </testcase>\n  </testsuite>",
+                esc(&n.file),
+                esc(&n.message)
+            );
         }
         s.push_str("</testsuites>\n");
         s

@@ -38,6 +38,10 @@ pub struct RecoverReport {
     pub input_complete: bool,
     /// Where the input's damage starts, when it had some.
     pub damage: Option<String>,
+    /// Chunks skipped whole because they were damaged (the chunks after them were kept).
+    pub damaged_chunks: Vec<crate::source::mcap::ChunkDamage>,
+    /// Messages dropped because their channel was defined in a damaged chunk.
+    pub orphan_messages: u64,
 }
 
 pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverError> {
@@ -68,8 +72,11 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
         last_log_time_ns: None,
         input_complete: false,
         damage: None,
+        damaged_chunks: Vec::new(),
+        orphan_messages: 0,
     };
     let mut schemas_in_output = std::collections::HashSet::new();
+    let mut channels_in_output = std::collections::HashSet::new();
     let mut records = 0u64;
     while let Some(record) = reader.next_record() {
         let record = match record {
@@ -109,6 +116,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
                         &c.metadata,
                     )
                     .map_err(w)?;
+                channels_in_output.insert(c.id);
+            }
+            Record::Message { header, .. } if !channels_in_output.contains(&header.channel_id) => {
+                report.orphan_messages += 1;
             }
             Record::Message { header, data } => {
                 writer.write_to_known_channel(&header, &data).map_err(w)?;
@@ -135,7 +146,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
             _ => {}
         }
     }
-    report.input_complete = reader.stats().complete && report.damage.is_none();
+    report.damaged_chunks = reader.stats().damaged_chunks.clone();
+    report.input_complete =
+        reader.stats().complete && report.damage.is_none() && report.damaged_chunks.is_empty();
     writer.finish().map_err(werr)?;
     writer
         .into_inner()

@@ -43,21 +43,32 @@ pub fn replay_table(r: &ReplayReport) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<12} {:>8} {:>11} {:>10} {:>9} {:>6} {:>9}  {:>12} {:>12}",
-        "channel", "unit", "rate Hz", "samples", "seconds", "gaps", "missing", "min", "max"
+        "{:<12} {:>8} {:>11} {:>10} {:>9} {:>6} {:>9} {:>8}  {:>12} {:>12}",
+        "channel",
+        "unit",
+        "rate Hz",
+        "samples",
+        "seconds",
+        "gaps",
+        "missing",
+        "non-fin",
+        "min",
+        "max"
     );
+    let finite = |x: Option<f32>| x.map_or_else(|| "-".to_string(), |v| format!("{v:.4}"));
     for (name, t) in &r.channels {
         let _ = writeln!(
             s,
-            "{name:<12} {:>8} {:>11} {:>10} {:>9.3} {:>6} {:>9}  {:>12.4} {:>12.4}",
+            "{name:<12} {:>8} {:>11} {:>10} {:>9.3} {:>6} {:>9} {:>8}  {:>12} {:>12}",
             t.unit,
             t.sample_rate_hz,
             t.samples,
             t.duration_s,
             t.gaps.len(),
             t.missing_samples,
-            t.min,
-            t.max
+            t.non_finite_samples,
+            finite(t.min),
+            finite(t.max)
         );
     }
     for (topic, n) in &r.results {
@@ -65,6 +76,21 @@ pub fn replay_table(r: &ReplayReport) -> String {
     }
     for (kind, n) in &r.ingest_events {
         let _ = writeln!(s, "ingest: {kind}: {n}");
+    }
+    for e in &r.ingest_notes {
+        let _ = writeln!(
+            s,
+            "  {} at {:.6} s: {}: {}",
+            e.channel, e.time_s, e.kind, e.detail
+        );
+    }
+    if r.ingest_notes_left_off > 0 {
+        let _ = writeln!(s, "  ... and {} more", r.ingest_notes_left_off);
+    }
+    if let Some(d) = &r.damage {
+        for c in &d.damaged_chunks {
+            let _ = writeln!(s, "damaged: {c}");
+        }
     }
     for (topic, n) in &r.skipped_topics {
         let _ = writeln!(s, "skipped unknown topic {topic}: {n} messages");
@@ -206,7 +232,7 @@ pub fn run_summary(report: &RunReport) -> String {
 pub fn recover_summary(output: &Path, report: &RecoverReport) -> String {
     let mut s = String::new();
     let span = match (report.first_log_time_ns, report.last_log_time_ns) {
-        (Some(a), Some(b)) => format!(", {:.3} s of data", (b - a) as f64 * 1e-9),
+        (Some(a), Some(b)) => format!(", {:.3} s of data", b.saturating_sub(a) as f64 * 1e-9),
         _ => String::new(),
     };
     let _ = writeln!(
@@ -217,6 +243,16 @@ pub fn recover_summary(output: &Path, report: &RecoverReport) -> String {
         report.metadata,
         report.attachments
     );
+    for c in &report.damaged_chunks {
+        let _ = writeln!(s, "input damage: {c}; the chunks after it were kept");
+    }
+    if report.orphan_messages > 0 {
+        let _ = writeln!(
+            s,
+            "{} messages dropped: their channel was defined in a damaged chunk",
+            report.orphan_messages
+        );
+    }
     match &report.damage {
         Some(d) => {
             let _ = writeln!(s, "input damage: {d}\neverything after it is lost");

@@ -4,6 +4,7 @@
 //! lost is reported. `replay`, `accept`, `export` and `diagnose` read their files here.
 
 use crate::config::RigConfig;
+use crate::pipeline::checks::BlockChecks;
 use crate::pipeline::sources::{CandumpSource, FileSource, McapSource, is_candump};
 use crate::pipeline::{
     Driven, GivenConfig, PipelineError, Processing, SessionResults, SourceEvent, choose_config,
@@ -43,7 +44,28 @@ pub enum ReplayError {
     },
     #[error("{file}: cannot be analysed: {message}")]
     NotAnalysed { file: PathBuf, message: String },
+    /// A block that contradicts its channel (`pipeline::checks`).
+    #[error("{file}: {error}")]
+    Block {
+        file: PathBuf,
+        error: crate::pipeline::checks::BlockError,
+    },
 }
+
+/// One ingest event found by the block checks, for people.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct IngestNote {
+    pub channel: String,
+    pub kind: String,
+    /// Seconds from the first block of the file.
+    pub time_s: f64,
+    pub t_ns: u64,
+    pub count: u64,
+    pub detail: String,
+}
+
+/// Ingest events listed one by one (the rest only counted, in `ingest_events`).
+const INGEST_NOTES: usize = 20;
 
 /// What a replay read, and what it could not.
 #[derive(Clone, Debug, Default, serde::Serialize)]
@@ -61,6 +83,9 @@ pub struct ReplayReport {
     pub results: BTreeMap<String, u64>,
     /// Ingest events (lost frames and the like) per kind, from the recording or the decoder.
     pub ingest_events: BTreeMap<String, u64>,
+    /// The first of the events the block checks found, one by one.
+    pub ingest_notes: Vec<IngestNote>,
+    pub ingest_notes_left_off: u64,
     pub skipped_topics: BTreeMap<String, u64>,
     /// Decoder counts, for candump logs.
     pub decode: Option<DecodeStats>,
@@ -93,6 +118,8 @@ pub struct Damage {
     pub summary: Option<SummaryStats>,
     pub messages_lost: Option<u64>,
     pub explanation: String,
+    /// Chunks skipped whole; the chunks after each were read.
+    pub damaged_chunks: Vec<crate::source::mcap::ChunkDamage>,
 }
 
 /// How to replay.
@@ -183,6 +210,9 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
     let mut recorder: Option<Recorder<BufWriter<File>>> = None;
     let mut messages = Vec::new();
     let mut last_t0_ns = 0;
+    let mut first_t0_ns = None;
+    let mut checks = BlockChecks::default();
+    let mut found = Vec::new();
     let not_analysed = |report: &mut ReplayReport, e: &dyn std::fmt::Display| {
         tracing::warn!(file = %file, "not analysed: {e}");
         report.analysis_error = Some(e.to_string());
@@ -226,19 +256,44 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                 }
             }
             SourceEvent::Block(b) => {
-                report
-                    .channels
-                    .entry(b.channel.clone())
-                    .or_default()
-                    .add(&b);
-                last_t0_ns = last_t0_ns.max(b.t0_ns);
-                if let Some(p) = processing.as_mut()
-                    && let Err(e) = p.push(&b, &mut messages)
-                {
-                    not_analysed(&mut report, &e);
-                    processing = None;
+                let verdict = checks
+                    .check(&b, &mut found)
+                    .map_err(|error| ReplayError::Block {
+                        file: path.to_path_buf(),
+                        error,
+                    })?;
+                let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
+                for e in found.drain(..) {
+                    *report.ingest_events.entry(e.kind.clone()).or_insert(0) += e.count;
+                    if report.ingest_notes.len() < INGEST_NOTES {
+                        report.ingest_notes.push(IngestNote {
+                            time_s: (e.t_ns as f64 - t0 as f64) * 1e-9,
+                            channel: e.channel,
+                            kind: e.kind,
+                            t_ns: e.t_ns,
+                            count: e.count,
+                            detail: e.detail,
+                        });
+                    } else {
+                        report.ingest_notes_left_off += 1;
+                    }
+                }
+                if let Some(used) = verdict.apply(&b) {
+                    report
+                        .channels
+                        .entry(used.channel.clone())
+                        .or_default()
+                        .add(&used);
+                    last_t0_ns = last_t0_ns.max(used.t0_ns);
+                    if let Some(p) = processing.as_mut()
+                        && let Err(e) = p.push(&used, &mut messages)
+                    {
+                        not_analysed(&mut report, &e);
+                        processing = None;
+                    }
                 }
                 if let Some(rec) = recorder.as_mut() {
+                    // re-recorded as read: the checks find the same on the copy
                     rec.write_block(&b)?;
                     for (topic, m) in messages.drain(..) {
                         rec.write_result(topic, &m, b.t0_ns)?;
@@ -284,20 +339,33 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
             let stats = s.stats().clone();
             report.skipped_topics = stats.skipped_topics.clone();
             report.complete = stats.complete && s.error().is_none();
+            let chunks = &stats.damaged_chunks;
             if let Some(e) = s.error() {
                 let summary = summary_stats(path);
                 let lost = summary
                     .as_ref()
                     .map(|s| s.message_count.saturating_sub(stats.messages));
-                let explanation = match (&summary, lost) {
-                    (Some(_), Some(n)) => format!(
+                let explanation = match (e, &summary, lost) {
+                    (McapReadError::Damaged { .. }, Some(_), Some(n)) => format!(
                         "the file's summary lists {} messages; {n} of them could not be read",
                         stats.messages + n
                     ),
-                    _ => "the file has no summary (its writer did not finish): everything after the \
-                          last complete chunk is lost; `spinrig recover` rewrites what is left into a \
-                          valid file"
+                    (McapReadError::Damaged { .. }, _, _) => {
+                        "the file has no summary (its writer did not finish, or the damage broke \
+                         its framing): everything after the last complete chunk is lost; \
+                         `spinrig recover` rewrites what is left into a valid file"
+                            .into()
+                    }
+                    _ => "the message breaks the recording contract; the messages before it were \
+                          read, the rest of the file was not"
                         .into(),
+                };
+                let explanation = match chunks.is_empty() {
+                    true => explanation,
+                    false => format!(
+                        "{explanation}; before it, {} damaged chunk(s) were skipped",
+                        chunks.len()
+                    ),
                 };
                 report.damage = Some(Damage {
                     error: e.to_string(),
@@ -306,6 +374,28 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                     summary,
                     messages_lost: lost,
                     explanation,
+                    damaged_chunks: chunks.clone(),
+                });
+            } else if let Some(first) = chunks.first() {
+                let summary = summary_stats(path);
+                let lost = summary
+                    .as_ref()
+                    .map(|s| s.message_count.saturating_sub(stats.messages));
+                report.damage = Some(Damage {
+                    error: format!("{file}: {first}"),
+                    messages_read: stats.messages,
+                    last_log_time_ns: stats.last_log_time_ns,
+                    explanation: format!(
+                        "{} damaged chunk(s) skipped, every other chunk read{}",
+                        chunks.len(),
+                        lost.map_or(String::new(), |n| format!(
+                            "; the file's summary lists {} messages, {n} of them were in the damaged chunks",
+                            stats.messages + n
+                        ))
+                    ),
+                    summary,
+                    messages_lost: lost,
+                    damaged_chunks: chunks.clone(),
                 });
             }
         }
@@ -321,6 +411,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                     messages_lost: None,
                     explanation: "the log was read up to the bad line; the rest of it was not read"
                         .into(),
+                    damaged_chunks: Vec::new(),
                 });
             }
         }

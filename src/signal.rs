@@ -19,7 +19,7 @@ pub enum ChannelRole {
 
 /// Time of sample `index` of a channel that started at `start_ns`, ns since the Unix epoch.
 pub fn sample_time_ns(start_ns: u64, index: u64, sample_rate_hz: f64) -> u64 {
-    start_ns + (index as f64 * 1e9 / sample_rate_hz).round() as u64
+    start_ns.saturating_add((index as f64 * 1e9 / sample_rate_hz).round() as u64)
 }
 
 /// A run of samples that never arrived.
@@ -42,10 +42,16 @@ pub struct ChannelTally {
     pub first_t0_ns: Option<u64>,
     pub last_t0_ns: u64,
     pub gaps: Vec<Gap>,
-    /// Blocks that started before the end of the previous one (overlap or reordering).
+    /// Blocks that started before the end of the previous one (overlap or reordering);
+    /// behind the pipeline's checks (`pipeline::checks`), which drop or trim them, none.
     pub overlaps: u64,
-    pub min: f32,
-    pub max: f32,
+    /// Smallest and largest finite sample (`None`: none was finite).
+    pub min: Option<f32>,
+    pub max: Option<f32>,
+    /// Samples that were NaN or infinite, kept out of every estimate.
+    pub non_finite_samples: u64,
+    /// Time of the first of them, ns since the Unix epoch.
+    pub first_non_finite_ns: Option<u64>,
     /// Seconds from the first sample to the end of the last.
     pub duration_s: f64,
     /// Samples that never arrived (sum over `gaps`).
@@ -60,8 +66,6 @@ impl ChannelTally {
             self.first_t0_ns = Some(block.t0_ns);
             self.unit = block.unit.clone();
             self.sample_rate_hz = block.sample_rate_hz;
-            self.min = f32::INFINITY;
-            self.max = f32::NEG_INFINITY;
         } else if block.first_sample > self.end_sample {
             self.gaps.push(Gap {
                 first_missing_sample: self.end_sample,
@@ -70,13 +74,31 @@ impl ChannelTally {
         } else if block.first_sample < self.end_sample {
             self.overlaps += 1;
         }
+        let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0u64);
         for &x in &block.samples {
-            self.min = self.min.min(x);
-            self.max = self.max.max(x);
+            if x.is_finite() {
+                lo = lo.min(x);
+                hi = hi.max(x);
+            } else {
+                bad += 1;
+            }
+        }
+        if lo <= hi {
+            self.min = Some(self.min.map_or(lo, |m| m.min(lo)));
+            self.max = Some(self.max.map_or(hi, |m| m.max(hi)));
+        }
+        if bad > 0 {
+            self.non_finite_samples += bad;
+            if self.first_non_finite_ns.is_none()
+                && let Some(i) = block.samples.iter().position(|x| !x.is_finite())
+            {
+                self.first_non_finite_ns =
+                    Some(sample_time_ns(block.t0_ns, i as u64, block.sample_rate_hz));
+            }
         }
         self.blocks += 1;
         self.samples += n;
-        self.end_sample = self.end_sample.max(block.first_sample + n);
+        self.end_sample = self.end_sample.max(block.first_sample.saturating_add(n));
         self.last_t0_ns = block.t0_ns;
         self.missing_samples = self.gaps.iter().map(|g| g.missing_samples).sum();
         if let Some(first) = self.first_sample

@@ -771,7 +771,7 @@ fn behind_the_source_the_analysis_skips_blocks_and_the_recording_keeps_them_all(
 }
 
 #[test]
-fn a_can_interface_missing_at_start_is_reported_to_systemd_and_retried() {
+fn a_can_interface_missing_at_start_is_ready_waiting_and_retried() {
     let dir = tempfile::tempdir().unwrap();
     let (sock, sock_path) = common::notify_socket(dir.path());
     let child = common::spinrig()
@@ -798,13 +798,16 @@ fn a_can_interface_missing_at_start_is_reported_to_systemd_and_retried() {
             seen.push(String::from_utf8_lossy(&buf[..n]).to_string());
         }
     }
+    let term = Instant::now();
     signal(child.id(), "TERM");
     let out = child.wait_with_output().unwrap();
+    let stop_s = term.elapsed().as_secs_f64();
     assert_eq!(out.status.code(), Some(0));
     while let Ok(n) = sock.recv(&mut buf) {
         seen.push(String::from_utf8_lossy(&buf[..n]).to_string());
     }
-    println!("notifications: {seen:?}");
+    println!("notifications: {seen:?}; SIGTERM to exit {stop_s:.3} s");
+    assert!(stop_s < 1.0, "SIGTERM took {stop_s} s");
     let attempts = String::from_utf8_lossy(&out.stderr)
         .matches("still not available")
         .count();
@@ -814,12 +817,13 @@ fn a_can_interface_missing_at_start_is_reported_to_systemd_and_retried() {
     assert!(attempts >= 2, "retried every 0.2 s: {attempts}");
     assert!(
         seen.iter()
-            .any(|m| m.starts_with("STATUS=source failed: CAN interface 'spinrig-test0'")),
+            .any(|m| m.starts_with("STATUS=waiting for the source: CAN interface 'spinrig-test0'")),
         "{seen:?}"
     );
+    // up and waiting: a Type=notify start does not time out and loop
     assert!(
-        !seen.iter().any(|m| m.contains("READY=1")),
-        "not ready without its source"
+        seen.iter().any(|m| m.contains("READY=1")),
+        "ready while it waits for its interface: {seen:?}"
     );
     assert!(seen.iter().any(|m| m.contains("STOPPING=1")));
     // nothing was acquired, so nothing was recorded

@@ -380,5 +380,11 @@ fn accept_exits_2_on_a_run_up_with_neither_tacho_nor_1x_line() {
         err.contains("quiet.mcap") && err.contains("neither tacho edges nor a 1X line"),
         "{err}"
     );
-    assert!(out.stdout.is_empty());
+    // the report says so too, and judges nothing
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("NOT ANALYSABLE"), "{table}");
+    assert!(
+        !table.contains("ACCEPTED") && !table.contains("REJECTED"),
+        "{table}"
+    );
 }

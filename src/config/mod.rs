@@ -15,6 +15,7 @@ mod check_sessions;
 mod operation;
 mod validate;
 
+pub(crate) use validate::LIMITS;
 pub(crate) use validate::Validator;
 
 pub use acquisition::{

@@ -4,8 +4,9 @@
 use super::{DaemonError, RunReport};
 use crate::analysis::ResultMessage;
 use crate::live::LiveView;
+use crate::pipeline::checks::{BlockChecks, Verdict};
 use crate::pipeline::{ChosenConfig, Processing, SessionResults};
-use crate::proto::SampleBlock;
+use crate::proto::{IngestEvent, SampleBlock};
 use crate::record::Recorder;
 use crate::session::Session;
 use std::fs::File;
@@ -27,9 +28,13 @@ pub struct Acquisition {
     blocks: u64,
     skipped: u64,
     messages: Vec<(&'static str, ResultMessage)>,
-    /// Set when the processing failed (a contradiction of source and config): the blocks are
-    /// still recorded, no longer analysed.
+    /// Set when the processing failed (a contradiction of source and config, or a block
+    /// that contradicts its channel): the blocks are still recorded, no longer analysed.
     analysis_error: Option<String>,
+    checks: BlockChecks,
+    found: Vec<IngestEvent>,
+    /// Kinds of check events already logged, per channel (the rest are counted).
+    logged: std::collections::BTreeSet<(String, String)>,
 }
 
 impl Acquisition {
@@ -60,25 +65,54 @@ impl Acquisition {
             skipped: 0,
             messages: Vec::new(),
             analysis_error: None,
+            checks: BlockChecks::default(),
+            found: Vec::new(),
+            logged: Default::default(),
         })
     }
 
-    /// Records a block (every block reaches the file, analysed or not).
-    pub(super) fn record(
+    /// A block checked against its channel (`pipeline::checks`), recorded and shown live
+    /// (every block that keeps the recording contract reaches the file, analysed or not);
+    /// what to analyse of it (`None`: nothing).
+    pub(super) fn ingest(
         &mut self,
         b: &SampleBlock,
+        live: &mut Option<LiveView>,
         report: &mut RunReport,
-    ) -> Result<(), DaemonError> {
+    ) -> Result<Option<Verdict>, DaemonError> {
+        let verdict = match self.checks.check(b, &mut self.found) {
+            Ok(v) => v,
+            Err(e) => {
+                // it breaks the recording contract, so it cannot be recorded; the session's
+                // analysis stops, its recording goes on, and the run ends with exit 2
+                report.rejected_blocks += 1;
+                if self.analysis_error.is_none() {
+                    tracing::error!("the session is recorded but no longer analysed: {e}");
+                    self.analysis_error = Some(e.to_string());
+                }
+                report.source_error.get_or_insert_with(|| e.to_string());
+                return Ok(None);
+            }
+        };
         self.last_t0_ns = b.t0_ns;
         self.recorder.write_block(b)?;
         self.blocks += 1;
         report.blocks += 1;
         report.samples += b.samples.len() as u64;
-        Ok(())
+        if let Some(l) = live.as_mut() {
+            l.block(b)?;
+        }
+        for e in self.found.drain(..) {
+            report.ingest_events += e.count;
+            if self.logged.insert((e.channel.clone(), e.kind.clone())) {
+                tracing::warn!(channel = %e.channel, kind = %e.kind, "{} (further ones are counted)", e.detail);
+            }
+        }
+        Ok(Some(verdict))
     }
 
-    /// One block: recorded, shown, and analysed unless `analyse` is false (the loop is
-    /// behind), the results recorded and shown.
+    /// One block: checked, recorded, shown, and analysed unless `analyse` is false (the loop
+    /// is behind), the results recorded and shown.
     pub fn block(
         &mut self,
         b: &SampleBlock,
@@ -86,16 +120,18 @@ impl Acquisition {
         live: &mut Option<LiveView>,
         report: &mut RunReport,
     ) -> Result<(), DaemonError> {
-        self.record(b, report)?;
-        if let Some(l) = live.as_mut() {
-            l.block(b)?;
-        }
-        if !analyse || self.analysis_error.is_some() {
+        let Some(verdict) = self.ingest(b, live, report)? else {
+            return Ok(());
+        };
+        if self.analysis_error.is_some() || !analyse {
             self.skipped += 1;
             report.skipped_analysis += 1;
             return Ok(());
         }
-        if let Err(e) = self.processing.push(b, &mut self.messages) {
+        let Some(used) = verdict.apply(b) else {
+            return Ok(());
+        };
+        if let Err(e) = self.processing.push(&used, &mut self.messages) {
             tracing::error!("the session is recorded but no longer analysed: {e}");
             self.analysis_error = Some(e.to_string());
         }

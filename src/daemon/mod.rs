@@ -36,6 +36,8 @@ const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
 /// Capacity of the source's channel, in feed items (blocks): about 7 s of three 51.2 kHz
 /// channels in 1024-sample blocks.
 const CHANNEL_CAPACITY: usize = 1024;
+/// How long a stopping daemon waits for its source thread to notice.
+const SOURCE_STOP: Duration = Duration::from_millis(300);
 
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
@@ -117,8 +119,12 @@ pub struct RunReport {
     pub results_messages: u64,
     /// Blocks recorded but not analysed because the analysis fell behind.
     pub skipped_analysis: u64,
-    /// Ingest events (lost, out-of-order frames...) recorded on `/spinrig/ingest`.
+    /// Ingest events: lost, out-of-order frames... (recorded on `/spinrig/ingest`), and what
+    /// the block checks found (non-finite samples, duplicated blocks...).
     pub ingest_events: u64,
+    /// Blocks that contradicted their channel (a rate or unit that changed): not recorded,
+    /// the session no longer analysed, the run's exit 2.
+    pub rejected_blocks: u64,
     /// Times the source failed while running (each one logged and reported to systemd).
     pub source_failures: u64,
     /// A failure that ended the source for good (a damaged replay file); the run exits 2.
@@ -360,15 +366,22 @@ pub async fn run_with_source(
                     }
                     SourceEvent::Recorded { .. } => {}
                     SourceEvent::Failed { message, retrying } => {
+                        if retrying && !ready {
+                            // a CAN interface missing at start: the daemon is up and waits
+                            // for it (a Type=notify start must not time out and loop)
+                            ready = true;
+                            notify(sd_notify::NotifyState::Ready);
+                        }
                         report.source_failures += 1;
                         if !retrying {
                             report.source_error = Some(message.clone());
                         }
                         tracing::error!(retrying, "source failed: {message}");
-                        status = format!(
-                            "source failed: {message}{}",
-                            if retrying { "; retrying" } else { "" }
-                        );
+                        status = match (retrying, current.is_some() || report.blocks > 0) {
+                            (true, false) => format!("waiting for the source: {message}; retrying"),
+                            (true, true) => format!("source failed: {message}; retrying"),
+                            (false, _) => format!("source failed: {message}"),
+                        };
                         notify(sd_notify::NotifyState::Status(&status));
                         // what was recorded stays a whole, valid file
                         if let Some(c) = current.take() {
@@ -412,7 +425,9 @@ pub async fn run_with_source(
     rx.close();
     while let Some(feed) = rx.recv().await {
         match (feed, current.as_mut()) {
-            (SourceEvent::Block(b), Some(c)) => c.record(&b, &mut report)?,
+            (SourceEvent::Block(b), Some(c)) => {
+                c.ingest(&b, &mut None, &mut report)?;
+            }
             (SourceEvent::Ingest(e), Some(c)) => {
                 c.recorder.write("/spinrig/ingest", &e, e.t_ns)?;
                 report.ingest_events += e.count;
@@ -427,7 +442,17 @@ pub async fn run_with_source(
         t.abort();
     }
     if let Some(t) = sim_thread {
-        let _ = t.join();
+        // the source thread ends at its next send; one that sleeps (a slow replay) or reads
+        // is not waited for long: SIGTERM ends the daemon within a second
+        let until = Instant::now() + SOURCE_STOP;
+        while !t.is_finished() && Instant::now() < until {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        if t.is_finished() {
+            let _ = t.join();
+        } else {
+            tracing::debug!("the source thread is still busy; not waited for");
+        }
     }
     if let Some(l) = live {
         report.live_messages = l.published();

@@ -37,6 +37,10 @@ pub enum Rejection {
     },
     /// A gap in either stream inside the record.
     Gap,
+    /// NaN or infinite samples inside the record (a sensor or DAQ fault).
+    NonFinite {
+        samples: usize,
+    },
     LowCoherence {
         worst: f64,
         at_hz: f64,
@@ -61,6 +65,9 @@ impl Rejection {
                 format!("peak force {peak_n:.1} N outside the configured limits")
             }
             Rejection::Gap => "samples missing inside the record".into(),
+            Rejection::NonFinite { samples } => {
+                format!("{samples} NaN or infinite samples inside the record")
+            }
             Rejection::LowCoherence { worst, at_hz } => {
                 format!("coherence {worst:.3} at {at_hz:.0} Hz, under the limit")
             }
@@ -192,7 +199,17 @@ fn judge(r: &mut HitRecord, s: &TriggerSettings, fs: f64) {
     r.peak_force_n = peak;
     let clip_f = 0.99 * s.force_range_n;
     let clip_x = 0.99 * s.response_range;
-    r.rejection = if r.force.iter().any(|v| v.abs() >= clip_f) {
+    let non_finite = r
+        .force
+        .iter()
+        .chain(&r.response)
+        .filter(|v| !v.is_finite())
+        .count();
+    r.rejection = if non_finite > 0 {
+        Some(Rejection::NonFinite {
+            samples: non_finite,
+        })
+    } else if r.force.iter().any(|v| v.abs() >= clip_f) {
         Some(Rejection::ForceOverload)
     } else if r.response.iter().any(|v| v.abs() >= clip_x) {
         Some(Rejection::ResponseOverload)

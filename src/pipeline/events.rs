@@ -65,13 +65,20 @@ pub trait Source: Iterator<Item = SourceEvent> {
 }
 
 /// Sleeps so that data time `t_ns` is not delivered before its wall-clock moment, at
-/// `speed` times real time.
+/// `speed` times real time. A stamp more than `MAX_STEP_NS` past the latest one (a clock that
+/// jumped, a block stamped years ahead) is not waited for: the pacing goes on from it.
 #[derive(Clone, Debug)]
 pub struct Pacer {
     speed: f64,
     start_wall: Instant,
     start_data_ns: Option<u64>,
+    latest_ns: u64,
+    /// A stamp that jumped ahead, not yet followed by another.
+    jumped_to: Option<u64>,
 }
+
+/// The largest step of data time a pacer waits for between two events.
+pub const MAX_STEP_NS: u64 = 1_000_000_000;
 
 impl Default for Pacer {
     fn default() -> Self {
@@ -90,11 +97,39 @@ impl Pacer {
             },
             start_wall: Instant::now(),
             start_data_ns: None,
+            latest_ns: 0,
+            jumped_to: None,
         }
     }
 
     pub fn wait_until(&mut self, t_ns: u64) {
         let start = *self.start_data_ns.get_or_insert(t_ns);
+        if self.latest_ns == 0 {
+            self.latest_ns = t_ns;
+        }
+        if t_ns > self.latest_ns.saturating_add(MAX_STEP_NS) {
+            // a jump: one stamp out of line is not waited for; a second one just after it
+            // means the clock itself moved, and the pacing goes on from there
+            match self.jumped_to {
+                Some(j) if t_ns >= j && t_ns - j <= MAX_STEP_NS => {
+                    tracing::debug!(
+                        jump_s = (j - self.latest_ns) as f64 * 1e-9,
+                        "time stamps jumped forward; pacing goes on from the new stamps"
+                    );
+                    self.start_data_ns = Some(start.saturating_add(j - self.latest_ns));
+                    self.latest_ns = t_ns;
+                    self.jumped_to = None;
+                }
+                _ => {
+                    self.jumped_to = Some(t_ns);
+                    return;
+                }
+            }
+        } else {
+            self.jumped_to = None;
+            self.latest_ns = self.latest_ns.max(t_ns);
+        }
+        let start = self.start_data_ns.unwrap_or(start);
         let due = Duration::from_secs_f64(t_ns.saturating_sub(start) as f64 * 1e-9 / self.speed);
         let now = self.start_wall.elapsed();
         if due > now {
@@ -207,6 +242,27 @@ mod tests {
                 .collect::<Vec<_>>()
                 .into_iter(),
         )
+    }
+
+    #[test]
+    fn a_block_stamped_years_ahead_is_not_waited_for() {
+        let (t0, years) = (1_000_000_000_000, 3 * 365 * 86_400 * 1_000_000_000);
+        // one stamp out of line: not waited for, the pacing goes on
+        let mut p = Pacer::new(1.0);
+        let started = Instant::now();
+        p.wait_until(t0);
+        p.wait_until(t0 + years);
+        p.wait_until(t0 + 100_000_000);
+        let waited = started.elapsed().as_secs_f64();
+        assert!((0.09..0.4).contains(&waited), "waited {waited} s");
+        // the clock itself jumped: the pacing goes on from the new stamps
+        let mut p = Pacer::new(1.0);
+        let started = Instant::now();
+        p.wait_until(t0);
+        p.wait_until(t0 + years);
+        p.wait_until(t0 + years + 100_000_000);
+        let waited = started.elapsed().as_secs_f64();
+        assert!((0.09..0.4).contains(&waited), "waited {waited} s");
     }
 
     #[test]

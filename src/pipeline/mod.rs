@@ -9,6 +9,7 @@
 //! analysis' rate, and a channel the processing needs that the recording lacks, or whose unit
 //! differs from the config's, is a `PipelineError::Contradiction`.
 
+pub mod checks;
 pub mod config;
 pub mod events;
 pub mod sources;
@@ -252,6 +253,11 @@ impl Processing {
                 }
             }
             Analysis::Runup(a) => {
+                if checks::non_finite(&b.samples).is_some() {
+                    // left out of the speed, the orders and the waterfall: a gap to them
+                    // (the checks counted it as an ingest event)
+                    return Ok(());
+                }
                 let from = out.len();
                 a.push(b, out);
                 if !self.emit {

@@ -1,7 +1,9 @@
 //! Streaming reader of spinrig recordings (MCAP): sample blocks, other messages, metadata and
-//! attachments in file order, with memory bounded by the largest chunk. On a damaged file it
-//! yields every complete chunk, then says where the damage is and, when the file still has its
-//! summary, how much was lost.
+//! attachments in file order, with memory bounded by the largest chunk. A chunk that fails its
+//! CRC or does not decompress is skipped whole and listed (`ReadStats::damaged_chunks`), and
+//! the chunks after it are read; where the file's framing itself is broken (a torn end, a
+//! damaged record length) it stops, says where, and, when the file still has its summary, how
+//! much was lost.
 
 use crate::proto::SampleBlock;
 use crate::record::DAQ_PREFIX;
@@ -37,6 +39,16 @@ pub enum McapReadError {
         log_time_ns: u64,
         schema: String,
         message: String,
+    },
+    #[error(
+        "{file}: message {sequence} on '{topic}' (log time {log_time_ns} ns) is a block of channel '{channel}': a /daq/ topic carries its own channel's blocks"
+    )]
+    WrongChannel {
+        file: PathBuf,
+        topic: String,
+        sequence: u32,
+        log_time_ns: u64,
+        channel: String,
     },
     #[error("{file}: topic '{topic}' must carry protobuf {expected}, it carries {found}")]
     WrongSchema {
@@ -81,6 +93,28 @@ pub struct ReadStats {
     pub last_log_time_ns: Option<u64>,
     /// The file ended with its summary and footer.
     pub complete: bool,
+    /// Chunks skipped because they were damaged (the chunks after them were read).
+    pub damaged_chunks: Vec<ChunkDamage>,
+}
+
+/// A chunk skipped whole: where it is, the time its messages spanned, what was wrong.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ChunkDamage {
+    /// Byte offset of the chunk record in the file.
+    pub offset: u64,
+    pub message_start_time_ns: u64,
+    pub message_end_time_ns: u64,
+    pub message: String,
+}
+
+impl std::fmt::Display for ChunkDamage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the chunk at byte {} (messages logged from {} to {} ns) is damaged and was skipped: {}",
+            self.offset, self.message_start_time_ns, self.message_end_time_ns, self.message
+        )
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -100,6 +134,8 @@ pub struct McapReader<R> {
     schemas: HashMap<u16, (String, String)>,
     channels: HashMap<u16, ChannelInfo>,
     stats: ReadStats,
+    /// The records of the chunk being read.
+    pending: std::collections::VecDeque<Record<'static>>,
     done: bool,
 }
 
@@ -116,8 +152,11 @@ impl McapReader<BufReader<File>> {
 impl<R: Read> McapReader<R> {
     /// Reads a recording from `source`; `name` names it in errors.
     pub fn new(source: R, name: &Path) -> Self {
+        // chunks come whole and are opened here, so that a damaged one is skipped alone; the
+        // chunk CRCs cover the messages (the data section CRC would only fail again at the end)
         let options = LinearReaderOptions::default()
-            .with_prevalidate_chunk_crcs(true)
+            .with_emit_chunks(true)
+            .with_validate_data_section_crc(false)
             .with_record_length_limit(1 << 30);
         Self {
             file: name.to_path_buf(),
@@ -126,6 +165,7 @@ impl<R: Read> McapReader<R> {
             schemas: HashMap::new(),
             channels: HashMap::new(),
             stats: ReadStats::default(),
+            pending: Default::default(),
             done: false,
         }
     }
@@ -145,10 +185,16 @@ impl<R: Read> McapReader<R> {
 
     /// The next raw record, owned; `None` at the end of the file.
     pub fn next_record(&mut self) -> Option<Result<Record<'static>, McapReadError>> {
+        if let Some(r) = self.pending.pop_front() {
+            return Some(Ok(r));
+        }
         if self.done {
             return None;
         }
         loop {
+            if let Some(r) = self.pending.pop_front() {
+                return Some(Ok(r));
+            }
             let event = match self.reader.next_event() {
                 None => {
                     self.done = true;
@@ -187,11 +233,44 @@ impl<R: Read> McapReader<R> {
                             return Some(Err(self.damaged(format!("bad record: {e}"))));
                         }
                     };
-                    if matches!(record, Record::Footer(_)) {
-                        self.stats.complete = true;
+                    match record {
+                        Record::Footer(_) => self.stats.complete = true,
+                        Record::Chunk { header, data } => {
+                            let end = self.stats.bytes_read;
+                            self.open_chunk(header, &data, end);
+                            continue;
+                        }
+                        _ => {}
                     }
                     return Some(Ok(record));
                 }
+            }
+        }
+    }
+
+    /// Queues the records of a chunk that ends at byte `end`, or lists it as damaged.
+    fn open_chunk(&mut self, header: mcap::records::ChunkHeader, data: &[u8], end: u64) {
+        let (start_ns, end_ns) = (header.message_start_time, header.message_end_time);
+        // opcode and length, the header's fixed fields and its compression string, the data
+        let record_len = 9 + 40 + header.compression.len() as u64 + data.len() as u64;
+        let mut records = Vec::new();
+        let read = mcap::read::ChunkReader::new(header, data).and_then(|chunk| {
+            for r in chunk {
+                records.push(r?.into_owned());
+            }
+            Ok(())
+        });
+        match read {
+            Ok(()) => self.pending.extend(records),
+            Err(e) => {
+                let damage = ChunkDamage {
+                    offset: end.saturating_sub(record_len),
+                    message_start_time_ns: start_ns,
+                    message_end_time_ns: end_ns,
+                    message: e.to_string(),
+                };
+                tracing::warn!(file = %self.file.display(), "{damage}");
+                self.stats.damaged_chunks.push(damage);
             }
         }
     }
@@ -240,6 +319,17 @@ impl<R: Read> McapReader<R> {
                         }));
                     }
                     match crate::proto::decode_sample_block(data.as_ref()) {
+                        Ok(block) if channel.topic[DAQ_PREFIX.len()..] != block.channel => {
+                            let topic = channel.topic.clone();
+                            self.done = true;
+                            Some(Err(McapReadError::WrongChannel {
+                                file: self.file.clone(),
+                                topic,
+                                sequence: header.sequence,
+                                log_time_ns: header.log_time,
+                                channel: block.channel,
+                            }))
+                        }
                         Ok(block) => Some(Ok(Item::Block(block))),
                         Err(e) => {
                             let channel = channel.clone();

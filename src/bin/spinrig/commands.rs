@@ -216,7 +216,7 @@ pub fn diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
 }
 
 pub fn accept(args: &AcceptArgs) -> Result<(), Failure> {
-    let report = spinrig::accept::accept(&args.files, &args.config.given()?)?;
+    let mut report = spinrig::accept::accept(&args.files, &args.config.given()?);
     if let Some(out) = &args.junit {
         spinrig::output::write_staged(out, report.junit().as_bytes())
             .map_err(|e| Failure::write(out, &e))?;
@@ -225,6 +225,11 @@ pub fn accept(args: &AcceptArgs) -> Result<(), Failure> {
         print_json(&report)?;
     } else {
         out!("{}", report.table());
+    }
+    // a file that could not be judged is bad input (or the machine's fault), not a failed
+    // check: the first such error gives the exit code, after the report of every file
+    if !report.errors.is_empty() {
+        return Err(report.errors.swap_remove(0).into());
     }
     match report.passed {
         true => Ok(()),
