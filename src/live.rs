@@ -16,6 +16,29 @@ use std::sync::Arc;
 /// Topic prefix of the decimated raw channels.
 pub const LIVE_PREFIX: &str = "/live/";
 
+/// Bytes of messages the server may queue for one client (the oldest are dropped beyond it):
+/// what bounds the daemon's memory whatever its clients do.
+const CLIENT_QUEUE_BYTES: usize = 512 << 10;
+
+/// How long a stopping daemon waits for its clients to take the close.
+const STOP_WAIT: std::time::Duration = std::time::Duration::from_millis(300);
+
+/// Messages a client's queue holds: `CLIENT_QUEUE_BYTES` of the largest message, a raw
+/// display block (`display_rate_hz` x `display_block_s` float samples).
+fn client_backlog(config: &LiveSection) -> usize {
+    let samples = (config.display_rate_hz * config.display_block_s).clamp(1.0, 1e9);
+    let bytes = 64.0 + 4.0 * samples;
+    ((CLIENT_QUEUE_BYTES as f64 / bytes) as usize).clamp(8, 1024)
+}
+
+/// Whether `host` keeps the live view on this machine.
+fn is_loopback(host: &str) -> bool {
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum LiveError {
     #[error("live view: cannot listen on {host}:{port} (daemon.live.host/port): {message}")]
@@ -52,8 +75,22 @@ impl LiveView {
     /// Starts the server (on the current tokio runtime).
     pub async fn start(config: &LiveSection, rig: &str) -> Result<Self, LiveError> {
         let context = Context::new();
+        if !is_loopback(&config.host) {
+            tracing::warn!(
+                host = %config.host,
+                "the live view listens beyond this machine and has no authentication: anyone \
+                 who reaches the port sees the rig's data (keep daemon.live.host = \"127.0.0.1\" \
+                 and use an SSH tunnel)"
+            );
+        }
+        let backlog = client_backlog(config);
+        tracing::debug!(
+            messages = backlog,
+            "live view: each client's queue; a slow client loses its oldest messages"
+        );
         let server = WebSocketServer::new()
             .name(format!("spinrig {rig}"))
+            .message_backlog_size(backlog)
             .context(&context)
             .bind(config.host.clone(), config.port)
             .start()
@@ -189,9 +226,15 @@ impl LiveView {
     }
 
     /// Stops the server, closing the clients' connections.
+    /// Stops the server; clients that do not take the close (they never read) are not
+    /// waited for beyond `STOP_WAIT`.
     pub async fn stop(mut self) {
-        if let Some(s) = self.server.take() {
-            s.stop().wait().await;
+        if let Some(s) = self.server.take()
+            && tokio::time::timeout(STOP_WAIT, s.stop().wait())
+                .await
+                .is_err()
+        {
+            tracing::debug!("live view: clients did not close in time; not waited for");
         }
     }
 }
@@ -203,4 +246,21 @@ fn send(channel: &RawChannel, message: &[u8], log_time_ns: u64) {
             log_time: Some(log_time_ns),
         },
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_client_queue_holds_about_half_a_megabyte_of_the_largest_message() {
+        let mut c = LiveSection::default();
+        assert_eq!(client_backlog(&c), 606); // 200-sample blocks of 864 bytes
+        c.display_rate_hz = 51_200.0;
+        assert_eq!(client_backlog(&c), 25); // 5120-sample blocks of 20.5 kB
+        c.display_rate_hz = 1e7;
+        assert_eq!(client_backlog(&c), 8);
+        assert!(is_loopback("127.0.0.1") && is_loopback("::1") && is_loopback("localhost"));
+        assert!(!is_loopback("0.0.0.0") && !is_loopback("192.168.1.20"));
+    }
 }

@@ -138,6 +138,35 @@ impl LiveClient {
         }
     }
 
+    /// Reads until channels of the raw display (`/live/...`) are advertised, or `limit_s`
+    /// passed, and subscribes to every channel advertised until then.
+    fn subscribe_everything(&mut self, limit_s: f64) {
+        let start = Instant::now();
+        let mut next_sub = 1u32;
+        while start.elapsed().as_secs_f64() < limit_s {
+            let Ok(Ws::Text(text)) = self.ws.read() else {
+                continue;
+            };
+            let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+            if v["op"] != "advertise" {
+                continue;
+            }
+            let mut subs = Vec::new();
+            for c in v["channels"].as_array().unwrap() {
+                let id = c["id"].as_u64().unwrap();
+                self.topics
+                    .insert(id, c["topic"].as_str().unwrap().to_string());
+                subs.push(serde_json::json!({"id": next_sub, "channelId": id}));
+                next_sub += 1;
+            }
+            let op = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+            self.ws.send(Ws::text(op.to_string())).unwrap();
+            if self.topics.values().any(|t| t.starts_with("/live/")) {
+                return;
+            }
+        }
+    }
+
     /// Reads until a message of every topic in `wanted` came, or `limit_s` passed.
     fn receive(
         &mut self,
@@ -222,6 +251,7 @@ fn start_live(
         ])
         .arg(sessions)
         .args(args)
+        .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     if let Some(path) = notify_socket {
         command
@@ -828,4 +858,39 @@ fn a_can_interface_missing_at_start_is_ready_waiting_and_retried() {
     assert!(seen.iter().any(|m| m.contains("STOPPING=1")));
     // nothing was acquired, so nothing was recorded
     assert!(mcap_files_if_any(&dir.path().join("sessions")).is_empty());
+}
+
+#[test]
+fn a_hundred_live_clients_that_never_read_leave_the_daemon_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let (child, port, _log) = start_live(
+        &[
+            "--json",
+            "--duration",
+            "25",
+            "--set",
+            "daemon.live.display_rate_hz=51200",
+            "--set",
+            "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=3000.0},{hold_s=60.0}]",
+        ],
+        &dir.path().join("sessions"),
+        None,
+    );
+    // each subscribes to every channel, the raw ones at the full 51.2 kHz, and never reads
+    let mut clients: Vec<LiveClient> = (0..100).map(|_| LiveClient::connect(port)).collect();
+    for c in &mut clients {
+        c.subscribe_everything(10.0);
+    }
+    let subscribed = clients.iter().filter(|c| !c.topics.is_empty()).count();
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rss = report["peak_rss_mb"].as_f64().unwrap();
+    println!(
+        "{subscribed} never-reading clients at 51.2 kHz for 25 s: peak RSS {rss:.1} MB, {} messages published",
+        report["live_messages"]
+    );
+    assert_eq!(subscribed, 100);
+    assert!(rss < 128.0, "peak RSS {rss} MB");
+    drop(clients);
 }

@@ -50,6 +50,11 @@ impl Acquisition {
         dir: &Path,
     ) -> Result<Self, DaemonError> {
         let path = file_for(dir, &session, 1);
+        // a directory that vanished since the last session is made again
+        std::fs::create_dir_all(dir).map_err(|source| crate::record::RecordError::Create {
+            file: dir.to_path_buf(),
+            source,
+        })?;
         let recorder = Recorder::create(&path, &session)?;
         tracing::info!(file = %path.display(), test = ?session.test, "recording");
         Ok(Self {
@@ -146,7 +151,23 @@ impl Acquisition {
     /// Closes the current file and continues in the next (SIGHUP).
     pub(super) fn next_file(&mut self) -> Result<(), DaemonError> {
         let next = file_for(&self.dir, &self.session, self.file_index + 1);
-        let recorder = Recorder::create(&next, &self.session)?;
+        let recorder = match Recorder::create(&next, &self.session) {
+            Err(crate::record::RecordError::Create { source, .. })
+                if source.kind() == std::io::ErrorKind::NotFound =>
+            {
+                // the record directory vanished while the daemon ran: made again, the
+                // session goes on in it (the file being closed stays where it was opened)
+                tracing::warn!(dir = %self.dir.display(), "the record directory is gone; making it again");
+                std::fs::create_dir_all(&self.dir).map_err(|source| {
+                    crate::record::RecordError::Create {
+                        file: self.dir.clone(),
+                        source,
+                    }
+                })?;
+                Recorder::create(&next, &self.session)?
+            }
+            other => other?,
+        };
         let stats = std::mem::replace(&mut self.recorder, recorder).finish()?;
         tracing::info!(file = %self.path.display(), blocks = stats.blocks, "session file closed (SIGHUP)");
         self.files.push(self.path.display().to_string());

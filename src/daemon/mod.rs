@@ -306,134 +306,151 @@ pub async fn run_with_source(
     let mut ready = false;
     let mut status = String::from("waiting for the source");
     let mut behind = 0u64;
-    loop {
-        tokio::select! {
-            feed = rx.recv() => {
-                let Some(feed) = feed else { break };
-                match feed {
-                    SourceEvent::Opened(what) => {
-                        if !ready {
-                            ready = true;
-                            notify(sd_notify::NotifyState::Ready);
+    // the loop and the drain; on a failure (a full disk, a vanished directory) the session
+    // is still finished as far as the machine allows before the error ends the run
+    let outcome: Result<(), DaemonError> = async {
+        loop {
+            tokio::select! {
+                feed = rx.recv() => {
+                    let Some(feed) = feed else { break };
+                    match feed {
+                        SourceEvent::Opened(what) => {
+                            if !ready {
+                                ready = true;
+                                notify(sd_notify::NotifyState::Ready);
+                            }
+                            status = format!("{what} open");
+                            notify(sd_notify::NotifyState::Status(&status));
+                            tracing::info!(source = %what, "source open");
                         }
-                        status = format!("{what} open");
-                        notify(sd_notify::NotifyState::Status(&status));
-                        tracing::info!(source = %what, "source open");
-                    }
-                    SourceEvent::Session(session) => {
-                        if let Some(c) = current.take() {
-                            c.finish(&mut live, &mut report)?;
+                        SourceEvent::Session(session) => {
+                            if let Some(c) = current.take() {
+                                c.finish(&mut live, &mut report)?;
+                            }
+                            let processing = match prepared.take() {
+                                Some(p) if p.session().test == session.test
+                                    && p.session().points() == session.points() => p,
+                                _ => processing_for(&session)?,
+                            };
+                            current = Some(Acquisition::with_processing(*session, processing, &options.record_dir)?);
                         }
-                        let processing = match prepared.take() {
-                            Some(p) if p.session().test == session.test
-                                && p.session().points() == session.points() => p,
-                            _ => processing_for(&session)?,
-                        };
-                        current = Some(Acquisition::with_processing(*session, processing, &options.record_dir)?);
-                    }
-                    SourceEvent::NoSession(reason) => {
-                        // an external writer's recording: recorded and analysed as a session
-                        // of the daemon's own rig
-                        tracing::warn!("{reason}; taken as a session of the daemon's rig '{}'", config.rig.name);
-                        if let Some(c) = current.take() {
-                            c.finish(&mut live, &mut report)?;
+                        SourceEvent::NoSession(reason) => {
+                            // an external writer's recording: recorded and analysed as a session
+                            // of the daemon's own rig
+                            tracing::warn!("{reason}; taken as a session of the daemon's rig '{}'", config.rig.name);
+                            if let Some(c) = current.take() {
+                                c.finish(&mut live, &mut report)?;
+                            }
+                            let session = Session::from_config(config, config_toml, "mcap", 0);
+                            let processing = Processing::new(&own, &session, true)?;
+                            current = Some(Acquisition::with_processing(session, processing, &options.record_dir)?);
                         }
-                        let session = Session::from_config(config, config_toml, "mcap", 0);
-                        let processing = Processing::new(&own, &session, true)?;
-                        current = Some(Acquisition::with_processing(session, processing, &options.record_dir)?);
-                    }
-                    SourceEvent::Block(b) => {
-                        let Some(c) = current.as_mut() else { continue };
-                        let analyse = rx.len() <= MAX_BACKLOG;
-                        if !analyse && behind == 0 {
-                            tracing::warn!(backlog = rx.len(), "analysis behind: blocks are recorded but not analysed until it catches up");
+                        SourceEvent::Block(b) => {
+                            let Some(c) = current.as_mut() else { continue };
+                            let analyse = rx.len() <= MAX_BACKLOG;
+                            if !analyse && behind == 0 {
+                                tracing::warn!(backlog = rx.len(), "analysis behind: blocks are recorded but not analysed until it catches up");
+                            }
+                            if analyse && behind > 0 {
+                                tracing::warn!(skipped_blocks = behind, "analysis caught up");
+                                behind = 0;
+                            }
+                            behind += u64::from(!analyse);
+                            c.block(&b, analyse, &mut live, &mut report)?;
+                            if !c.status().is_empty() {
+                                status = c.status().to_string();
+                            }
                         }
-                        if analyse && behind > 0 {
-                            tracing::warn!(skipped_blocks = behind, "analysis caught up");
-                            behind = 0;
+                        SourceEvent::Ingest(e) => {
+                            if let Some(c) = current.as_mut() {
+                                c.recorder.write("/spinrig/ingest", &e, e.t_ns)?;
+                            }
+                            report.ingest_events += e.count;
                         }
-                        behind += u64::from(!analyse);
-                        c.block(&b, analyse, &mut live, &mut report)?;
-                        if !c.status().is_empty() {
-                            status = c.status().to_string();
+                        SourceEvent::Recorded { .. } => {}
+                        SourceEvent::Failed { message, retrying } => {
+                            if retrying && !ready {
+                                // a CAN interface missing at start: the daemon is up and waits
+                                // for it (a Type=notify start must not time out and loop)
+                                ready = true;
+                                notify(sd_notify::NotifyState::Ready);
+                            }
+                            report.source_failures += 1;
+                            if !retrying {
+                                report.source_error = Some(message.clone());
+                            }
+                            tracing::error!(retrying, "source failed: {message}");
+                            status = match (retrying, current.is_some() || report.blocks > 0) {
+                                (true, false) => format!("waiting for the source: {message}; retrying"),
+                                (true, true) => format!("source failed: {message}; retrying"),
+                                (false, _) => format!("source failed: {message}"),
+                            };
+                            notify(sd_notify::NotifyState::Status(&status));
+                            // what was recorded stays a whole, valid file
+                            if let Some(c) = current.take() {
+                                c.finish(&mut live, &mut report)?;
+                            }
                         }
-                    }
-                    SourceEvent::Ingest(e) => {
-                        if let Some(c) = current.as_mut() {
-                            c.recorder.write("/spinrig/ingest", &e, e.t_ns)?;
+                        SourceEvent::End(reason) => {
+                            report.stopped_by = reason.as_str().into();
+                            break;
                         }
-                        report.ingest_events += e.count;
-                    }
-                    SourceEvent::Recorded { .. } => {}
-                    SourceEvent::Failed { message, retrying } => {
-                        if retrying && !ready {
-                            // a CAN interface missing at start: the daemon is up and waits
-                            // for it (a Type=notify start must not time out and loop)
-                            ready = true;
-                            notify(sd_notify::NotifyState::Ready);
-                        }
-                        report.source_failures += 1;
-                        if !retrying {
-                            report.source_error = Some(message.clone());
-                        }
-                        tracing::error!(retrying, "source failed: {message}");
-                        status = match (retrying, current.is_some() || report.blocks > 0) {
-                            (true, false) => format!("waiting for the source: {message}; retrying"),
-                            (true, true) => format!("source failed: {message}; retrying"),
-                            (false, _) => format!("source failed: {message}"),
-                        };
-                        notify(sd_notify::NotifyState::Status(&status));
-                        // what was recorded stays a whole, valid file
-                        if let Some(c) = current.take() {
-                            c.finish(&mut live, &mut report)?;
-                        }
-                    }
-                    SourceEvent::End(reason) => {
-                        report.stopped_by = reason.as_str().into();
-                        break;
                     }
                 }
-            }
-            _ = sigterm.recv() => { report.stopped_by = "SIGTERM".into(); break; }
-            _ = sigint.recv() => { report.stopped_by = "SIGINT".into(); break; }
-            _ = shutdown.notified() => { report.stopped_by = "shutdown".into(); break; }
-            _ = sighup.recv() => {
-                // a new file: the blocks still in the channel go to it, so none is lost
-                if let Some(c) = current.as_mut() {
-                    c.next_file()?;
+                _ = sigterm.recv() => { report.stopped_by = "SIGTERM".into(); break; }
+                _ = sigint.recv() => { report.stopped_by = "SIGINT".into(); break; }
+                _ = shutdown.notified() => { report.stopped_by = "shutdown".into(); break; }
+                _ = sighup.recv() => {
+                    // a new file: the blocks still in the channel go to it, so none is lost
+                    if let Some(c) = current.as_mut() {
+                        c.next_file()?;
+                    }
                 }
-            }
-            _ = flush_tick.tick() => {
-                if let Some(c) = current.as_mut() {
-                    c.recorder.flush()?;
+                _ = flush_tick.tick() => {
+                    if let Some(c) = current.as_mut() {
+                        c.recorder.flush()?;
+                    }
                 }
-            }
-            _ = watchdog_tick.tick(), if watchdog.is_some() => notify(sd_notify::NotifyState::Watchdog),
-            _ = status_tick.tick() => {
-                let blocks = report.blocks;
-                let line = format!("{status}; {blocks} blocks recorded");
-                if systemd {
-                    notify(sd_notify::NotifyState::Status(&line));
-                } else if options.status_line && current.is_some() {
-                    eprintln!("spinrig: {line}");
+                _ = watchdog_tick.tick(), if watchdog.is_some() => notify(sd_notify::NotifyState::Watchdog),
+                _ = status_tick.tick() => {
+                    let blocks = report.blocks;
+                    let line = format!("{status}; {blocks} blocks recorded");
+                    if systemd {
+                        notify(sd_notify::NotifyState::Status(&line));
+                    } else if options.status_line && current.is_some() {
+                        eprintln!("spinrig: {line}");
+                    }
                 }
             }
         }
+        notify(sd_notify::NotifyState::Stopping);
+        // drain: stop the source, record what it had already sent
+        rx.close();
+        while let Some(feed) = rx.recv().await {
+            match (feed, current.as_mut()) {
+                (SourceEvent::Block(b), Some(c)) => {
+                    c.ingest(&b, &mut None, &mut report)?;
+                }
+                (SourceEvent::Ingest(e), Some(c)) => {
+                    c.recorder.write("/spinrig/ingest", &e, e.t_ns)?;
+                    report.ingest_events += e.count;
+                }
+                _ => {}
+            }
+        }
+        Ok(())
     }
-    notify(sd_notify::NotifyState::Stopping);
-    // drain: stop the source, record what it had already sent
-    rx.close();
-    while let Some(feed) = rx.recv().await {
-        match (feed, current.as_mut()) {
-            (SourceEvent::Block(b), Some(c)) => {
-                c.ingest(&b, &mut None, &mut report)?;
-            }
-            (SourceEvent::Ingest(e), Some(c)) => {
-                c.recorder.write("/spinrig/ingest", &e, e.t_ns)?;
-                report.ingest_events += e.count;
-            }
-            _ => {}
+    .await;
+    if let Err(e) = outcome {
+        if let Some(c) = current.take()
+            && let Err(f) = c.finish(&mut live, &mut report)
+        {
+            tracing::error!("the session could not be finished after the failure either: {f}");
         }
+        if let Some(t) = can_task {
+            t.abort();
+        }
+        return Err(e);
     }
     if let Some(c) = current.take() {
         c.finish(&mut live, &mut report)?;
