@@ -84,8 +84,16 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
     }
     let d = &config.daemon;
     v.positive("daemon.can_retry_s", d.can_retry_s);
-    v.positive("daemon.live.display_rate_hz", d.live.display_rate_hz);
-    v.positive("daemon.live.display_block_s", d.live.display_block_s);
+    v.within(
+        "daemon.live.display_rate_hz",
+        d.live.display_rate_hz,
+        super::validate::LIMITS.sample_rate_hz,
+    );
+    v.within(
+        "daemon.live.display_block_s",
+        d.live.display_block_s,
+        super::validate::LIMITS.display_block_s,
+    );
     if d.live.host.trim().is_empty() {
         v.add("daemon.live.host", "must not be empty");
     }
@@ -278,6 +286,17 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
                     "hits must be further apart than the pulse",
                 );
             }
+            let (_, most_s, _) = super::validate::LIMITS.session_s;
+            let total_s = h.hits as f64 * h.spacing_s[1];
+            if total_s > most_s {
+                v.add(
+                    &format!("{f}.hits"),
+                    format!(
+                        "{} hits up to spacing_s[1] = {} s apart last {total_s:.0} s, over the {most_s} s a session may",
+                        h.hits, h.spacing_s[1]
+                    ),
+                );
+            }
             share(v, &format!("{f}.double_hit_rate"), h.double_hit_rate);
             share(v, &format!("{f}.overload_rate"), h.overload_rate);
         }
@@ -288,6 +307,28 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
             }
             let max_rpm = config.rig.max_speed_rpm.unwrap_or(f64::INFINITY);
             v.non_negative(&format!("{f}.start_rpm"), r.start_rpm);
+            // the whole simulated session is bounded too: its length sets the work
+            let (mut total_s, mut rpm) = (0.0, r.start_rpm);
+            for s in &r.profile {
+                total_s += match s {
+                    ProfileStep::Ramp {
+                        ramp_to_rpm,
+                        rate_rad_s2,
+                    } => {
+                        let d = (ramp_to_rpm - rpm).abs() * std::f64::consts::PI / 30.0;
+                        rpm = *ramp_to_rpm;
+                        d / rate_rad_s2
+                    }
+                    ProfileStep::Hold { hold_s } => *hold_s,
+                };
+            }
+            let (_, most_s, _) = super::validate::LIMITS.session_s;
+            if total_s.is_nan() || total_s > most_s {
+                v.add(
+                    &format!("{f}.profile"),
+                    format!("the profile lasts {total_s:.0} s, over the {most_s} s a session may"),
+                );
+            }
             for (i, s) in r.profile.iter().enumerate() {
                 let g = format!("{f}.profile[{i}]");
                 match s {
@@ -303,6 +344,29 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
                             );
                         }
                         v.positive(&format!("{g}.rate_rad_s2"), *rate_rad_s2);
+                        let (_, most_s, _) = super::validate::LIMITS.session_s;
+                        let previous = match i {
+                            0 => r.start_rpm,
+                            _ => r.profile[..i]
+                                .iter()
+                                .rev()
+                                .find_map(|p| match p {
+                                    ProfileStep::Ramp { ramp_to_rpm, .. } => Some(*ramp_to_rpm),
+                                    ProfileStep::Hold { .. } => None,
+                                })
+                                .unwrap_or(r.start_rpm),
+                        };
+                        let ramp_s = (ramp_to_rpm - previous).abs() * std::f64::consts::PI
+                            / 30.0
+                            / rate_rad_s2;
+                        if *rate_rad_s2 > 0.0 && ramp_s > most_s {
+                            v.add(
+                                &format!("{g}.rate_rad_s2"),
+                                format!(
+                                    "the ramp from {previous} to {ramp_to_rpm} rpm at {rate_rad_s2} rad/s2 lasts {ramp_s:.0} s, over the {most_s} s a session may"
+                                ),
+                            );
+                        }
                     }
                     ProfileStep::Hold { hold_s } => v.within(
                         &format!("{g}.hold_s"),

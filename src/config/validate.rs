@@ -13,6 +13,11 @@ pub(crate) struct Limits {
     pub density_kg_m3: (f64, f64, &'static str),
     pub element_length_mm: (f64, f64, &'static str),
     pub hold_s: (f64, f64, &'static str),
+    pub display_block_s: (f64, f64, &'static str),
+    /// A simulated session's whole length.
+    pub session_s: (f64, f64, &'static str),
+    /// Lengths and diameters of the rotor's parts.
+    pub dimension_mm: (f64, f64, &'static str),
 }
 
 pub(crate) const LIMITS: Limits = Limits {
@@ -22,6 +27,9 @@ pub(crate) const LIMITS: Limits = Limits {
     density_kg_m3: (1.0, 1e5, "kg/m3"),
     element_length_mm: (0.01, 1000.0, "mm"),
     hold_s: (0.0, 86_400.0, "s"),
+    display_block_s: (0.001, 10.0, "s"),
+    session_s: (0.0, 86_400.0, "s"),
+    dimension_mm: (0.01, 10_000.0, "mm"),
 };
 
 impl RigConfig {
@@ -78,7 +86,7 @@ impl RigConfig {
         }
         for (i, s) in self.shaft.segments.iter().enumerate() {
             let f = format!("shaft.segments[{i}]");
-            v.positive(&format!("{f}.length_mm"), s.length_mm);
+            v.within(&format!("{f}.length_mm"), s.length_mm, LIMITS.dimension_mm);
             v.annulus(&f, s.inner_diameter_mm, s.outer_diameter_mm);
             v.material(&format!("{f}.material"), &s.material, &self.materials);
         }
@@ -94,7 +102,7 @@ impl RigConfig {
             );
         }
         if let Some(a) = &self.active_part {
-            v.positive("active_part.length_mm", a.length_mm);
+            v.within("active_part.length_mm", a.length_mm, LIMITS.dimension_mm);
             v.annulus("active_part", a.inner_diameter_mm, a.outer_diameter_mm);
             v.material("active_part.material", &a.material, &self.materials);
             v.span("active_part", a.start_mm, a.length_mm, length);
@@ -110,7 +118,11 @@ impl RigConfig {
                     "active_part.semi_structural_youngs_modulus_pa",
                     "required with model = \"semi_structural\"",
                 ),
-                (_, Some(e)) => v.positive("active_part.semi_structural_youngs_modulus_pa", e),
+                (_, Some(e)) => v.within(
+                    "active_part.semi_structural_youngs_modulus_pa",
+                    e,
+                    LIMITS.youngs_modulus_pa,
+                ),
                 _ => {}
             }
             if a.burst_safety_factor.is_nan() || a.burst_safety_factor < 1.0 {
@@ -137,7 +149,7 @@ impl RigConfig {
         v.unique("sleeves", self.sleeves.iter().map(|p| p.name.as_str()));
         for (i, s) in self.sleeves.iter().enumerate() {
             let f = format!("sleeves[{i}]");
-            v.positive(&format!("{f}.length_mm"), s.length_mm);
+            v.within(&format!("{f}.length_mm"), s.length_mm, LIMITS.dimension_mm);
             v.annulus(&f, s.inner_diameter_mm, s.outer_diameter_mm);
             v.material(&format!("{f}.material"), &s.material, &self.materials);
             v.span(&f, s.start_mm, s.length_mm, length);
@@ -184,12 +196,14 @@ impl RigConfig {
             }
             if let Some(o) = &s.oring {
                 let g = format!("{f}.oring");
-                v.positive(&format!("{g}.inner_diameter_mm"), o.inner_diameter_mm);
-                v.positive(&format!("{g}.cross_section_mm"), o.cross_section_mm);
-                v.positive(
-                    &format!("{g}.bearing_outer_diameter_mm"),
-                    o.bearing_outer_diameter_mm,
-                );
+                for (key, x) in [
+                    ("inner_diameter_mm", o.inner_diameter_mm),
+                    ("cross_section_mm", o.cross_section_mm),
+                    ("bearing_outer_diameter_mm", o.bearing_outer_diameter_mm),
+                    ("case_bore_mm", o.case_bore_mm),
+                ] {
+                    v.within(&format!("{g}.{key}"), x, LIMITS.dimension_mm);
+                }
                 if o.case_bore_mm.partial_cmp(&o.bearing_outer_diameter_mm)
                     != Some(std::cmp::Ordering::Greater)
                 {
@@ -324,7 +338,11 @@ impl Validator {
         }
     }
     fn annulus(&mut self, field: &str, inner: f64, outer: f64) {
-        self.positive(&format!("{field}.outer_diameter_mm"), outer);
+        self.within(
+            &format!("{field}.outer_diameter_mm"),
+            outer,
+            LIMITS.dimension_mm,
+        );
         self.non_negative(&format!("{field}.inner_diameter_mm"), inner);
         if inner >= outer {
             self.add(
