@@ -24,6 +24,10 @@ fn fast_sample_block(mut buf: &[u8]) -> Option<Result<SampleBlock, prost::Decode
         for shift in (0..64).step_by(7) {
             let (&b, rest) = buf.split_first()?;
             *buf = rest;
+            if shift == 63 && b > 1 {
+                // overflows 64 bits: prost's error (found by the fuzzer)
+                return None;
+            }
             v |= u64::from(b & 0x7f) << shift;
             if b < 0x80 {
                 return Some(v);
@@ -96,5 +100,11 @@ mod tests {
             empty
         );
         assert!(decode_sample_block(&bytes[..bytes.len() - 3]).is_err());
+        // a ten-byte varint whose last byte overflows 64 bits is an error, as in prost
+        let mut overflow = vec![0x28];
+        overflow.extend([0xff; 9]);
+        overflow.push(0x18);
+        assert!(<SampleBlock as prost::Message>::decode(overflow.as_slice()).is_err());
+        assert!(decode_sample_block(&overflow).is_err());
     }
 }

@@ -97,6 +97,70 @@ pub struct ReadStats {
     pub damaged_chunks: Vec<ChunkDamage>,
 }
 
+/// The records of a chunk, decompressed and checked here rather than by the mcap crate's
+/// chunk reader, whose record lengths are unbounded: every size the file states is bounded
+/// before it becomes an allocation.
+fn chunk_records(
+    header: &mcap::records::ChunkHeader,
+    data: &[u8],
+    out: &mut Vec<Record<'static>>,
+) -> Result<(), String> {
+    if header.uncompressed_size > CHUNK_LIMIT {
+        return Err(format!(
+            "uncompressed size {} is over the {CHUNK_LIMIT}-byte limit",
+            header.uncompressed_size
+        ));
+    }
+    let size = header.uncompressed_size as usize;
+    let owned;
+    let plain: &[u8] = match header.compression.as_str() {
+        "" => data,
+        "zstd" => {
+            owned = zstd::bulk::decompress(data, size).map_err(|e| format!("zstd: {e}"))?;
+            &owned
+        }
+        other => return Err(format!("compression '{other}' is not supported")),
+    };
+    if plain.len() != size {
+        return Err(format!(
+            "{} bytes uncompressed where the header says {size}",
+            plain.len()
+        ));
+    }
+    if header.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(plain);
+        if crc != header.uncompressed_crc {
+            return Err(format!(
+                "CRC {crc:08x} where the header says {:08x}",
+                header.uncompressed_crc
+            ));
+        }
+    }
+    let mut rest = plain;
+    while !rest.is_empty() {
+        let (&op, after) = rest.split_first().ok_or("empty")?;
+        let (len, after) = after
+            .split_first_chunk::<8>()
+            .ok_or("a record header cut short")?;
+        let len = u64::from_le_bytes(*len);
+        if len > after.len() as u64 {
+            return Err(format!("a record of {len} bytes runs past the chunk's end"));
+        }
+        let (body, next) = after.split_at(len as usize);
+        out.push(
+            mcap::parse_record(op, body)
+                .map_err(|e| format!("bad record: {e}"))?
+                .into_owned(),
+        );
+        rest = next;
+    }
+    Ok(())
+}
+
+/// Largest uncompressed chunk read (spinrig writes chunks of a few MB; other writers' are
+/// smaller still).
+const CHUNK_LIMIT: u64 = 64 << 20;
+
 /// A chunk skipped whole: where it is, the time its messages spanned, what was wrong.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct ChunkDamage {
@@ -213,7 +277,8 @@ impl<R: Read> McapReader<R> {
             };
             match event {
                 LinearReadEvent::ReadRequest(need) => {
-                    let buf = self.reader.insert(need);
+                    // in pieces: a damaged length costs only the bytes that are there
+                    let buf = self.reader.insert(need.min(1 << 20));
                     let n = loop {
                         match self.source.read(buf) {
                             Ok(n) => break n,
@@ -254,12 +319,7 @@ impl<R: Read> McapReader<R> {
         // opcode and length, the header's fixed fields and its compression string, the data
         let record_len = 9 + 40 + header.compression.len() as u64 + data.len() as u64;
         let mut records = Vec::new();
-        let read = mcap::read::ChunkReader::new(header, data).and_then(|chunk| {
-            for r in chunk {
-                records.push(r?.into_owned());
-            }
-            Ok(())
-        });
+        let read = chunk_records(&header, data, &mut records);
         match read {
             Ok(()) => self.pending.extend(records),
             Err(e) => {
@@ -267,7 +327,7 @@ impl<R: Read> McapReader<R> {
                     offset: end.saturating_sub(record_len),
                     message_start_time_ns: start_ns,
                     message_end_time_ns: end_ns,
-                    message: e.to_string(),
+                    message: e,
                 };
                 tracing::warn!(file = %self.file.display(), "{damage}");
                 self.stats.damaged_chunks.push(damage);

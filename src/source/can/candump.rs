@@ -73,6 +73,10 @@ pub fn parse_candump_line(line: &str) -> Result<Option<CanFrame>, String> {
         None if rest.starts_with('R') => return Ok(None),
         None => (false, rest),
     };
+    if !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        // also keeps the two-digit slices below on character boundaries
+        return Err("bad hex data".into());
+    }
     if hex.len() % 2 != 0 {
         return Err("odd number of hex digits".into());
     }
@@ -164,7 +168,12 @@ impl<R: BufRead> Iterator for CandumpReader<R> {
                 Err(message) => {
                     self.done = true;
                     let mut text = text;
-                    text.truncate(120);
+                    // at a character boundary (found by the fuzzer)
+                    let mut cut = text.len().min(120);
+                    while !text.is_char_boundary(cut) {
+                        cut -= 1;
+                    }
+                    text.truncate(cut);
                     return Some(Err(CandumpError::Malformed {
                         file: self.file.clone(),
                         line: self.line,
@@ -175,5 +184,30 @@ impl<R: BufRead> Iterator for CandumpReader<R> {
             }
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_line_with_non_ascii_data_is_an_error_not_a_panic() {
+        // found by the fuzzer (`tests/fuzz.rs`): slicing the hex at a multibyte character
+        for line in [
+            "(1767225600.000585) can0 201##00036é4015406",
+            "(1767225600.000585) can0 201#0é",
+            "(1767225600.000585) can0 201#0G",
+        ] {
+            assert!(parse_candump_line(line).is_err(), "{line}");
+        }
+        let long = format!("(1767225600.000585) can0 201#{}", "é".repeat(100));
+        let mut reader = CandumpReader::new(std::io::Cursor::new(long), Path::new("x.log"));
+        assert!(matches!(
+            reader.next(),
+            Some(Err(CandumpError::Malformed { .. }))
+        ));
+        let ok = parse_candump_line("(1767225600.000585) can0 201#DEADBEEF").unwrap();
+        assert_eq!(ok.map(|f| f.data), Some(vec![0xDE, 0xAD, 0xBE, 0xEF]));
     }
 }
