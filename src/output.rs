@@ -58,6 +58,56 @@ impl Drop for Staged {
     }
 }
 
+/// Files for a directory written together (the plots, whose libraries write a path they are
+/// given and take the image format from its extension): each is written under its own name
+/// into `DIR/.partial/`, and all are moved into `DIR` once every one is whole. Dropped
+/// without a commit, the partial directory goes and `DIR` holds what it held.
+#[derive(Debug)]
+pub struct StagedDir {
+    dest: PathBuf,
+    partial: PathBuf,
+    committed: bool,
+}
+
+impl StagedDir {
+    pub fn new(dest: &Path) -> io::Result<Self> {
+        std::fs::create_dir_all(dest)?;
+        let partial = dest.join(".partial");
+        std::fs::create_dir_all(&partial)?;
+        Ok(Self {
+            dest: dest.to_path_buf(),
+            partial,
+            committed: false,
+        })
+    }
+
+    /// Where to write the file `name`.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.partial.join(name)
+    }
+
+    /// Moves the files `names` into place; their destinations.
+    pub fn commit(mut self, names: &[&str]) -> io::Result<Vec<PathBuf>> {
+        let mut done = Vec::new();
+        for name in names {
+            let dest = self.dest.join(name);
+            std::fs::rename(self.partial.join(name), &dest)?;
+            done.push(dest);
+        }
+        let _ = std::fs::remove_dir_all(&self.partial);
+        self.committed = true;
+        Ok(done)
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.partial);
+        }
+    }
+}
+
 /// Writes `bytes` to `dest` through a staged file.
 pub fn write_staged(dest: &Path, bytes: &[u8]) -> io::Result<()> {
     let staged = Staged::new(dest);
@@ -76,6 +126,34 @@ pub fn same_file(input: &Path, output: &Path) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_directory_of_files_is_put_in_place_whole_or_not_at_all() {
+        let dir = tempfile::tempdir().unwrap();
+        let plots = dir.path().join("plots");
+        std::fs::create_dir_all(&plots).unwrap();
+        std::fs::write(plots.join("a.svg"), "good a").unwrap();
+        {
+            // a failure after the first file: nothing moves, nothing is left behind
+            let staged = StagedDir::new(&plots).unwrap();
+            std::fs::write(staged.path("a.svg"), "new a").unwrap();
+        }
+        assert_eq!(
+            std::fs::read_to_string(plots.join("a.svg")).unwrap(),
+            "good a"
+        );
+        assert!(!plots.join(".partial").exists());
+        let staged = StagedDir::new(&plots).unwrap();
+        std::fs::write(staged.path("a.svg"), "new a").unwrap();
+        std::fs::write(staged.path("b.png"), "new b").unwrap();
+        let done = staged.commit(&["a.svg", "b.png"]).unwrap();
+        assert_eq!(done, [plots.join("a.svg"), plots.join("b.png")]);
+        assert_eq!(
+            std::fs::read_to_string(plots.join("a.svg")).unwrap(),
+            "new a"
+        );
+        assert!(!plots.join(".partial").exists());
+    }
 
     #[test]
     fn an_uncommitted_write_leaves_the_destination_as_it_was() {

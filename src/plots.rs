@@ -7,6 +7,7 @@
 //! response.
 
 use crate::analysis::{HammerResults, RunupResults};
+use crate::output::StagedDir;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -179,8 +180,8 @@ pub fn hammer_plots(dir: &Path, r: &HammerResults, title: &str) -> Result<Vec<Pa
         file: file.to_path_buf(),
         message,
     };
-    std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
-    let (svg, png) = (dir.join("frf.svg"), dir.join("frf.png"));
+    let staged = StagedDir::new(dir).map_err(|e| err(dir, e.to_string()))?;
+    let (svg, png) = (staged.path("frf.svg"), staged.path("frf.png"));
     {
         let root = SVGBackend::new(&svg, (1000, 900)).into_drawing_area();
         draw(&root, r, title).map_err(|m| err(&svg, m))?;
@@ -189,7 +190,9 @@ pub fn hammer_plots(dir: &Path, r: &HammerResults, title: &str) -> Result<Vec<Pa
         let root = BitMapBackend::new(&png, (1000, 900)).into_drawing_area();
         draw(&root, r, title).map_err(|m| err(&png, m))?;
     }
-    Ok(vec![svg, png])
+    staged
+        .commit(&["frf.svg", "frf.png"])
+        .map_err(|e| err(dir, e.to_string()))
 }
 
 /// Writes `waterfall.png`, `campbell.svg`/`.png` and `bode.svg`/`.png` into `dir`.
@@ -199,19 +202,17 @@ pub fn runup_plots(dir: &Path, r: &RunupResults, title: &str) -> Result<Vec<Path
         file: file.to_path_buf(),
         message,
     };
-    std::fs::create_dir_all(dir).map_err(|e| err(dir, e.to_string()))?;
-    let mut written = Vec::new();
-    let png = dir.join("waterfall.png");
+    let staged = StagedDir::new(dir).map_err(|e| err(dir, e.to_string()))?;
+    let png = staged.path("waterfall.png");
     {
         let root = BitMapBackend::new(&png, (1100, 800)).into_drawing_area();
         draw_waterfall(&root, r, title).map_err(|m| err(&png, m))?;
     }
-    written.push(png);
     const SIZE: (u32, u32) = (1000, 750);
     for name in ["campbell", "bode"] {
         let (svg, png) = (
-            dir.join(format!("{name}.svg")),
-            dir.join(format!("{name}.png")),
+            staged.path(&format!("{name}.svg")),
+            staged.path(&format!("{name}.png")),
         );
         let svg_root = SVGBackend::new(&svg, SIZE).into_drawing_area();
         let png_root = BitMapBackend::new(&png, SIZE).into_drawing_area();
@@ -223,9 +224,16 @@ pub fn runup_plots(dir: &Path, r: &RunupResults, title: &str) -> Result<Vec<Path
         drop((svg_root, png_root));
         a.map_err(|m| err(&svg, m))?;
         b.map_err(|m| err(&png, m))?;
-        written.extend([svg, png]);
     }
-    Ok(written)
+    staged
+        .commit(&[
+            "waterfall.png",
+            "campbell.svg",
+            "campbell.png",
+            "bode.svg",
+            "bode.png",
+        ])
+        .map_err(|e| err(dir, e.to_string()))
 }
 
 /// The run's speed range, rpm.
@@ -514,12 +522,12 @@ where
 /// deviations, against the nominal model and with the verdict's best candidate added.
 pub fn gap_plot(dir: &Path, d: &crate::diagnose::Diagnosis) -> Result<PathBuf, PlotError> {
     register_font();
-    let file = dir.join("gap.svg");
     let err = |message: String| PlotError {
-        file: file.clone(),
+        file: dir.join("gap.svg"),
         message,
     };
-    std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+    let staged = StagedDir::new(dir).map_err(|e| err(e.to_string()))?;
+    let file = staged.path("gap.svg");
     let signed = |g: &crate::diagnose::fit::GapEntry| {
         (g.item.measured - g.item.predicted) / g.item.std.max(f64::MIN_POSITIVE)
     };
@@ -590,5 +598,8 @@ pub fn gap_plot(dir: &Path, d: &crate::diagnose::Diagnosis) -> Result<PathBuf, P
         };
         draw().map_err(|e| err(e.to_string()))?;
     }
-    Ok(file)
+    let mut done = staged
+        .commit(&["gap.svg"])
+        .map_err(|e| err(e.to_string()))?;
+    Ok(done.pop().unwrap_or_else(|| dir.join("gap.svg")))
 }
