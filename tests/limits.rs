@@ -45,6 +45,12 @@ fn absurd_options_are_exit_2_before_anything_runs() {
     let dir = tempfile::tempdir().expect("temp dir");
     let out = dir.path().join("h.mcap");
     let out = out.to_str().expect("path");
+    for blind in ["100000000", "0"] {
+        let o = spinrig(&["diagnose", "--blind", blind, "--json"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "--blind {blind}: {err}");
+        assert!(err.contains("--blind"), "{err}");
+    }
     for hits in ["100000000", "0"] {
         let o = spinrig(&[
             "simulate",

@@ -161,7 +161,17 @@ pub fn run(args: &RunArgs) -> Result<(), Failure> {
     ended.map_or(Ok(()), Err)
 }
 
+/// Most blind cases one run takes (each is a few seconds to a minute of work).
+const MAX_BLIND_CASES: usize = 10_000;
+
 pub fn diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
+    if let Some(n) = args.blind
+        && !(1..=MAX_BLIND_CASES).contains(&n)
+    {
+        return Err(Failure::BadInput(format!(
+            "--blind: {n} is outside 1 to {MAX_BLIND_CASES} cases"
+        )));
+    }
     if let Some(k) = args.case {
         let (case, d) = spinrig::blind::case(k, args.seed, !args.ideal)?;
         if args.json {
