@@ -229,6 +229,13 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                         Some(c) => Ok(c.clone()),
                         None => choose_config(path, Some(&session), &options.config, None),
                     };
+                    // a config or --set the user gave that does not load is bad input, not a
+                    // session that cannot be analysed
+                    if options.config.is_given()
+                        && let Err(e @ PipelineError::Config(_)) = chosen
+                    {
+                        return Err(e.into());
+                    }
                     let set_up = chosen
                         .and_then(|c| Processing::new(&c, &session, options.record.is_some()));
                     match set_up {

@@ -278,3 +278,17 @@ fn every_numeric_config_value_set_absurd_is_refused_or_runs_bounded() {
         failures.len()
     );
 }
+
+#[test]
+fn replay_with_a_set_that_does_not_load_is_exit_2_naming_the_field() {
+    // before, it logged "not analysed" and exited 0
+    let o = spinrig(&[
+        "replay",
+        "recordings/hammer-collocated.mcap",
+        "--set",
+        "processing.hammer.min_coherence=7",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("processing.hammer.min_coherence"), "{err}");
+}
