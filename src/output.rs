@@ -66,6 +66,8 @@ impl Drop for Staged {
 pub struct StagedDir {
     dest: PathBuf,
     partial: PathBuf,
+    /// The files asked for, in order.
+    names: Vec<String>,
     committed: bool,
 }
 
@@ -77,19 +79,21 @@ impl StagedDir {
         Ok(Self {
             dest: dest.to_path_buf(),
             partial,
+            names: Vec::new(),
             committed: false,
         })
     }
 
-    /// Where to write the file `name`.
-    pub fn path(&self, name: &str) -> PathBuf {
+    /// Where to write the file `name` (it is moved into place by `commit`).
+    pub fn path(&mut self, name: &str) -> PathBuf {
+        self.names.push(name.to_string());
         self.partial.join(name)
     }
 
-    /// Moves the files `names` into place; their destinations.
-    pub fn commit(mut self, names: &[&str]) -> io::Result<Vec<PathBuf>> {
+    /// Moves every file asked for into place; their destinations.
+    pub fn commit(mut self) -> io::Result<Vec<PathBuf>> {
         let mut done = Vec::new();
-        for name in names {
+        for name in &self.names {
             let dest = self.dest.join(name);
             std::fs::rename(self.partial.join(name), &dest)?;
             done.push(dest);
@@ -135,7 +139,7 @@ mod tests {
         std::fs::write(plots.join("a.svg"), "good a").unwrap();
         {
             // a failure after the first file: nothing moves, nothing is left behind
-            let staged = StagedDir::new(&plots).unwrap();
+            let mut staged = StagedDir::new(&plots).unwrap();
             std::fs::write(staged.path("a.svg"), "new a").unwrap();
         }
         assert_eq!(
@@ -143,10 +147,10 @@ mod tests {
             "good a"
         );
         assert!(!plots.join(".partial").exists());
-        let staged = StagedDir::new(&plots).unwrap();
+        let mut staged = StagedDir::new(&plots).unwrap();
         std::fs::write(staged.path("a.svg"), "new a").unwrap();
         std::fs::write(staged.path("b.png"), "new b").unwrap();
-        let done = staged.commit(&["a.svg", "b.png"]).unwrap();
+        let done = staged.commit().unwrap();
         assert_eq!(done, [plots.join("a.svg"), plots.join("b.png")]);
         assert_eq!(
             std::fs::read_to_string(plots.join("a.svg")).unwrap(),

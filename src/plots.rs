@@ -180,7 +180,7 @@ pub fn hammer_plots(dir: &Path, r: &HammerResults, title: &str) -> Result<Vec<Pa
         file: file.to_path_buf(),
         message,
     };
-    let staged = StagedDir::new(dir).map_err(|e| err(dir, e.to_string()))?;
+    let mut staged = StagedDir::new(dir).map_err(|e| err(dir, e.to_string()))?;
     let (svg, png) = (staged.path("frf.svg"), staged.path("frf.png"));
     {
         let root = SVGBackend::new(&svg, (1000, 900)).into_drawing_area();
@@ -190,9 +190,7 @@ pub fn hammer_plots(dir: &Path, r: &HammerResults, title: &str) -> Result<Vec<Pa
         let root = BitMapBackend::new(&png, (1000, 900)).into_drawing_area();
         draw(&root, r, title).map_err(|m| err(&png, m))?;
     }
-    staged
-        .commit(&["frf.svg", "frf.png"])
-        .map_err(|e| err(dir, e.to_string()))
+    staged.commit().map_err(|e| err(dir, e.to_string()))
 }
 
 /// Writes `waterfall.png`, `campbell.svg`/`.png` and `bode.svg`/`.png` into `dir`.
@@ -202,7 +200,7 @@ pub fn runup_plots(dir: &Path, r: &RunupResults, title: &str) -> Result<Vec<Path
         file: file.to_path_buf(),
         message,
     };
-    let staged = StagedDir::new(dir).map_err(|e| err(dir, e.to_string()))?;
+    let mut staged = StagedDir::new(dir).map_err(|e| err(dir, e.to_string()))?;
     let png = staged.path("waterfall.png");
     {
         let root = BitMapBackend::new(&png, (1100, 800)).into_drawing_area();
@@ -225,15 +223,7 @@ pub fn runup_plots(dir: &Path, r: &RunupResults, title: &str) -> Result<Vec<Path
         a.map_err(|m| err(&svg, m))?;
         b.map_err(|m| err(&png, m))?;
     }
-    staged
-        .commit(&[
-            "waterfall.png",
-            "campbell.svg",
-            "campbell.png",
-            "bode.svg",
-            "bode.png",
-        ])
-        .map_err(|e| err(dir, e.to_string()))
+    staged.commit().map_err(|e| err(dir, e.to_string()))
 }
 
 /// The run's speed range, rpm.
@@ -526,7 +516,7 @@ pub fn gap_plot(dir: &Path, d: &crate::diagnose::Diagnosis) -> Result<PathBuf, P
         file: dir.join("gap.svg"),
         message,
     };
-    let staged = StagedDir::new(dir).map_err(|e| err(e.to_string()))?;
+    let mut staged = StagedDir::new(dir).map_err(|e| err(e.to_string()))?;
     let file = staged.path("gap.svg");
     let signed = |g: &crate::diagnose::fit::GapEntry| {
         (g.item.measured - g.item.predicted) / g.item.std.max(f64::MIN_POSITIVE)
@@ -598,8 +588,6 @@ pub fn gap_plot(dir: &Path, d: &crate::diagnose::Diagnosis) -> Result<PathBuf, P
         };
         draw().map_err(|e| err(e.to_string()))?;
     }
-    let mut done = staged
-        .commit(&["gap.svg"])
-        .map_err(|e| err(e.to_string()))?;
-    Ok(done.pop().unwrap_or_else(|| dir.join("gap.svg")))
+    staged.commit().map_err(|e| err(e.to_string()))?;
+    Ok(dir.join("gap.svg"))
 }

@@ -347,61 +347,56 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
             report.skipped_topics = stats.skipped_topics.clone();
             report.complete = stats.complete && s.error().is_none();
             let chunks = &stats.damaged_chunks;
-            if let Some(e) = s.error() {
+            if s.error().is_some() || !chunks.is_empty() {
                 let summary = summary_stats(path);
                 let lost = summary
                     .as_ref()
                     .map(|s| s.message_count.saturating_sub(stats.messages));
-                let explanation = match (e, &summary, lost) {
-                    (McapReadError::Damaged { .. }, Some(_), Some(n)) => format!(
-                        "the file's summary lists {} messages; {n} of them could not be read",
-                        stats.messages + n
-                    ),
-                    (McapReadError::Damaged { .. }, _, _) => {
-                        "the file has no summary (its writer did not finish, or the damage broke \
-                         its framing): everything after the last complete chunk is lost; \
-                         `spinrig recover` rewrites what is left into a valid file"
-                            .into()
+                let (error, explanation) = match (s.error(), chunks.first()) {
+                    (Some(e), _) => {
+                        let explanation = match (e, &summary, lost) {
+                            (McapReadError::Damaged { .. }, Some(_), Some(n)) => format!(
+                                "the file's summary lists {} messages; {n} of them could not be read",
+                                stats.messages + n
+                            ),
+                            (McapReadError::Damaged { .. }, _, _) => {
+                                "the file has no summary (its writer did not finish, or the damage \
+                                 broke its framing): everything after the last complete chunk is \
+                                 lost; `spinrig recover` rewrites what is left into a valid file"
+                                    .into()
+                            }
+                            _ => "the message breaks the recording contract; the messages before \
+                                  it were read, the rest of the file was not"
+                                .into(),
+                        };
+                        let explanation = match chunks.is_empty() {
+                            true => explanation,
+                            false => format!(
+                                "{explanation}; before it, {} damaged chunk(s) were skipped",
+                                chunks.len()
+                            ),
+                        };
+                        (e.to_string(), explanation)
                     }
-                    _ => "the message breaks the recording contract; the messages before it were \
-                          read, the rest of the file was not"
-                        .into(),
-                };
-                let explanation = match chunks.is_empty() {
-                    true => explanation,
-                    false => format!(
-                        "{explanation}; before it, {} damaged chunk(s) were skipped",
-                        chunks.len()
+                    (None, first) => (
+                        first.map_or_else(String::new, |c| format!("{file}: {c}")),
+                        format!(
+                            "{} damaged chunk(s) skipped, every other chunk read{}",
+                            chunks.len(),
+                            lost.map_or(String::new(), |n| format!(
+                                "; the file's summary lists {} messages, {n} of them were in the damaged chunks",
+                                stats.messages + n
+                            ))
+                        ),
                     ),
                 };
                 report.damage = Some(Damage {
-                    error: e.to_string(),
+                    error,
                     messages_read: stats.messages,
                     last_log_time_ns: stats.last_log_time_ns,
                     summary,
                     messages_lost: lost,
                     explanation,
-                    damaged_chunks: chunks.clone(),
-                });
-            } else if let Some(first) = chunks.first() {
-                let summary = summary_stats(path);
-                let lost = summary
-                    .as_ref()
-                    .map(|s| s.message_count.saturating_sub(stats.messages));
-                report.damage = Some(Damage {
-                    error: format!("{file}: {first}"),
-                    messages_read: stats.messages,
-                    last_log_time_ns: stats.last_log_time_ns,
-                    explanation: format!(
-                        "{} damaged chunk(s) skipped, every other chunk read{}",
-                        chunks.len(),
-                        lost.map_or(String::new(), |n| format!(
-                            "; the file's summary lists {} messages, {n} of them were in the damaged chunks",
-                            stats.messages + n
-                        ))
-                    ),
-                    summary,
-                    messages_lost: lost,
                     damaged_chunks: chunks.clone(),
                 });
             }

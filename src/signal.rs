@@ -75,11 +75,13 @@ impl ChannelTally {
             self.overlaps += 1;
         }
         let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0u64);
-        for &x in &block.samples {
+        let mut first_bad = None;
+        for (i, &x) in block.samples.iter().enumerate() {
             if x.is_finite() {
                 lo = lo.min(x);
                 hi = hi.max(x);
             } else {
+                first_bad.get_or_insert(i);
                 bad += 1;
             }
         }
@@ -90,7 +92,7 @@ impl ChannelTally {
         if bad > 0 {
             self.non_finite_samples += bad;
             if self.first_non_finite_ns.is_none()
-                && let Some(i) = block.samples.iter().position(|x| !x.is_finite())
+                && let Some(i) = first_bad
             {
                 self.first_non_finite_ns =
                     Some(sample_time_ns(block.t0_ns, i as u64, block.sample_rate_hz));

@@ -307,28 +307,9 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
             }
             let max_rpm = config.rig.max_speed_rpm.unwrap_or(f64::INFINITY);
             v.non_negative(&format!("{f}.start_rpm"), r.start_rpm);
-            // the whole simulated session is bounded too: its length sets the work
-            let (mut total_s, mut rpm) = (0.0, r.start_rpm);
-            for s in &r.profile {
-                total_s += match s {
-                    ProfileStep::Ramp {
-                        ramp_to_rpm,
-                        rate_rad_s2,
-                    } => {
-                        let d = (ramp_to_rpm - rpm).abs() * std::f64::consts::PI / 30.0;
-                        rpm = *ramp_to_rpm;
-                        d / rate_rad_s2
-                    }
-                    ProfileStep::Hold { hold_s } => *hold_s,
-                };
-            }
+            // each ramp and the whole simulated session are bounded: their length sets the work
             let (_, most_s, _) = super::validate::LIMITS.session_s;
-            if total_s.is_nan() || total_s > most_s {
-                v.add(
-                    &format!("{f}.profile"),
-                    format!("the profile lasts {total_s:.0} s, over the {most_s} s a session may"),
-                );
-            }
+            let (mut total_s, mut previous) = (0.0, r.start_rpm);
             for (i, s) in r.profile.iter().enumerate() {
                 let g = format!("{f}.profile[{i}]");
                 match s {
@@ -344,18 +325,6 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
                             );
                         }
                         v.positive(&format!("{g}.rate_rad_s2"), *rate_rad_s2);
-                        let (_, most_s, _) = super::validate::LIMITS.session_s;
-                        let previous = match i {
-                            0 => r.start_rpm,
-                            _ => r.profile[..i]
-                                .iter()
-                                .rev()
-                                .find_map(|p| match p {
-                                    ProfileStep::Ramp { ramp_to_rpm, .. } => Some(*ramp_to_rpm),
-                                    ProfileStep::Hold { .. } => None,
-                                })
-                                .unwrap_or(r.start_rpm),
-                        };
                         let ramp_s = (ramp_to_rpm - previous).abs() * std::f64::consts::PI
                             / 30.0
                             / rate_rad_s2;
@@ -367,13 +336,24 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
                                 ),
                             );
                         }
+                        total_s += ramp_s;
+                        previous = *ramp_to_rpm;
                     }
-                    ProfileStep::Hold { hold_s } => v.within(
-                        &format!("{g}.hold_s"),
-                        *hold_s,
-                        super::validate::LIMITS.hold_s,
-                    ),
+                    ProfileStep::Hold { hold_s } => {
+                        v.within(
+                            &format!("{g}.hold_s"),
+                            *hold_s,
+                            super::validate::LIMITS.hold_s,
+                        );
+                        total_s += hold_s;
+                    }
                 }
+            }
+            if total_s.is_nan() || total_s > most_s {
+                v.add(
+                    &format!("{f}.profile"),
+                    format!("the profile lasts {total_s:.0} s, over the {most_s} s a session may"),
+                );
             }
             v.positive(&format!("{f}.tacho_rise_time_us"), r.tacho_rise_time_us);
             if !(r.tacho_duty > 0.0 && r.tacho_duty < 1.0) {

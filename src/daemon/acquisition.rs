@@ -50,12 +50,7 @@ impl Acquisition {
         dir: &Path,
     ) -> Result<Self, DaemonError> {
         let path = file_for(dir, &session, 1);
-        // a directory that vanished since the last session is made again
-        std::fs::create_dir_all(dir).map_err(|source| crate::record::RecordError::Create {
-            file: dir.to_path_buf(),
-            source,
-        })?;
-        let recorder = Recorder::create(&path, &session)?;
+        let recorder = create_in(dir, &path, &session)?;
         tracing::info!(file = %path.display(), test = ?session.test, "recording");
         Ok(Self {
             session,
@@ -151,23 +146,7 @@ impl Acquisition {
     /// Closes the current file and continues in the next (SIGHUP).
     pub(super) fn next_file(&mut self) -> Result<(), DaemonError> {
         let next = file_for(&self.dir, &self.session, self.file_index + 1);
-        let recorder = match Recorder::create(&next, &self.session) {
-            Err(crate::record::RecordError::Create { source, .. })
-                if source.kind() == std::io::ErrorKind::NotFound =>
-            {
-                // the record directory vanished while the daemon ran: made again, the
-                // session goes on in it (the file being closed stays where it was opened)
-                tracing::warn!(dir = %self.dir.display(), "the record directory is gone; making it again");
-                std::fs::create_dir_all(&self.dir).map_err(|source| {
-                    crate::record::RecordError::Create {
-                        file: self.dir.clone(),
-                        source,
-                    }
-                })?;
-                Recorder::create(&next, &self.session)?
-            }
-            other => other?,
-        };
+        let recorder = create_in(&self.dir, &next, &self.session)?;
         let stats = std::mem::replace(&mut self.recorder, recorder).finish()?;
         tracing::info!(file = %self.path.display(), blocks = stats.blocks, "session file closed (SIGHUP)");
         self.files.push(self.path.display().to_string());
@@ -269,6 +248,23 @@ impl Acquisition {
         report.reports.push(report_path.display().to_string());
         Ok(())
     }
+}
+
+/// Starts the session file `path` in `dir`; a record directory that vanished while the daemon
+/// ran is made again (the file being closed stays where it was opened).
+fn create_in(
+    dir: &Path,
+    path: &Path,
+    session: &Session,
+) -> Result<Recorder<BufWriter<File>>, DaemonError> {
+    if !dir.is_dir() {
+        tracing::warn!(dir = %dir.display(), "the record directory is gone; making it again");
+        std::fs::create_dir_all(dir).map_err(|source| crate::record::RecordError::Create {
+            file: dir.to_path_buf(),
+            source,
+        })?;
+    }
+    Ok(Recorder::create(path, session)?)
 }
 
 /// Session file `n` of `session` in `dir`. The rig's name comes from a config or a recording:

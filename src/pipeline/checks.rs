@@ -52,19 +52,14 @@ impl Verdict {
         match self {
             Verdict::Use => Some(std::borrow::Cow::Borrowed(b)),
             Verdict::Drop => None,
-            Verdict::From(k) => {
-                let mut t = SampleBlock {
-                    channel: b.channel.clone(),
-                    unit: b.unit.clone(),
-                    sample_rate_hz: b.sample_rate_hz,
-                    first_sample: b.first_sample + k as u64,
-                    t0_ns: sample_time_ns(b.t0_ns, k as u64, b.sample_rate_hz),
-                    samples: Vec::new(),
-                };
-                t.samples
-                    .extend_from_slice(&b.samples[k.min(b.samples.len())..]);
-                Some(std::borrow::Cow::Owned(t))
-            }
+            Verdict::From(k) => Some(std::borrow::Cow::Owned(SampleBlock {
+                channel: b.channel.clone(),
+                unit: b.unit.clone(),
+                sample_rate_hz: b.sample_rate_hz,
+                first_sample: b.first_sample + k as u64,
+                t0_ns: sample_time_ns(b.t0_ns, k as u64, b.sample_rate_hz),
+                samples: b.samples[k.min(b.samples.len())..].to_vec(),
+            })),
         }
     }
 }

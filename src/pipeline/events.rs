@@ -103,10 +103,15 @@ impl Pacer {
     }
 
     pub fn wait_until(&mut self, t_ns: u64) {
-        let start = *self.start_data_ns.get_or_insert(t_ns);
-        if self.latest_ns == 0 {
-            self.latest_ns = t_ns;
-        }
+        let start = match self.start_data_ns {
+            Some(s) => s,
+            None => {
+                // the first stamp starts both the pacing and the latest stamp seen
+                self.start_data_ns = Some(t_ns);
+                self.latest_ns = t_ns;
+                t_ns
+            }
+        };
         if t_ns > self.latest_ns.saturating_add(MAX_STEP_NS) {
             // a jump: one stamp out of line is not waited for; a second one just after it
             // means the clock itself moved, and the pacing goes on from there
