@@ -105,6 +105,7 @@ impl Fault for crate::daemon::DaemonError {
     fn is_machine_fault(&self) -> bool {
         match self {
             crate::daemon::DaemonError::Record(r) => r.is_machine_fault(),
+            crate::daemon::DaemonError::Report { source, .. } => is_machine_fault(source),
             _ => false,
         }
     }

@@ -201,9 +201,25 @@ impl Acquisition {
             },
         };
         let t = self.last_t0_ns;
-        self.emit(live, report, t)?;
-        let stats = self.recorder.finish()?;
-        tracing::info!(file = %self.path.display(), blocks = stats.blocks, "session file finished");
+        // a failed write (a full disk, a refused permission) still leaves a session report if
+        // the disk takes one: it names the files and the failure, then the failure is returned
+        let emitted = self.emit(live, report, t);
+        let finished = match emitted {
+            Ok(()) => self.recorder.finish().map_err(DaemonError::from),
+            Err(e) => Err(e),
+        };
+        match &finished {
+            Ok(stats) => tracing::info!(
+                file = %self.path.display(),
+                blocks = stats.blocks,
+                "session file finished"
+            ),
+            Err(e) => tracing::error!(
+                file = %self.path.display(),
+                "the session file could not be finished: {e}; `spinrig recover` restores what reached the disk"
+            ),
+        }
+        let record_error = finished.as_ref().err().map(ToString::to_string);
         self.files.push(self.path.display().to_string());
         let report_path = self
             .files
@@ -221,6 +237,8 @@ impl Acquisition {
             skipped_analysis: u64,
             #[serde(skip_serializing_if = "Option::is_none")]
             analysis_error: Option<&'a str>,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            record_error: Option<&'a str>,
             results: Option<&'a SessionResults>,
         }
         let doc = SessionReport {
@@ -232,21 +250,38 @@ impl Acquisition {
             blocks: self.blocks,
             skipped_analysis: self.skipped,
             analysis_error: self.analysis_error.as_deref(),
+            record_error: record_error.as_deref(),
             results: results.as_ref(),
         };
-        let write = || -> Result<(), String> {
-            let f = File::create(&report_path).map_err(|e| e.to_string())?;
-            let mut w = BufWriter::new(f);
-            serde_json::to_writer_pretty(&mut w, &doc).map_err(|e| e.to_string())?;
-            std::io::Write::flush(&mut w).map_err(|e| e.to_string())
+        // staged: a report the disk cannot take whole is not left behind half written
+        let write = || -> std::io::Result<()> {
+            let staged = crate::output::Staged::new(&report_path);
+            let mut w = BufWriter::new(File::create(staged.partial())?);
+            serde_json::to_writer_pretty(&mut w, &doc)?;
+            std::io::Write::flush(&mut w)?;
+            drop(w);
+            staged.commit()
         };
-        write().map_err(|message| DaemonError::Report {
+        let written = write().map_err(|source| DaemonError::Report {
             file: report_path.clone(),
-            message,
-        })?;
+            source,
+        });
         report.files.extend(self.files);
-        report.reports.push(report_path.display().to_string());
-        Ok(())
+        match (finished, written) {
+            (Err(e), Err(r)) => {
+                tracing::error!("{r}");
+                Err(e)
+            }
+            (Err(e), Ok(())) => {
+                report.reports.push(report_path.display().to_string());
+                Err(e)
+            }
+            (Ok(_), Err(r)) => Err(r),
+            (Ok(_), Ok(())) => {
+                report.reports.push(report_path.display().to_string());
+                Ok(())
+            }
+        }
     }
 }
 

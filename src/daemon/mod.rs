@@ -51,8 +51,11 @@ pub enum DaemonError {
     Pipeline(#[from] PipelineError),
     #[error("{0}")]
     Setup(String),
-    #[error("{file}: cannot write the session report: {message}")]
-    Report { file: PathBuf, message: String },
+    #[error("{file}: cannot write the session report: {source}")]
+    Report {
+        file: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// Opens the CAN interface (a real socket, or a fake one in tests).
