@@ -1,6 +1,7 @@
 //! Speed of the embedded model on the prototype rig: building it (assembly and reduction),
-//! free-free modes, a 100-speed Campbell diagram with its critical speeds, and a 500-speed
-//! unbalance response. Run: `cargo bench --bench model`.
+//! free-free modes, a 101-speed Campbell diagram (whole decompositions, and followed branches
+//! with their critical speeds), and a 500-speed unbalance response. Run: `cargo bench --bench
+//! model`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use spinrig::config::RigConfig;
@@ -31,7 +32,9 @@ fn model(c: &mut Criterion) {
     let m = RigModel::build(&cfg).expect("prototype model");
     let sr = m.supported.as_ref().expect("supported");
     let free = m.free_rotor();
-    let campbell_speeds = speeds(250e3, 100);
+    // the grid of `spinrig predict`: 101 speeds to the Campbell top speed (250 krpm)
+    let campbell_speeds = speeds(cfg.campbell_max_speed_rpm(), cfg.analysis.campbell_speeds);
+    let max_freq_hz = cfg.analysis.campbell_max_freq_hz;
     let unbalance_speeds = speeds(150e3, 500);
     let (_, loads) = m.unbalance(Arrangement::Couple).expect("unbalance");
 
@@ -43,10 +46,30 @@ fn model(c: &mut Criterion) {
     g.bench_function("free-free modes", |b| {
         b.iter(|| FreeFreeModes::of(black_box(&free)))
     });
-    g.bench_function("campbell 100 speeds + critical speeds", |b| {
+    // the full decomposition at every speed (the reference) and the followed branches that
+    // `predict` and the run-up analysis use; per speed: the time / 101
+    g.bench_function("campbell 101 speeds, full decomposition", |b| {
+        b.iter(|| Campbell::sweep(sr, Fidelity::Reduced, black_box(&campbell_speeds)))
+    });
+    g.bench_function("campbell 101 speeds, followed branches", |b| {
         b.iter(|| {
-            let camp =
-                Campbell::sweep(sr, Fidelity::Reduced, black_box(&campbell_speeds)).expect("sweep");
+            Campbell::sweep_tracked(
+                sr,
+                Fidelity::Reduced,
+                black_box(&campbell_speeds),
+                max_freq_hz,
+            )
+        })
+    });
+    g.bench_function("campbell 101 speeds followed + critical speeds", |b| {
+        b.iter(|| {
+            let camp = Campbell::sweep_tracked(
+                sr,
+                Fidelity::Reduced,
+                black_box(&campbell_speeds),
+                max_freq_hz,
+            )
+            .expect("sweep");
             camp.critical_speeds(sr).expect("critical speeds")
         })
     });

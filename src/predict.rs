@@ -205,7 +205,7 @@ pub fn campbell(config: &RigConfig, sr: &SupportedRotor) -> Result<CampbellPredi
     let top = config.campbell_max_speed_rpm() * RPM;
     let n = a.campbell_speeds;
     let speeds: Vec<f64> = (0..n).map(|i| top * i as f64 / (n - 1) as f64).collect();
-    let camp = Campbell::sweep(sr, Fidelity::Reduced, &speeds)?;
+    let camp = Campbell::sweep_tracked(sr, Fidelity::Reduced, &speeds, a.campbell_max_freq_hz)?;
     let crit = camp.critical_speeds(sr)?;
     let first_flexural_critical_rpm = crit
         .iter()

@@ -328,3 +328,71 @@ fn mounts_transmit_the_unbalance_force_less_the_rotor_inertia() {
         }
     }
 }
+
+/// The Campbell sweep that follows branches by Newton's method gives the branches and critical
+/// speeds of the sweep that decomposes the whole state matrix at every speed (the reference),
+/// on the prototype's grid of `predict` and on a coarse grid where a step is 12.5 krpm.
+#[test]
+fn the_followed_campbell_sweep_is_the_full_one() {
+    use spinrig::fem::campbell::Campbell;
+    let cfg = RigConfig::parse(
+        spinrig::config::DEFAULT_CONFIG,
+        Path::new("etc-prototype.toml"),
+    )
+    .unwrap();
+    let model = RigModel::build(&cfg).unwrap();
+    let sr = model.supported.as_ref().unwrap();
+    let max_freq_hz = cfg.analysis.campbell_max_freq_hz;
+    for n in [101, 21] {
+        let top = cfg.campbell_max_speed_rpm() * RPM;
+        let speeds: Vec<f64> = (0..n).map(|i| top * i as f64 / (n - 1) as f64).collect();
+        let full = Campbell::sweep(sr, Fidelity::Reduced, &speeds).unwrap();
+        let followed =
+            Campbell::sweep_tracked(sr, Fidelity::Reduced, &speeds, max_freq_hz).unwrap();
+        let (a, b) = (
+            full.whirl_branches(max_freq_hz),
+            followed.whirl_branches(max_freq_hz),
+        );
+        // followed, not the fallback: the relaxation poles and the high branches are left out
+        assert!(
+            followed.branches.len() < full.branches.len(),
+            "{n} speeds: {} of {} branches",
+            followed.branches.len(),
+            full.branches.len()
+        );
+        assert_eq!(a.len(), b.len(), "{n} speeds: branches");
+        assert!(a.len() >= 8);
+        let mut worst = 0.0f64;
+        for ((_, x), (_, y)) in a.iter().zip(&b) {
+            assert_eq!((x.kind, x.whirl), (y.kind, y.whirl));
+            for (p, q) in x.eigenvalues.iter().zip(&y.eigenvalues) {
+                worst = worst.max((p - q).norm() / p.norm());
+            }
+        }
+        assert!(worst < 1e-9, "{n} speeds: poles differ by {worst:.1e}");
+        let (ca, cb) = (
+            full.critical_speeds(sr).unwrap(),
+            followed.critical_speeds(sr).unwrap(),
+        );
+        assert_eq!(ca.len(), cb.len(), "{n} speeds: critical speeds");
+        assert!(ca.len() >= 5);
+        for (x, y) in ca.iter().zip(&cb) {
+            assert_eq!((x.kind, x.whirl), (y.kind, y.whirl));
+            let d = (x.speed_rad_s / y.speed_rad_s - 1.0).abs();
+            assert!(
+                d < 1e-8,
+                "{n} speeds: {} rpm against {} rpm",
+                x.speed_rpm(),
+                y.speed_rpm()
+            );
+        }
+        println!(
+            "{n} speeds: {} of {} branches followed, {} reported, worst pole difference \
+             {worst:.1e}, {} critical speeds",
+            followed.branches.len(),
+            full.branches.len(),
+            b.len(),
+            cb.len()
+        );
+    }
+}

@@ -12,6 +12,7 @@ use super::FemError;
 use super::eigen::C64;
 use super::supported::{Fidelity, SupportedRotor};
 use super::system::{SystemMode, damping_ratio, mac};
+use super::track::PoleTracker;
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 use std::fmt;
@@ -149,25 +150,7 @@ impl Campbell {
         speeds_rad_s: &[f64],
     ) -> Result<Self, FemError> {
         let sys = model.system(fidelity);
-        let first_speed = speeds_rad_s.first().copied().ok_or_else(|| {
-            FemError::Numerical("a Campbell sweep needs at least one speed".into())
-        })?;
-        let first = sys.eigenmodes(first_speed)?;
-        let mut branches: Vec<Branch> = first
-            .iter()
-            .map(|m| Branch {
-                whirl: if m.eigenvalue.im >= 0.0 {
-                    Whirl::Forward
-                } else {
-                    Whirl::Backward
-                },
-                kind: classify(model, fidelity, m),
-                eigenvalues: vec![m.eigenvalue],
-                elastic: vec![m.eigenvalue_elastic],
-                tracking: vec![m.tracking_vector()],
-            })
-            .collect();
-        number_bending_modes(&mut branches);
+        let mut branches = standstill_branches(model, fidelity, speeds_rad_s, |_| true)?;
         for &speed in &speeds_rad_s[1..] {
             let modes = sys.eigenmodes(speed)?;
             let vectors: Vec<DVector<C64>> =
@@ -202,6 +185,91 @@ impl Campbell {
         })
     }
 
+    /// The whirl branches that a Campbell diagram to `max_freq_hz` and its critical speeds
+    /// need, each followed from speed to speed by Newton's method (`track`) instead of a
+    /// decomposition of the whole state matrix at every speed: the branches whose standstill
+    /// frequency is at most `TRACK_MARGIN` times `max(max_freq_hz, top speed)`. The others and
+    /// the mount relaxation poles are left out. Checked against full decompositions half way
+    /// and at the end of the sweep: every followed pole must be one of the state matrix's, and
+    /// no pole left out may have come down to `max(max_freq_hz, top speed)`; where a check or a
+    /// Newton solve fails, or two branches meet in one pole, the whole sweep is made by
+    /// `sweep` instead. The same branches and poles as `sweep` to about 1e-10 (a test holds
+    /// the two together), about nine times faster on the prototype.
+    pub fn sweep_tracked(
+        model: &SupportedRotor,
+        fidelity: Fidelity,
+        speeds_rad_s: &[f64],
+        max_freq_hz: f64,
+    ) -> Result<Self, FemError> {
+        match Self::try_tracked(model, fidelity, speeds_rad_s, max_freq_hz)? {
+            Some(c) => Ok(c),
+            None => {
+                tracing::debug!("a followed branch failed a check: full Campbell sweep");
+                Self::sweep(model, fidelity, speeds_rad_s)
+            }
+        }
+    }
+
+    fn try_tracked(
+        model: &SupportedRotor,
+        fidelity: Fidelity,
+        speeds_rad_s: &[f64],
+        max_freq_hz: f64,
+    ) -> Result<Option<Self>, FemError> {
+        let sys = model.system(fidelity);
+        let top_hz = speeds_rad_s.iter().copied().fold(0.0, f64::max) / TAU;
+        let limit_hz = max_freq_hz.max(top_hz);
+        let mut branches = standstill_branches(model, fidelity, speeds_rad_s, |m| {
+            damping_ratio(m.eigenvalue) <= RELAXATION_DAMPING_RATIO
+                && m.eigenvalue_elastic.im.abs() / TAU <= TRACK_MARGIN * limit_hz
+        })?;
+        let n = speeds_rad_s.len();
+        let checkpoints = [n / 2, n - 1];
+        let mut tracker = PoleTracker::new(sys);
+        let dofs = sys.dof_count();
+        for (i, &speed) in speeds_rad_s.iter().enumerate().skip(1) {
+            let mut modes = Vec::with_capacity(branches.len());
+            for b in &branches {
+                let guess = extrapolate(&b.elastic, &speeds_rad_s[..i], speed);
+                let last = b.tracking.last().map(|t| t.rows(dofs, dofs).into_owned());
+                let Some(shape) = last else {
+                    return Ok(None);
+                };
+                let Some(m) = tracker.follow(speed, guess, shape.as_slice()) else {
+                    return Ok(None);
+                };
+                let v = m.tracking_vector();
+                let previous = b.tracking.last().unwrap_or(&v);
+                if mac(&v, previous) < MIN_STEP_MAC {
+                    return Ok(None);
+                }
+                modes.push((m, v));
+            }
+            // two branches that reached one pole have lost one of theirs
+            for (a, (ma, _)) in modes.iter().enumerate() {
+                for (mb, _) in &modes[a + 1..] {
+                    let scale = ma.eigenvalue_elastic.norm().max(1.0);
+                    if (ma.eigenvalue_elastic - mb.eigenvalue_elastic).norm() < 1e-7 * scale {
+                        return Ok(None);
+                    }
+                }
+            }
+            if checkpoints.contains(&i) && !agrees_with_full_solve(sys, speed, &modes, limit_hz)? {
+                return Ok(None);
+            }
+            for (b, (m, v)) in branches.iter_mut().zip(modes) {
+                b.eigenvalues.push(m.eigenvalue);
+                b.elastic.push(m.eigenvalue_elastic);
+                b.tracking.push(v);
+            }
+        }
+        Ok(Some(Self {
+            speeds_rad_s: speeds_rad_s.to_vec(),
+            branches,
+            fidelity,
+        }))
+    }
+
     /// Whirl branches whose frequency stays at or below `max_freq_hz` somewhere in the sweep,
     /// by ascending standstill frequency.
     pub fn whirl_branches(&self, max_freq_hz: f64) -> Vec<(usize, &Branch)> {
@@ -233,6 +301,8 @@ impl Campbell {
     /// Critical speeds of the whirl branches inside the sweep, ascending.
     pub fn critical_speeds(&self, model: &SupportedRotor) -> Result<Vec<CriticalSpeed>, FemError> {
         let sys = model.system(self.fidelity);
+        let dofs = sys.dof_count();
+        let mut tracker = PoleTracker::new(sys);
         let mut out = Vec::new();
         for (index, branch) in self.branches.iter().enumerate() {
             if !branch.is_whirl() {
@@ -249,7 +319,18 @@ impl Campbell {
                     continue;
                 }
                 let mut reference = branch.tracking[k].clone();
+                let mut pole = branch.elastic[k];
                 let mut eval = |speed: f64| -> Result<(f64, C64), FemError> {
+                    // Newton from the last pole and shape; the full solve where it fails
+                    let shape = reference.rows(dofs, dofs).into_owned();
+                    if let Some(m) = tracker.follow(speed, pole, shape.as_slice()) {
+                        let v = m.tracking_vector();
+                        if mac(&v, &reference) >= MIN_STEP_MAC {
+                            reference = v;
+                            pole = m.eigenvalue_elastic;
+                            return Ok((g(pole, speed), pole));
+                        }
+                    }
                     let modes = sys.eigenmodes(speed)?;
                     let best = modes
                         .iter()
@@ -259,7 +340,8 @@ impl Campbell {
                         })
                         .ok_or_else(|| FemError::Numerical("no modes".into()))?;
                     reference = best.tracking_vector();
-                    Ok((g(best.eigenvalue_elastic, speed), best.eigenvalue_elastic))
+                    pole = best.eigenvalue_elastic;
+                    Ok((g(pole, speed), pole))
                 };
                 let (speed, pole) = regula_falsi(
                     &mut eval,
@@ -288,6 +370,93 @@ impl Whirl {
             Whirl::Forward => 1,
         }
     }
+}
+
+/// Branches followed only if their standstill frequency is at most this multiple of the
+/// highest frequency the sweep reports (its `max_freq_hz` or its top speed).
+const TRACK_MARGIN: f64 = 1.25;
+/// Least MAC of a followed mode with its shape at the previous speed.
+const MIN_STEP_MAC: f64 = 0.5;
+const TAU: f64 = std::f64::consts::TAU;
+
+/// The branches at the sweep's first speed, one per pole of the state matrix that `keep`
+/// keeps, classified (the bending modes numbered among the kept ones, from the lowest).
+fn standstill_branches(
+    model: &SupportedRotor,
+    fidelity: Fidelity,
+    speeds_rad_s: &[f64],
+    keep: impl Fn(&SystemMode) -> bool,
+) -> Result<Vec<Branch>, FemError> {
+    let first_speed = speeds_rad_s
+        .first()
+        .copied()
+        .ok_or_else(|| FemError::Numerical("a Campbell sweep needs at least one speed".into()))?;
+    let first = model.system(fidelity).eigenmodes(first_speed)?;
+    let mut branches: Vec<Branch> = first
+        .iter()
+        .filter(|m| keep(m))
+        .map(|m| Branch {
+            whirl: if m.eigenvalue.im >= 0.0 {
+                Whirl::Forward
+            } else {
+                Whirl::Backward
+            },
+            kind: classify(model, fidelity, m),
+            eigenvalues: vec![m.eigenvalue],
+            elastic: vec![m.eigenvalue_elastic],
+            tracking: vec![m.tracking_vector()],
+        })
+        .collect();
+    number_bending_modes(&mut branches);
+    Ok(branches)
+}
+
+/// The pole at `speed` extrapolated from the last three of `poles` (at `speeds`) by the
+/// parabola through them (Newton's divided differences), or the line through two.
+fn extrapolate(poles: &[C64], speeds: &[f64], speed: f64) -> C64 {
+    match (poles, speeds) {
+        ([.., a, b, c], [.., sa, sb, sc]) if sa < sb && sb < sc => {
+            let ab = (*b - *a) / (sb - sa);
+            let bc = (*c - *b) / (sc - sb);
+            let abc = (bc - ab) / (sc - sa);
+            *c + bc * (speed - sc) + abc * (speed - sc) * (speed - sb)
+        }
+        ([.., a, b], [.., sa, sb]) if sb > sa => *b + (*b - *a) * ((speed - sb) / (sb - sa)),
+        ([.., b], _) => *b,
+        _ => C64::new(0.0, 0.0),
+    }
+}
+
+/// Whether the followed `modes` at `speed` are poles of the full state matrix, and no whirl
+/// pole of it that was not followed has come to `limit_hz`.
+fn agrees_with_full_solve(
+    sys: &super::system::LinearSystem,
+    speed: f64,
+    modes: &[(SystemMode, DVector<C64>)],
+    limit_hz: f64,
+) -> Result<bool, FemError> {
+    let full = sys.eigenmodes(speed)?;
+    let mut matched = vec![false; full.len()];
+    for (m, _) in modes {
+        let s = m.eigenvalue_elastic;
+        let nearest = full
+            .iter()
+            .enumerate()
+            .min_by(|a, b| {
+                (a.1.eigenvalue_elastic - s)
+                    .norm()
+                    .total_cmp(&(b.1.eigenvalue_elastic - s).norm())
+            })
+            .filter(|(_, f)| (f.eigenvalue_elastic - s).norm() <= 1e-7 * s.norm().max(1.0));
+        match nearest {
+            Some((k, _)) if !matched[k] => matched[k] = true,
+            _ => return Ok(false),
+        }
+    }
+    Ok(full.iter().zip(&matched).all(|(f, &m)| {
+        m || damping_ratio(f.eigenvalue) > RELAXATION_DAMPING_RATIO
+            || f.eigenvalue.im.abs() / TAU > limit_hz
+    }))
 }
 
 /// Illinois regula falsi on a bracket `(speed, g, pole)` with `g(a) > 0 >= g(b)`.

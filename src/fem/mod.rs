@@ -3,7 +3,8 @@
 //! `element` gives the Timoshenko beam matrices, `rotor` meshes a geometry and assembles the free
 //! rotor, `modes` gives its free-free modes and FRFs, `support` and `supported` join it to ground
 //! through viscoelastic mounts, `system` is the linear system both full and reduced models share,
-//! `campbell` sweeps speed for whirl branches and critical speeds, `response` computes unbalance
+//! `campbell` sweeps speed for whirl branches and critical speeds (`track` follows one pole
+//! to a new speed), `response` computes unbalance
 //! responses and receptances, `burst` the centrifugal strength of the active part, `oring` the
 //! O-ring identification, `eigen` the dense eigen-solvers, `banded` the lowest modes of a
 //! banded pencil (what the reduction basis and the hammer analysis ask for) and `products` the
@@ -23,6 +24,7 @@ pub mod rotor;
 pub mod support;
 pub mod supported;
 pub mod system;
+pub mod track;
 
 /// What can go wrong inside the model.
 #[derive(Debug, thiserror::Error)]

@@ -100,6 +100,24 @@ impl StateTerms {
         }
         Self { groups }
     }
+
+    /// `out -= sum_g (sum_z c_z f(z)) r_g l_g^T` (column-major `n x n`): the mount states
+    /// condensed, with `f(z) = (s + R_z)^-1` at the pole or frequency in question.
+    fn subtract(&self, n: usize, out: &mut [C64], f: impl Fn(usize) -> C64) {
+        for g in &self.groups {
+            let h: C64 = g.states.iter().map(|&(z, c)| f(z) * c).sum();
+            for (j, &uj) in g.left.iter().enumerate() {
+                if uj == 0.0 {
+                    continue;
+                }
+                let col = &mut out[j * n..(j + 1) * n];
+                let huj = h * uj;
+                for (d, &ri) in col.iter_mut().zip(&g.right) {
+                    *d -= huj * ri;
+                }
+            }
+        }
+    }
 }
 
 /// LU factors (partial pivoting) of a system's dynamic stiffness, in reused buffers.
@@ -119,9 +137,26 @@ pub struct HarmonicSolver<'a> {
 impl HarmonicSolver<'_> {
     /// Factors the dynamic stiffness at `freq_rad_s` and spin speed `speed_rad_s`.
     pub fn factor(&mut self, freq_rad_s: f64, speed_rad_s: f64) -> Result<(), FemError> {
-        let n = self.n;
         self.system
             .fill_dynamic_stiffness(freq_rad_s, speed_rad_s, &mut self.assembled);
+        self.factor_assembled().map_err(|()| {
+            FemError::Numerical(format!(
+                "dynamic stiffness singular at {freq_rad_s} rad/s, speed {speed_rad_s} rad/s"
+            ))
+        })
+    }
+
+    /// Factors the elastic `D(s)` at a complex pole `s` (`pole_stiffness`); `false` when it is
+    /// exactly singular (`s` is an eigenvalue to the last bit).
+    pub fn factor_pole(&mut self, pole: C64, speed_rad_s: f64) -> bool {
+        self.system
+            .fill_pole_stiffness(pole, speed_rad_s, &mut self.assembled);
+        self.factor_assembled().is_ok()
+    }
+
+    /// LU factors of `assembled`; `Err` on a zero or non-finite pivot.
+    fn factor_assembled(&mut self) -> Result<(), ()> {
+        let n = self.n;
         for (k, d) in self.assembled.iter().enumerate() {
             self.re[k] = d.re;
             self.im[k] = d.im;
@@ -137,9 +172,7 @@ impl HarmonicSolver<'_> {
                 }
             }
             if size == 0.0 || !size.is_finite() {
-                return Err(FemError::Numerical(format!(
-                    "dynamic stiffness singular at {freq_rad_s} rad/s, speed {speed_rad_s} rad/s"
-                )));
+                return Err(());
             }
             self.pivots[k] = p;
             if p != k {
@@ -202,6 +235,39 @@ impl HarmonicSolver<'_> {
             for ((x, &r), &i) in b.iter_mut().zip(ur).zip(ui) {
                 *x -= C64::new(r, i) * bk;
             }
+        }
+    }
+
+    /// Solves `D^H x = b` in place with the last factors (`P D = L U`, so `D^H = U^H L^H P`).
+    pub fn solve_adjoint(&self, b: &mut [C64]) {
+        let n = self.n;
+        // U^H w = b, forward: row i of U^H is column i of U, conjugated
+        for i in 0..n {
+            let (ur, ui) = (&self.re[i * n..i * n + i], &self.im[i * n..i * n + i]);
+            let s: C64 = b[..i]
+                .iter()
+                .zip(ur)
+                .zip(ui)
+                .map(|((w, &r), &im)| C64::new(r, -im) * w)
+                .sum();
+            b[i] = (b[i] - s) / C64::new(self.re[i * n + i], -self.im[i * n + i]);
+        }
+        // L^H v = w, backward, unit diagonal: row i of L^H is column i of L below the diagonal
+        for i in (0..n).rev() {
+            let (lr, li) = (
+                &self.re[i * n + i + 1..(i + 1) * n],
+                &self.im[i * n + i + 1..(i + 1) * n],
+            );
+            let s: C64 = b[i + 1..]
+                .iter()
+                .zip(lr)
+                .zip(li)
+                .map(|((v, &r), &im)| C64::new(r, -im) * v)
+                .sum();
+            b[i] -= s;
+        }
+        for k in (0..n).rev() {
+            b.swap(k, self.pivots[k]);
         }
     }
 }
@@ -434,23 +500,77 @@ impl LinearSystem {
             );
         }
         // - Kqz (j w + R)^-1 Bzq, one rank-one term per group of states on the same DOFs
+        let terms = self.state_terms.get_or_init(|| StateTerms::of(m));
+        terms.subtract(self.dof_count(), out, |z| {
+            C64::new(1.0, 0.0) / C64::new(m.relaxation_per_s[z], w)
+        });
+    }
+
+    /// The elastic dynamic stiffness at a complex pole `s` (no rotating hysteretic damping):
+    /// `D(s) = s^2 M + s (C - j Omega G) + K - Kqz (s I + R)^-1 Bzq`, whose singular points are
+    /// the poles of the state matrix (`D(j w)` is `dynamic_stiffness` without `K''_r`).
+    pub(super) fn fill_pole_stiffness(&self, pole: C64, speed_rad_s: f64, out: &mut [C64]) {
+        let m = &self.matrices;
+        let s2 = pole * pole;
+        // s (C - j Omega G) = s C + (-j s Omega) G
+        let sg = C64::new(0.0, -speed_rad_s) * pole;
+        let parts = (
+            m.stiffness.as_slice(),
+            m.mass.as_slice(),
+            m.gyroscopic.as_slice(),
+            m.damping.as_slice(),
+        );
+        for (k, d) in out.iter_mut().enumerate() {
+            *d = C64::new(parts.0[k], 0.0) + s2 * parts.1[k] + pole * parts.3[k] + sg * parts.2[k];
+        }
+        let terms = self.state_terms.get_or_init(|| StateTerms::of(m));
+        terms.subtract(self.dof_count(), out, |z| {
+            C64::new(1.0, 0.0) / (pole + m.relaxation_per_s[z])
+        });
+    }
+
+    /// `D'(s) x` (the derivative of `fill_pole_stiffness` in `s`) into `out`:
+    /// `(2 s M + C - j Omega G + Kqz (s I + R)^-2 Bzq) x`.
+    pub(super) fn pole_stiffness_derivative_mul(
+        &self,
+        pole: C64,
+        speed_rad_s: f64,
+        x: &[C64],
+        out: &mut [C64],
+    ) {
+        let m = &self.matrices;
         let n = self.dof_count();
+        let (two_s, jw) = (pole * 2.0, C64::new(0.0, -speed_rad_s));
+        out.iter_mut().for_each(|o| *o = C64::new(0.0, 0.0));
+        let (ms, cs, gs) = (
+            m.mass.as_slice(),
+            m.damping.as_slice(),
+            m.gyroscopic.as_slice(),
+        );
+        for (j, &xj) in x.iter().enumerate() {
+            let col = j * n..(j + 1) * n;
+            for (((o, &mm), &c), &g) in out
+                .iter_mut()
+                .zip(&ms[col.clone()])
+                .zip(&cs[col.clone()])
+                .zip(&gs[col])
+            {
+                *o += (two_s * mm + c + jw * g) * xj;
+            }
+        }
         let terms = self.state_terms.get_or_init(|| StateTerms::of(m));
         for g in &terms.groups {
             let h: C64 = g
                 .states
                 .iter()
-                .map(|&(z, c)| C64::new(c, 0.0) / C64::new(m.relaxation_per_s[z], w))
+                .map(|&(z, c)| {
+                    let r = pole + m.relaxation_per_s[z];
+                    C64::new(c, 0.0) / (r * r)
+                })
                 .sum();
-            for (j, &uj) in g.left.iter().enumerate() {
-                if uj == 0.0 {
-                    continue;
-                }
-                let col = &mut out[j * n..(j + 1) * n];
-                let huj = h * uj;
-                for (d, &ri) in col.iter_mut().zip(&g.right) {
-                    *d -= huj * ri;
-                }
+            let lx: C64 = g.left.iter().zip(x).map(|(&l, &xi)| xi * l).sum();
+            for (o, &r) in out.iter_mut().zip(&g.right) {
+                *o += h * lx * r;
             }
         }
     }

@@ -328,7 +328,9 @@ impl RunupSim {
         if let Some(s) = &model.supported {
             let top = self.profile.max_speed_rad_s.max(1.0) * 1.05;
             let speeds: Vec<f64> = (0..=80).map(|i| top * i as f64 / 80.0).collect();
-            let c = Campbell::sweep(s, Fidelity::Reduced, &speeds).map_err(model_err)?;
+            // only the critical speeds are asked for: the branches that reach the 1X line
+            let c =
+                Campbell::sweep_tracked(s, Fidelity::Reduced, &speeds, 0.0).map_err(model_err)?;
             for cs in c.critical_speeds(s).map_err(model_err)? {
                 criticals.push(json!({
                     "speed_rpm": cs.speed_rpm(),
