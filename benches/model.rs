@@ -1,5 +1,5 @@
 //! Speed of the embedded model on the prototype rig: building it (assembly and reduction),
-//! free-free modes, a 101-speed Campbell diagram (whole decompositions, and followed branches
+//! free-free modes, a 121-speed Campbell diagram (whole decompositions, and followed branches
 //! with their critical speeds), and a 500-speed unbalance response. Run: `cargo bench --bench
 //! model`.
 
@@ -32,7 +32,7 @@ fn model(c: &mut Criterion) {
     let m = RigModel::build(&cfg).expect("prototype model");
     let sr = m.supported.as_ref().expect("supported");
     let free = m.free_rotor();
-    // the grid of `spinrig predict`: 101 speeds to the Campbell top speed (250 krpm)
+    // the grid of `spinrig predict`: 121 speeds to the Campbell top speed (300 krpm)
     let campbell_speeds = speeds(cfg.campbell_max_speed_rpm(), cfg.analysis.campbell_speeds);
     let max_freq_hz = cfg.analysis.campbell_max_freq_hz;
     let unbalance_speeds = speeds(150e3, 500);
@@ -47,11 +47,11 @@ fn model(c: &mut Criterion) {
         b.iter(|| FreeFreeModes::of(black_box(&free)))
     });
     // the full decomposition at every speed (the reference) and the followed branches that
-    // `predict` and the run-up analysis use; per speed: the time / 101
-    g.bench_function("campbell 101 speeds, full decomposition", |b| {
+    // `predict` and the run-up analysis use; per speed: the time / 121
+    g.bench_function("campbell 121 speeds, full decomposition", |b| {
         b.iter(|| Campbell::sweep(sr, Fidelity::Reduced, black_box(&campbell_speeds)))
     });
-    g.bench_function("campbell 101 speeds, followed branches", |b| {
+    g.bench_function("campbell 121 speeds, followed branches", |b| {
         b.iter(|| {
             Campbell::sweep_tracked(
                 sr,
@@ -61,7 +61,7 @@ fn model(c: &mut Criterion) {
             )
         })
     });
-    g.bench_function("campbell 101 speeds followed + critical speeds", |b| {
+    g.bench_function("campbell 121 speeds followed + critical speeds", |b| {
         b.iter(|| {
             let camp = Campbell::sweep_tracked(
                 sr,

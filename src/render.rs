@@ -214,13 +214,14 @@ pub fn run_summary(report: &RunReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{} blocks ({} samples) recorded in {} (reports {}); {} results messages; {} blocks not analysed; {} source failures; stopped by {} after {:.1} s",
+        "{} blocks ({} samples) recorded in {} (reports {}); {} results messages; {} blocks ({:.1} s of data) not analysed; {} source failures; stopped by {} after {:.1} s",
         report.blocks,
         report.samples,
         report.files.join(", "),
         report.reports.join(", "),
         report.results_messages,
         report.skipped_analysis,
+        report.skipped_analysis_s,
         report.source_failures,
         report.stopped_by,
         report.wall_time_s

@@ -784,8 +784,16 @@ fn behind_the_source_the_analysis_skips_blocks_and_the_recording_keeps_them_all(
         report["blocks"].as_u64().unwrap(),
         report["skipped_analysis"].as_u64().unwrap(),
     );
-    println!("{blocks} blocks recorded, {skipped} not analysed");
+    let skipped_s = report["skipped_analysis_s"].as_f64().unwrap();
+    println!("{blocks} blocks recorded, {skipped} ({skipped_s:.2} s of data) not analysed");
     assert!(skipped > 0);
+    // the data skipped is within the recording's 20.5 s, in episodes each logged at its end
+    assert!(skipped_s > 0.0 && skipped_s <= 20.6, "{skipped_s}");
+    assert!(report["analysis_lag_episodes"].as_u64().unwrap() >= 1);
+    assert!(
+        stderr.contains("the run ended with the analysis behind"),
+        "{stderr}"
+    );
     let (a, b) = (
         common::replay_json(&original),
         common::replay_json(&mcap_files(dir.path())[0]),

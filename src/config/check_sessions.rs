@@ -85,6 +85,11 @@ pub(crate) fn check(config: &super::RigConfig, v: &mut Validator) {
     let d = &config.daemon;
     v.positive("daemon.can_retry_s", d.can_retry_s);
     v.within(
+        "daemon.max_analysis_lag_s",
+        d.max_analysis_lag_s,
+        super::validate::LIMITS.analysis_lag_s,
+    );
+    v.within(
         "daemon.live.display_rate_hz",
         d.live.display_rate_hz,
         super::validate::LIMITS.sample_rate_hz,

@@ -212,6 +212,9 @@ pub struct DaemonSection {
     pub replay_file: Option<std::path::PathBuf>,
     /// Pace of a `replay` source: 1 is real time.
     pub replay_speed: f64,
+    /// Seconds of data the live analysis may be behind the source (a block waiting that long
+    /// in the queue) before blocks are recorded but not analysed until it has caught up.
+    pub max_analysis_lag_s: f64,
     pub live: LiveSection,
 }
 
@@ -222,6 +225,7 @@ impl Default for DaemonSection {
             can_retry_s: 1.0,
             replay_file: None,
             replay_speed: 1.0,
+            max_analysis_lag_s: 2.0,
             live: LiveSection::default(),
         }
     }

@@ -14,6 +14,8 @@ pub(crate) struct Limits {
     pub element_length_mm: (f64, f64, &'static str),
     pub hold_s: (f64, f64, &'static str),
     pub display_block_s: (f64, f64, &'static str),
+    /// How far the live analysis may fall behind its source before it skips blocks.
+    pub analysis_lag_s: (f64, f64, &'static str),
     /// A simulated session's whole length.
     pub session_s: (f64, f64, &'static str),
     /// Lengths and diameters of the rotor's parts.
@@ -28,6 +30,7 @@ pub(crate) const LIMITS: Limits = Limits {
     element_length_mm: (0.01, 1000.0, "mm"),
     hold_s: (0.0, 86_400.0, "s"),
     display_block_s: (0.001, 10.0, "s"),
+    analysis_lag_s: (0.05, 600.0, "s"),
     session_s: (0.0, 86_400.0, "s"),
     dimension_mm: (0.01, 10_000.0, "mm"),
 };

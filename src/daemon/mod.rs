@@ -9,6 +9,7 @@
 //! `analysis`, the live view in `live`; nothing is computed here.
 
 mod acquisition;
+mod lag;
 mod sources;
 mod usage;
 
@@ -29,8 +30,6 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Blocks waiting in the channel beyond which the analysis of a block is skipped.
-const MAX_BACKLOG: usize = 64;
 /// How often the open chunk goes to the file: what SIGKILL or a power cut can lose.
 const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
 /// Capacity of the source's channel, in feed items (blocks): about 7 s of three 51.2 kHz
@@ -120,8 +119,12 @@ pub struct RunReport {
     pub blocks: u64,
     pub samples: u64,
     pub results_messages: u64,
-    /// Blocks recorded but not analysed because the analysis fell behind.
+    /// Blocks recorded but not analysed because the analysis fell behind (more than
+    /// `daemon.max_analysis_lag_s` of data waiting).
     pub skipped_analysis: u64,
+    /// The data those blocks span, in seconds, and the episodes of falling behind.
+    pub skipped_analysis_s: f64,
+    pub analysis_lag_episodes: u64,
     /// Ingest events: lost, out-of-order frames... (recorded on `/spinrig/ingest`), and what
     /// the block checks found (non-finite samples, duplicated blocks...).
     pub ingest_events: u64,
@@ -215,7 +218,8 @@ pub async fn run_with_source(
     // starts, so the first blocks find the analysis ready; a later session (a CAN interface
     // that came back) or a replayed one builds its own
     let own = ChosenConfig::new(config.clone(), config_toml, "the daemon's config");
-    let (tx, mut rx) = tokio::sync::mpsc::channel::<SourceEvent>(CHANNEL_CAPACITY);
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<sources::Feed>(CHANNEL_CAPACITY);
+    let tx = sources::FeedSender(tx);
     let mut prepared: Option<Processing> = None;
     let mut replay_file: Option<PathBuf> = None;
     let mut sim_thread = None;
@@ -308,14 +312,20 @@ pub async fn run_with_source(
     let mut current: Option<Acquisition> = None;
     let mut ready = false;
     let mut status = String::from("waiting for the source");
-    let mut behind = 0u64;
+    // data seconds a block may wait in the queue before the analysis skips (and records)
+    // until it has caught up: the wait in real time, times the source's pace
+    let data_per_wall_s = match &replay_file {
+        Some(_) => config.daemon.replay_speed,
+        None => 1.0,
+    };
+    let mut lag = lag::LagRule::new(config.daemon.max_analysis_lag_s);
     // the loop and the drain; on a failure (a full disk, a vanished directory) the session
     // is still finished as far as the machine allows before the error ends the run
     let outcome: Result<(), DaemonError> = async {
         loop {
             tokio::select! {
                 feed = rx.recv() => {
-                    let Some(feed) = feed else { break };
+                    let Some((sent, feed)) = feed else { break };
                     match feed {
                         SourceEvent::Opened(what) => {
                             if !ready {
@@ -350,15 +360,7 @@ pub async fn run_with_source(
                         }
                         SourceEvent::Block(b) => {
                             let Some(c) = current.as_mut() else { continue };
-                            let analyse = rx.len() <= MAX_BACKLOG;
-                            if !analyse && behind == 0 {
-                                tracing::warn!(backlog = rx.len(), "analysis behind: blocks are recorded but not analysed until it catches up");
-                            }
-                            if analyse && behind > 0 {
-                                tracing::warn!(skipped_blocks = behind, "analysis caught up");
-                                behind = 0;
-                            }
-                            behind += u64::from(!analyse);
+                            let analyse = lag.analyse(sent.elapsed().as_secs_f64() * data_per_wall_s, &b);
                             c.block(&b, analyse, &mut live, &mut report)?;
                             if !c.status().is_empty() {
                                 status = c.status().to_string();
@@ -417,7 +419,12 @@ pub async fn run_with_source(
                 _ = watchdog_tick.tick(), if watchdog.is_some() => notify(sd_notify::NotifyState::Watchdog),
                 _ = status_tick.tick() => {
                     let blocks = report.blocks;
-                    let line = format!("{status}; {blocks} blocks recorded");
+                    let skipped_s = lag.skipped_s();
+                    let line = if skipped_s > 0.0 {
+                        format!("{status}; {blocks} blocks recorded; {skipped_s:.1} s of data not analysed (behind)")
+                    } else {
+                        format!("{status}; {blocks} blocks recorded")
+                    };
                     if systemd {
                         notify(sd_notify::NotifyState::Status(&line));
                     } else if options.status_line && current.is_some() {
@@ -429,7 +436,7 @@ pub async fn run_with_source(
         notify(sd_notify::NotifyState::Stopping);
         // drain: stop the source, record what it had already sent
         rx.close();
-        while let Some(feed) = rx.recv().await {
+        while let Some((_, feed)) = rx.recv().await {
             match (feed, current.as_mut()) {
                 (SourceEvent::Block(b), Some(c)) => {
                     c.ingest(&b, &mut None, &mut report)?;
@@ -444,6 +451,9 @@ pub async fn run_with_source(
         Ok(())
     }
     .await;
+    lag.end(false);
+    report.skipped_analysis_s = lag.skipped_s();
+    report.analysis_lag_episodes = lag.episodes;
     if let Err(e) = outcome {
         if let Some(c) = current.take()
             && let Err(f) = c.finish(&mut live, &mut report)

@@ -7,8 +7,28 @@ use crate::config::RigConfig;
 use crate::pipeline::{Driven, DurationLimit, Source, SourceEvent, StopReason};
 use crate::session::Session;
 use crate::source::can::{Decoded, FrameDecoder};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tokio::sync::mpsc::Sender;
+
+/// What the loop receives: an event and when the source sent it (how long it waited in the
+/// queue is how far the loop is behind the source).
+pub(super) type Feed = (Instant, SourceEvent);
+
+/// The sending end of the loop's queue: every event stamped with the instant it is sent.
+#[derive(Clone)]
+pub(super) struct FeedSender(pub(super) Sender<Feed>);
+
+impl FeedSender {
+    async fn send(&self, e: SourceEvent) -> Result<(), ()> {
+        self.0.send((Instant::now(), e)).await.map_err(|_| ())
+    }
+    fn blocking_send(&self, e: SourceEvent) -> Result<(), ()> {
+        self.0.blocking_send((Instant::now(), e)).map_err(|_| ())
+    }
+    async fn closed(&self) {
+        self.0.closed().await
+    }
+}
 
 /// A blocking source in a thread: `opened` announced, the events paced at `speed` times
 /// real time, cut after `duration_s` of data, ending with the reason. A live source
@@ -20,7 +40,7 @@ pub(super) fn start_blocking<S: Source + Send + 'static>(
     speed: f64,
     duration_s: Option<f64>,
     restamp: bool,
-    tx: Sender<SourceEvent>,
+    tx: FeedSender,
 ) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         if tx.blocking_send(SourceEvent::Opened(opened)).is_err() {
@@ -53,7 +73,7 @@ pub(super) async fn can_source(
     mut opener: CanOpener,
     retry: Duration,
     duration_s: Option<f64>,
-    tx: Sender<SourceEvent>,
+    tx: FeedSender,
 ) {
     let mut limit = duration_s.map(DurationLimit::new);
     let mut last_error = String::new();

@@ -1,0 +1,158 @@
+"""spinrig against its Python peers on the same work, side by side, interleaved, medians.
+
+    benches/peers/run.sh            (makes benches/peers/.venv with the peers, then runs this)
+
+Rows:
+- Campbell diagram, per speed: ROSS `run_campbell` on the prototype's rotor (the shaft and
+  lumped rings of tests/fixtures/independent_recording.py, meshed as the config asks; each
+  support one bearing element of the ball and O-ring stiffnesses in series, tabulated over
+  frequency), ROSS's default sparse solver, one BLAS thread,
+  against `spinrig predict` whole process: the cost of a speed is the difference between 1001
+  and 101 speeds (the config's `analysis.campbell_speeds`) over 900, so the model's build and the
+  rest of `predict` cancel out.
+- Free-free modes, whole process: ROSS `run_modal` of the free rotor (every mode, dense)
+  against `spinrig predict --config rig-configs/free-free.toml`.
+
+Each row runs its two sides in turn, ROUNDS times, and prints the medians and their ratio.
+"""
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+SPINRIG = ROOT / "target" / "release" / "spinrig"
+sys.path.insert(0, str(ROOT / "tests" / "fixtures"))
+
+
+def fixture_args():
+    return argparse.Namespace(nuisance=0.0, added_mass_g=0.0, added_mass_mm=60.0,
+                              added_inertia_kg_m2=0.0, active_part_modulus_scale=1.0)
+
+
+def ross_supported(cfg):
+    """The prototype's supported rotor in ROSS, meshed as spinrig meshes it (the config's
+    `max_element_length_mm`), each support one bearing element whose stiffness and damping
+    follow the frequency: the ball contact in series with the O-rings' Maxwell-Wiechert
+    stiffness, tabulated to 20 kHz (spinrig holds the same O-rings as internal states)."""
+    import numpy as np
+    import ross as rs
+    import independent_recording as ir
+
+    ir.MAX_ELEMENT_MM = cfg.get("mesh", {}).get("max_element_length_mm", 1.0)
+    model = ir.Model(cfg, fixture_args(), np.random.default_rng(1))
+    freqs = np.linspace(1.0, 2 * math.pi * 20000.0, 41)
+    bearings = []
+    for s in cfg["supports"]:
+        k = [1.0 / (1.0 / s["ball_stiffness_n_m"]
+                    + 1.0 / (s.get("orings", 1) * ir.maxwell_wiechert(s["maxwell_wiechert"], w)))
+             for w in freqs]
+        bearings.append(rs.BearingElement(n=model.node_of(s["position_mm"]),
+                                          kxx=[x.real for x in k],
+                                          cxx=[x.imag / w for x, w in zip(k, freqs)],
+                                          frequency=freqs))
+    return rs.Rotor(model.shaft, model.disks, bearings), model
+
+
+def timed(f):
+    t = time.perf_counter()
+    out = f()
+    return time.perf_counter() - t, out
+
+
+def spinrig(*args):
+    def run():
+        subprocess.run([str(SPINRIG), *args], check=True, stdout=subprocess.DEVNULL)
+    return timed(run)[0]
+
+
+def campbell(rounds):
+    import numpy as np
+    cfg = tomllib.loads((ROOT / "rig-configs" / "etc-prototype.toml").read_text())
+    rotor, _ = ross_supported(cfg)
+    top = cfg["rig"]["max_speed_rpm"] * 5 / 3 * math.pi / 30
+    text = (ROOT / "rig-configs" / "etc-prototype.toml").read_text()
+    configs = {}
+    for n in (101, 1001):
+        path = Path(tempfile.mkdtemp()) / f"campbell-{n}.toml"
+        path.write_text(text.replace("campbell_speeds = 121", f"campbell_speeds = {n}"))
+        configs[n] = str(path)
+    ross, ours = [], []
+    # ROSS's first solve sets up its bearings' interpolation; the rounds time the speeds after
+    rotor.run_campbell(np.linspace(0, top, 2), frequencies=12)
+    for _ in range(rounds):
+        n = 4
+        t, _ = timed(lambda: rotor.run_campbell(np.linspace(0, top, n), frequencies=12))
+        ross.append(t / n)
+        t101 = spinrig("predict", "--json", "--config", configs[101])
+        t1001 = spinrig("predict", "--json", "--config", configs[1001])
+        ours.append((t1001 - t101) / 900)
+    return {
+        "row": "Campbell diagram, per speed",
+        "peer": f"ROSS run_campbell ({rotor.ndof} DOF), one BLAS thread",
+        "peer_s": statistics.median(ross),
+        "spinrig": "predict, marginal cost of a speed (1001 - 101 speeds) / 900",
+        "spinrig_s": statistics.median(ours),
+    }
+
+
+def free_free(rounds):
+    import numpy as np
+    import ross as rs
+    import independent_recording as ir
+    cfg = tomllib.loads((ROOT / "rig-configs" / "free-free.toml").read_text())
+    ross, ours = [], []
+    script = (
+        "import sys, tomllib, numpy as np; sys.path.insert(0, %r);"
+        "import independent_recording as ir, ross as rs;"
+        "import argparse;"
+        "cfg = tomllib.loads(open(%r).read());"
+        "ir.MAX_ELEMENT_MM = cfg.get('mesh', {}).get('max_element_length_mm', 1.0);"
+        "a = argparse.Namespace(nuisance=0.0, added_mass_g=0.0, added_mass_mm=60.0,"
+        " added_inertia_kg_m2=0.0, active_part_modulus_scale=1.0);"
+        "m = ir.Model(cfg, a, np.random.default_rng(1));"
+        "r = rs.Rotor(m.shaft, m.disks);"
+        "r.run_modal(0, num_modes=r.ndof, sparse=False)"
+    ) % (str(ROOT / "tests" / "fixtures"), str(ROOT / "rig-configs" / "free-free.toml"))
+    for _ in range(rounds):
+        t, _ = timed(lambda: subprocess.run([sys.executable, "-c", script], check=True))
+        ross.append(t)
+        ours.append(spinrig("predict", "--json", "--config", str(ROOT / "rig-configs" / "free-free.toml")))
+    return {
+        "row": "free-free modes, whole process",
+        "peer": "ROSS run_modal, dense, every mode",
+        "peer_s": statistics.median(ross),
+        "spinrig": "predict --config rig-configs/free-free.toml",
+        "spinrig_s": statistics.median(ours),
+    }
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--rounds", type=int, default=5)
+    p.add_argument("--json", action="store_true")
+    a = p.parse_args()
+    rows = [campbell(a.rounds), free_free(a.rounds)]
+    for r in rows:
+        r["ratio"] = r["peer_s"] / r["spinrig_s"]
+    if a.json:
+        print(json.dumps(rows, indent=2))
+        return
+    uname = os.uname()
+    print(f"{time.strftime('%Y-%m-%d')} on {uname.nodename} ({os.cpu_count()} cores, "
+          f"{uname.machine}), medians of {a.rounds} interleaved rounds")
+    print(f"{'work':<32} {'peer':>12} {'spinrig':>12} {'ratio':>9}")
+    for r in rows:
+        print(f"{r['row']:<32} {r['peer_s']:>10.4f} s {r['spinrig_s']:>10.6f} s {r['ratio']:>8.0f}x")
+        print(f"    peer: {r['peer']}; spinrig: {r['spinrig']}")
+
+
+if __name__ == "__main__":
+    main()
