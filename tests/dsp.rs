@@ -57,7 +57,7 @@ fn h1_and_coherence_match_scipy_to_1e6() {
     assert!(worst_h < 1e-6 && worst_c < 1e-6);
     // leaving a record out and putting it back is exact
     let before = cs.coherence().unwrap();
-    let without = cs.coherence_without(3).unwrap();
+    let without = cs.coherence_without_last().unwrap();
     assert!(
         without
             .iter()

@@ -14,7 +14,7 @@
 //! m/s^2 per N.
 
 use super::impact::{HitRecord, HitTrigger, Rejection, TriggerSettings};
-use super::modal::{ModeEstimate, PeakEvidence, identify_measured};
+use super::modal::{ModeEstimate, PeakEvidence, identify_measured, own_peak_near};
 use super::spectral::CrossSpectra;
 use super::window;
 use crate::config::HammerProcessing;
@@ -69,6 +69,10 @@ pub struct HammerProcessor {
     response_window: Vec<f64>,
     pending: BTreeMap<u64, Pair>,
     records: Vec<HitRecord>,
+    /// Per bin: the accepted hits whose own FRF peaks there (`modal::own_peak_near`), and
+    /// the last hit's share (to take it out again if it is rejected).
+    repeats: Vec<u32>,
+    last_repeats: Vec<bool>,
     hits: Vec<HitReport>,
     band: (usize, usize),
     /// Sum over accepted hits of the response noise power each would leave in a bin.
@@ -124,6 +128,8 @@ impl HammerProcessor {
             response_window: exp,
             pending: BTreeMap::new(),
             records: Vec::new(),
+            repeats: vec![0; n / 2 + 1],
+            last_repeats: Vec::new(),
             hits: Vec::new(),
             band,
             noise_power: 0.0,
@@ -225,10 +231,16 @@ impl HammerProcessor {
             .zip(&self.response_window)
             .map(|(a, b)| a * b)
             .collect();
-        let Ok(index) = self.spectra.add(&f, &x) else {
+        if self.spectra.add(&f, &x).is_err() {
             report.reason = Some("record of the wrong length".into());
             return report;
-        };
+        }
+        self.last_repeats = own_peak_near(self.repeats.len(), |k| {
+            self.spectra.last_frf(k).map(|h| h.norm())
+        });
+        for (r, &near) in self.repeats.iter_mut().zip(&self.last_repeats) {
+            *r += u32::from(near);
+        }
         let hit_noise = r.response_noise * r.response_noise * self.window_energy;
         self.noise_power += hit_noise;
         report.accepted = true;
@@ -248,12 +260,15 @@ impl HammerProcessor {
         }
         let min = self.settings.min_coherence;
         // bins that this hit pulled under the limit
-        let blamed = match self.spectra.coherence_without(index) {
+        let blamed = match self.spectra.coherence_without_last() {
             None => true,
             Some(without) => bins.iter().any(|&k| coh[k] < min && without[k] >= min),
         };
         if blamed {
             self.spectra.remove_last();
+            for (r, &near) in self.repeats.iter_mut().zip(&self.last_repeats) {
+                *r -= u32::from(near);
+            }
             self.noise_power -= hit_noise;
             report.accepted = false;
             report.reason = Some(Rejection::LowCoherence { worst, at_hz }.text());
@@ -300,7 +315,6 @@ impl HammerProcessor {
         for k in self.signal_bins() {
             usable[k] = coherence[k] >= self.settings.min_coherence;
         }
-        let hit_frf = |i: usize, k: usize| self.spectra.record_frf(i, k);
         identify_measured(
             &self.spectra.freqs_hz(),
             &h1,
@@ -309,7 +323,7 @@ impl HammerProcessor {
             &PeakEvidence {
                 usable: &usable,
                 hits: self.spectra.count(),
-                hit_frf: &hit_frf,
+                repeats: &self.repeats,
             },
         )
     }

@@ -50,8 +50,8 @@ pub struct PeakEvidence<'a> {
     pub usable: &'a [bool],
     /// The hits averaged.
     pub hits: usize,
-    /// Hit `i`'s own FRF at bin `k`.
-    pub hit_frf: &'a dyn Fn(usize, usize) -> Option<C64>,
+    /// Per bin: the hits whose own FRF peaks there too (`own_peak_near`, summed over hits).
+    pub repeats: &'a [u32],
 }
 
 impl PeakEvidence<'_> {
@@ -60,18 +60,27 @@ impl PeakEvidence<'_> {
         if !self.usable.get(k).copied().unwrap_or(false) {
             return false;
         }
-        let lo = k.saturating_sub(REPEAT_SEARCH_BINS);
-        let hi = k + REPEAT_SEARCH_BINS;
-        let repeating = (0..self.hits)
-            .filter(|&i| {
-                (lo..=hi)
-                    .filter_map(|j| (self.hit_frf)(i, j).map(|h| (j, h.norm())))
-                    .max_by(|a, b| a.1.total_cmp(&b.1))
-                    .is_some_and(|(j, _)| j.abs_diff(k) <= REPEAT_TOLERANCE_BINS)
-            })
-            .count();
+        let repeating = self.repeats.get(k).copied().unwrap_or(0) as usize;
         2 * repeating >= self.hits
     }
+}
+
+/// Per bin `k` of `bins`: whether one hit's own FRF magnitude (`frf_norm`, `None` where it has
+/// none) is largest within `REPEAT_TOLERANCE_BINS` of `k` over `k +- REPEAT_SEARCH_BINS`:
+/// that hit repeats a peak of the average at `k`. Summed over the hits as they come, this is
+/// all a session keeps of each hit for the evidence.
+pub fn own_peak_near(bins: usize, frf_norm: impl Fn(usize) -> Option<f64>) -> Vec<bool> {
+    let norms: Vec<Option<f64>> = (0..bins).map(frf_norm).collect();
+    (0..bins)
+        .map(|k| {
+            let lo = k.saturating_sub(REPEAT_SEARCH_BINS);
+            let hi = (k + REPEAT_SEARCH_BINS).min(bins.saturating_sub(1));
+            (lo..=hi)
+                .filter_map(|j| norms[j].map(|h| (j, h)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .is_some_and(|(j, _)| j.abs_diff(k) <= REPEAT_TOLERANCE_BINS)
+        })
+        .collect()
 }
 
 /// Bins either side of a peak used in its fit.
@@ -237,11 +246,15 @@ mod tests {
             .collect();
         let all = vec![true; h.len()];
         // each hit's own FRF: the mode everywhere; the bump in none of them
-        let per_hit = |_: usize, k: usize| freqs.get(k).map(|&f| mode(f));
+        let repeats: Vec<u32> =
+            own_peak_near(freqs.len(), |k| freqs.get(k).map(|&f| mode(f).norm()))
+                .into_iter()
+                .map(|near| 4 * u32::from(near))
+                .collect();
         let evidence = PeakEvidence {
             usable: &all,
             hits: 4,
-            hit_frf: &per_hit,
+            repeats: &repeats,
         };
         let found = identify_measured(&freqs, &h, [200.0, 6000.0], None, &evidence);
         assert_eq!(found.len(), 1, "{found:?}");
@@ -253,7 +266,7 @@ mod tests {
         let evidence = PeakEvidence {
             usable: &none,
             hits: 4,
-            hit_frf: &per_hit,
+            repeats: &repeats,
         };
         assert!(identify_measured(&freqs, &h, [200.0, 6000.0], None, &evidence).is_empty());
     }

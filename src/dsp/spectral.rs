@@ -27,14 +27,18 @@ struct RecordSpectra {
     response: Vec<C64>,
 }
 
-/// Averaged auto and cross spectra of force and response records.
+/// Averaged auto and cross spectra of force and response records: the sums, and the last
+/// record's spectra (to take it out again), so that memory does not grow with the records.
 pub struct CrossSpectra {
     len: usize,
     sample_rate_hz: f64,
     fft: Arc<dyn RealToComplex<f64>>,
     scratch_in: Vec<f64>,
     scratch_out: Vec<C64>,
-    records: Vec<RecordSpectra>,
+    /// Records in the sums.
+    count: usize,
+    /// The last record added, while it is in the sums.
+    last: Option<RecordSpectra>,
     g_ff: Vec<f64>,
     g_xx: Vec<f64>,
     g_fx: Vec<C64>,
@@ -51,7 +55,8 @@ impl CrossSpectra {
             scratch_in: fft.make_input_vec(),
             scratch_out: fft.make_output_vec(),
             fft,
-            records: Vec::new(),
+            count: 0,
+            last: None,
             g_ff: vec![0.0; bins],
             g_xx: vec![0.0; bins],
             g_fx: vec![C64::new(0.0, 0.0); bins],
@@ -70,7 +75,7 @@ impl CrossSpectra {
     }
 
     pub fn count(&self) -> usize {
-        self.records.len()
+        self.count
     }
 
     fn spectrum(&mut self, x: &[f64]) -> Result<Vec<C64>, SpectralError> {
@@ -97,16 +102,18 @@ impl CrossSpectra {
             self.g_xx[k] += x[k].norm_sqr();
             self.g_fx[k] += f[k].conj() * x[k];
         }
-        self.records.push(RecordSpectra {
+        self.last = Some(RecordSpectra {
             force: f,
             response: x,
         });
-        Ok(self.records.len() - 1)
+        self.count += 1;
+        Ok(self.count - 1)
     }
 
-    /// Takes the last record added out of the average (after it was rejected).
+    /// Takes the last record added out of the average (after it was rejected); once only.
     pub fn remove_last(&mut self) {
-        if let Some(r) = self.records.pop() {
+        if let Some(r) = self.last.take() {
+            self.count -= 1;
             for k in 0..r.force.len() {
                 self.g_ff[k] -= r.force[k].norm_sqr();
                 self.g_xx[k] -= r.response[k].norm_sqr();
@@ -116,7 +123,7 @@ impl CrossSpectra {
     }
 
     fn check(&self) -> Result<(), SpectralError> {
-        if self.records.is_empty() {
+        if self.count == 0 {
             Err(SpectralError::Empty)
         } else {
             Ok(())
@@ -155,10 +162,10 @@ impl CrossSpectra {
             .collect())
     }
 
-    /// Record `index`'s own FRF `X_i / F_i` at bin `k` (`None`: no such record or bin, or no
-    /// force there).
-    pub fn record_frf(&self, index: usize, k: usize) -> Option<C64> {
-        let r = self.records.get(index)?;
+    /// The last record's own FRF `X / F` at bin `k` (`None`: no record in the sums, no such
+    /// bin, or no force there).
+    pub fn last_frf(&self, k: usize) -> Option<C64> {
+        let r = self.last.as_ref()?;
         let (f, x) = (r.force.get(k)?, r.response.get(k)?);
         (f.norm_sqr() > 0.0).then(|| x / f)
     }
@@ -166,7 +173,7 @@ impl CrossSpectra {
     /// Response auto-power per bin, averaged over the records.
     pub fn response_power(&self) -> Result<Vec<f64>, SpectralError> {
         self.check()?;
-        let n = self.records.len() as f64;
+        let n = self.count as f64;
         Ok(self.g_xx.iter().map(|g| g / n).collect())
     }
 
@@ -176,11 +183,11 @@ impl CrossSpectra {
         Ok(coherence(&self.g_ff, &self.g_xx, &self.g_fx))
     }
 
-    /// Coherence of the average without record `index` (`None` when fewer than three records
-    /// remain meaningful: two are needed for a coherence below 1).
-    pub fn coherence_without(&self, index: usize) -> Option<Vec<f64>> {
-        let r = self.records.get(index)?;
-        if self.records.len() < 3 {
+    /// Coherence of the average without its last record (`None` when fewer than three
+    /// records remain meaningful: two are needed for a coherence below 1).
+    pub fn coherence_without_last(&self) -> Option<Vec<f64>> {
+        let r = self.last.as_ref()?;
+        if self.count < 3 {
             return None;
         }
         let ff: Vec<f64> = self
