@@ -93,6 +93,9 @@ pub struct ReplayReport {
     pub complete: bool,
     pub damage: Option<Damage>,
     pub wall_time_s: f64,
+    /// Of `wall_time_s`, the set-up of the session's analysis (the config's model and what
+    /// the analysis computes of it): the rest is reading and analysing the data.
+    pub setup_s: f64,
     /// The session's results: a hammer test's `hits`, `frf`, `modes`, `comparison`,
     /// `verdict`; a run-up's `speed`, `order_1x`, `order_2x`, `critical_speeds`, `balance`...
     #[serde(flatten)]
@@ -236,8 +239,10 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                     {
                         return Err(e.into());
                     }
+                    let setting_up = Instant::now();
                     let set_up = chosen
                         .and_then(|c| Processing::new(&c, &session, options.record.is_some()));
+                    report.setup_s += setting_up.elapsed().as_secs_f64();
                     match set_up {
                         Ok(p) => processing = Some(p),
                         Err(e) => not_analysed(&mut report, &e),

@@ -12,6 +12,11 @@ Rows:
   rest of `predict` cancel out.
 - Free-free modes, whole process: ROSS `run_modal` of the free rotor (every mode, dense)
   against `spinrig predict --config rig-configs/free-free.toml`.
+- The hammer session `recordings/hammer-collocated.mcap`: a Python peer (the `mcap` reader,
+  protobuf, numpy's FFT and scipy's peak finder; the config's trigger, windows, band and
+  coherence limit) whole process and timed in its process, against `spinrig replay --json`
+  whole process; and the decode rate in samples a second (the time rows give seconds per
+  sample), spinrig's from its whole process, so a lower bound.
 
 Each row runs its two sides in turn, ROUNDS times, and prints the medians and their ratio.
 """
@@ -134,12 +139,114 @@ def free_free(rounds):
     }
 
 
+HAMMER_PEER = r"""
+import sys, time, tomllib
+import numpy as np
+import scipy.signal
+from mcap.reader import make_reader
+sys.path.insert(0, ROOT_FIXTURES)
+import independent_recording as ir
+
+def decode(path):
+    _, cls = ir.sample_block_class()
+    chans, n = {}, 0
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, channel, message in reader.iter_messages():
+            if not channel.topic.startswith("/daq/"):
+                continue
+            b = cls.FromString(message.data)
+            chans.setdefault(b.channel, []).append(np.asarray(b.samples, dtype=np.float64))
+            n += len(b.samples)
+    return {k: np.concatenate(v) for k, v in chans.items()}, n
+
+def frf(chans, cfg):
+    # the config's hammer processing: threshold trigger, records with pretrigger, a force
+    # window and an exponential window on both, H1 and coherence over the hits, the peaks of
+    # |H1| in the band where the coherence holds
+    h = cfg["processing"]["hammer"]
+    fs = cfg["daq"]["sample_rate_hz"]
+    roles = {c["role"]: c["name"] for c in cfg["channels"]}
+    force, accel = chans[roles["force"]], chans[roles["response"]]
+    n, pre = h["record_samples"], h["pretrigger_samples"]
+    t = np.arange(n) / fs
+    exp = np.exp(-t / h["exponential_tau_s"])
+    fw = np.zeros(n)
+    fw[: pre + int(h["force_window_ms"] * 1e-3 * fs)] = 1.0
+    above = np.flatnonzero((force[1:] >= h["trigger_level_n"]) & (force[:-1] < h["trigger_level_n"])) + 1
+    starts, last = [], -n
+    for i in above:
+        if i - last >= n and i - pre >= 0 and i - pre + n <= len(force):
+            starts.append(i - pre)
+            last = i
+    F = np.array([np.fft.rfft(force[s:s + n] * fw * exp) for s in starts])
+    X = np.array([np.fft.rfft(accel[s:s + n] * exp) for s in starts])
+    gff = np.sum(np.abs(F) ** 2, axis=0)
+    gxx = np.sum(np.abs(X) ** 2, axis=0)
+    gfx = np.sum(np.conj(F) * X, axis=0)
+    h1 = gfx / gff
+    coh = np.abs(gfx) ** 2 / (gff * gxx)
+    f = np.fft.rfftfreq(n, 1 / fs)
+    band = (f >= h["band_hz"][0]) & (f <= h["band_hz"][1]) & (coh >= h["min_coherence"])
+    peaks, _ = scipy.signal.find_peaks(np.where(band, np.abs(h1), 0.0), prominence=np.abs(h1[band]).max() * 0.05)
+    return len(starts), f[peaks]
+
+path, cfg_path = sys.argv[1], sys.argv[2]
+cfg = tomllib.loads(open(cfg_path).read())
+t = time.perf_counter()
+chans, n = decode(path)
+t_decode = time.perf_counter() - t
+hits, peaks = frf(chans, cfg)
+t_all = time.perf_counter() - t
+print(f"{t_decode} {t_all} {n} {hits}")
+"""
+
+
+def hammer_rows(rounds):
+    """The hammer session: the Python peer whole process and in process (decode, H1,
+    coherence, peaks), against `spinrig replay --json` whole process; and decoding alone."""
+    rec = str(ROOT / "recordings" / "hammer-collocated.mcap")
+    cfg = str(ROOT / "rig-configs" / "free-free.toml")
+    script = HAMMER_PEER.replace("ROOT_FIXTURES", repr(str(ROOT / "tests" / "fixtures")))
+    whole, inproc, decode_rate, ours, ours_work = [], [], [], [], []
+    for _ in range(rounds):
+        t, out = timed(lambda: subprocess.run([sys.executable, "-c", script, rec, cfg], check=True,
+                                              capture_output=True, text=True))
+        t_decode, t_all, n, _hits = out.stdout.split()
+        whole.append(t)
+        inproc.append(float(t_all))
+        decode_rate.append(int(n) / float(t_decode))
+        ours.append(spinrig("replay", "--json", rec))
+        r = json.loads(subprocess.run([str(SPINRIG), "replay", "--json", rec], check=True,
+                                      capture_output=True, text=True).stdout)
+        ours_work.append(r["wall_time_s"] - r["setup_s"])
+    j = json.loads(subprocess.run([str(SPINRIG), "replay", "--json", rec], check=True,
+                                  capture_output=True, text=True).stdout)
+    samples = sum(c["samples"] for c in j["channels"].values())
+    ours_rate = samples / statistics.median(ours)
+    return [
+        {"row": "hammer session, whole process", "peer": "Python mcap + numpy/scipy H1, coherence, peaks",
+         "peer_s": statistics.median(whole), "spinrig": "replay --json hammer-collocated.mcap",
+         "spinrig_s": statistics.median(ours)},
+        {"row": "hammer FRF work, in process", "peer": "the same, timed inside the process",
+         "peer_s": statistics.median(inproc),
+         "spinrig": "replay --json: wall_time_s less setup_s (reading, checks, H1/H2/Hv, "
+                    "coherence, modal fit, comparison)",
+         "spinrig_s": statistics.median(ours_work)},
+        {"row": "decode, s per M samples", "peer": "Python mcap + protobuf, in process "
+         f"({statistics.median(decode_rate) / 1e6:.1f} M samples/s)",
+         "peer_s": 1e6 / statistics.median(decode_rate),
+         "spinrig": f"replay --json whole process, a lower bound ({ours_rate / 1e6:.1f} M samples/s)",
+         "spinrig_s": 1e6 / ours_rate},
+    ]
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--json", action="store_true")
     a = p.parse_args()
-    rows = [campbell(a.rounds), free_free(a.rounds)]
+    rows = [campbell(a.rounds), free_free(a.rounds), *hammer_rows(a.rounds)]
     for r in rows:
         r["ratio"] = r["peer_s"] / r["spinrig_s"]
     if a.json:
@@ -148,9 +255,9 @@ def main():
     uname = os.uname()
     print(f"{time.strftime('%Y-%m-%d')} on {uname.nodename} ({os.cpu_count()} cores, "
           f"{uname.machine}), medians of {a.rounds} interleaved rounds")
-    print(f"{'work':<32} {'peer':>12} {'spinrig':>12} {'ratio':>9}")
+    print(f"{'work':<34} {'peer':>12} {'spinrig':>12} {'ratio':>9}")
     for r in rows:
-        print(f"{r['row']:<32} {r['peer_s']:>10.4f} s {r['spinrig_s']:>10.6f} s {r['ratio']:>8.0f}x")
+        print(f"{r['row']:<34} {r['peer_s']:>10.4f} s {r['spinrig_s']:>10.6f} s {r['ratio']:>8.1f}x")
         print(f"    peer: {r['peer']}; spinrig: {r['spinrig']}")
 
 
