@@ -474,3 +474,24 @@ fn the_thesis_measurements_put_the_gap_at_the_o_rings() {
         "{set:?}"
     );
 }
+
+/// `--blind` spreads its cases over threads; the report is the serial one, cases in order
+/// (each case's time apart).
+#[test]
+fn blind_cases_on_two_threads_give_the_serial_report() {
+    let strip = |r: &spinrig::blind::BlindReport| {
+        let mut v = serde_json::to_value(r).unwrap();
+        if let Some(o) = v.as_object_mut() {
+            o.remove("wall_time_s");
+        }
+        for c in v["cases"].as_array_mut().unwrap() {
+            c.as_object_mut().unwrap().remove("seconds");
+        }
+        v
+    };
+    let serial = spinrig::blind::run_on(4, 3, true, 1).unwrap();
+    let parallel = spinrig::blind::run_on(4, 3, true, 2).unwrap();
+    let cases: Vec<usize> = parallel.cases.iter().map(|c| c.case).collect();
+    assert_eq!(cases, [0, 1, 2, 3]);
+    assert_eq!(strip(&serial), strip(&parallel));
+}

@@ -502,12 +502,23 @@ fn withheld_gap(
     Ok((Some(before), after))
 }
 
-/// Runs `n` cases from `seed` (two at a time), realistic or ideal, and scores them.
+/// Runs `n` cases from `seed`, realistic or ideal, on as many threads as the machine has
+/// cores, and scores them.
 pub fn run(n: usize, seed: u64, realistic: bool) -> Result<BlindReport, BlindError> {
+    let cores = std::thread::available_parallelism().map_or(1, |p| p.get());
+    run_on(n, seed, realistic, cores)
+}
+
+/// `run` on `threads` threads (at least one): each case is drawn from its own index and
+/// seed, so the report is the same on any number of threads, cases in order.
+pub fn run_on(
+    n: usize,
+    seed: u64,
+    realistic: bool,
+    threads: usize,
+) -> Result<BlindReport, BlindError> {
     let started = std::time::Instant::now();
-    let workers = std::thread::available_parallelism()
-        .map_or(1, |p| p.get())
-        .min(n.max(1));
+    let workers = threads.max(1).min(n.max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let rigs = Rigs::new()?;
     let results = std::sync::Mutex::new(Vec::new());
