@@ -63,7 +63,7 @@ def ross_supported(cfg):
                                           kxx=[x.real for x in k],
                                           cxx=[x.imag / w for x, w in zip(k, freqs)],
                                           frequency=freqs))
-    return rs.Rotor(model.shaft, model.disks, bearings), model
+    return rs.Rotor(model.shaft, model.disks, bearings)
 
 
 def timed(f):
@@ -81,7 +81,7 @@ def spinrig(*args):
 def campbell(rounds):
     import numpy as np
     cfg = tomllib.loads((ROOT / "rig-configs" / "etc-prototype.toml").read_text())
-    rotor, _ = ross_supported(cfg)
+    rotor = ross_supported(cfg)
     top = cfg["rig"]["max_speed_rpm"] * 5 / 3 * math.pi / 30
     text = (ROOT / "rig-configs" / "etc-prototype.toml").read_text()
     configs = {}
@@ -109,10 +109,6 @@ def campbell(rounds):
 
 
 def free_free(rounds):
-    import numpy as np
-    import ross as rs
-    import independent_recording as ir
-    cfg = tomllib.loads((ROOT / "rig-configs" / "free-free.toml").read_text())
     ross, ours = [], []
     script = (
         "import sys, tomllib, numpy as np; sys.path.insert(0, %r);"

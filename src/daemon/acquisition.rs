@@ -267,20 +267,17 @@ impl Acquisition {
             source,
         });
         report.files.extend(self.files);
+        if written.is_ok() {
+            report.reports.push(report_path.display().to_string());
+        }
+        // the recorder's failure comes first; a report that failed after it is logged
         match (finished, written) {
             (Err(e), Err(r)) => {
                 tracing::error!("{r}");
                 Err(e)
             }
-            (Err(e), Ok(())) => {
-                report.reports.push(report_path.display().to_string());
-                Err(e)
-            }
-            (Ok(_), Err(r)) => Err(r),
-            (Ok(_), Ok(())) => {
-                report.reports.push(report_path.display().to_string());
-                Ok(())
-            }
+            (Err(e), Ok(())) => Err(e),
+            (Ok(_), w) => w,
         }
     }
 }

@@ -24,6 +24,13 @@ struct Episode {
     worst_lag_s: f64,
 }
 
+impl Episode {
+    /// The data its blocks span, s.
+    fn data_s(&self) -> f64 {
+        self.end_ns.saturating_sub(self.first_ns) as f64 * 1e-9
+    }
+}
+
 impl LagRule {
     pub fn new(max_lag_s: f64) -> Self {
         Self {
@@ -76,7 +83,7 @@ impl LagRule {
         let Some(e) = self.episode.take() else {
             return;
         };
-        let data_s = e.end_ns.saturating_sub(e.first_ns) as f64 * 1e-9;
+        let data_s = e.data_s();
         self.skipped_s += data_s;
         self.episodes += 1;
         tracing::warn!(
@@ -95,11 +102,7 @@ impl LagRule {
 
     /// Data seconds skipped so far, the episode under way included.
     pub fn skipped_s(&self) -> f64 {
-        self.skipped_s
-            + self
-                .episode
-                .as_ref()
-                .map_or(0.0, |e| e.end_ns.saturating_sub(e.first_ns) as f64 * 1e-9)
+        self.skipped_s + self.episode.as_ref().map_or(0.0, Episode::data_s)
     }
 }
 

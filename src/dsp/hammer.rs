@@ -102,6 +102,7 @@ impl HammerProcessor {
             .collect();
         let window_energy: f64 = exp.iter().map(|w| w * w).sum();
         let spectra = CrossSpectra::new(n, sample_rate_hz);
+        let bins = spectra.bins();
         let freqs = spectra.freqs_hz();
         let band = (
             freqs.partition_point(|&f| f < settings.band_hz[0]),
@@ -128,7 +129,7 @@ impl HammerProcessor {
             response_window: exp,
             pending: BTreeMap::new(),
             records: Vec::new(),
-            repeats: vec![0; n / 2 + 1],
+            repeats: vec![0; bins],
             last_repeats: Vec::new(),
             hits: Vec::new(),
             band,

@@ -136,9 +136,12 @@ pub fn real_tr_mul(a: &DMatrix<f64>, x: &DVector<C64>) -> DVector<C64> {
     re.zip_map(&im, C64::new)
 }
 
-/// `x^H y` of two complex vectors.
-pub fn dot_h(x: &DVector<C64>, y: &DVector<C64>) -> C64 {
-    x.iter().zip(y.iter()).map(|(a, b)| a.conj() * b).sum()
+/// `x^H y` of two complex vectors (nalgebra vectors or slices).
+pub fn dot_h<'a>(
+    x: impl IntoIterator<Item = &'a C64>,
+    y: impl IntoIterator<Item = &'a C64>,
+) -> C64 {
+    x.into_iter().zip(y).map(|(a, b)| a.conj() * b).sum()
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@
 //! `eigenvalue_elastic`); the rotating hysteretic damping is added to first order from the left
 //! and right eigenvectors, as there: `ds = -u^H (j sgn(w - Omega) K''_r) x / (u^H D'(s) x)`.
 
-use super::eigen::C64;
+use super::eigen::{C64, dot_h};
 use super::system::{HarmonicSolver, LinearSystem, SystemMode};
 use nalgebra::DVector;
 
@@ -135,11 +135,6 @@ impl<'a> PoleTracker<'a> {
             shape: DVector::from_iterator(n, self.x.iter().map(|&v| v / norm)),
         })
     }
-}
-
-/// `a^H b`.
-fn dot_h(a: &[C64], b: &[C64]) -> C64 {
-    a.iter().zip(b).map(|(x, y)| x.conj() * y).sum()
 }
 
 #[cfg(test)]
