@@ -17,6 +17,8 @@ Rows:
   coherence limit) whole process and timed in its process, against `spinrig replay --json`
   whole process; and the decode rate in samples a second (the time rows give seconds per
   sample), spinrig's from its whole process, so a lower bound.
+- A 20.5 s run-up at 51.2 kHz (made by `spinrig simulate`): the Python peer's decode alone, in
+  process, against `spinrig replay --json` whole process with the run-up analysis.
 
 Each row runs its two sides in turn, ROUNDS times, and prints the medians and their ratio.
 """
@@ -192,7 +194,9 @@ cfg = tomllib.loads(open(cfg_path).read())
 t = time.perf_counter()
 chans, n = decode(path)
 t_decode = time.perf_counter() - t
-hits, peaks = frf(chans, cfg)
+hits = 0
+if sys.argv[3:] != ["decode"]:
+    hits, peaks = frf(chans, cfg)
 t_all = time.perf_counter() - t
 print(f"{t_decode} {t_all} {n} {hits}")
 """
@@ -237,12 +241,37 @@ def hammer_rows(rounds):
     ]
 
 
+def runup_row(rounds):
+    """The 20.5 s run-up to 60 krpm (tacho and case accelerometer at 51.2 kHz, made by
+    `spinrig simulate`): the Python peer's decode alone, in process (any analysis in Python
+    would come on top), against `spinrig replay --json` whole process with the full run-up
+    analysis (model set-up, speed, waterfall, orders, critical speeds, balance, checks)."""
+    out = Path(tempfile.mkdtemp()) / "runup.mcap"
+    subprocess.run([str(SPINRIG), "simulate", "--set",
+                    "simulator.runup.profile=[{ramp_to_rpm=60000.0,rate_rad_s2=314.16},{hold_s=0.5}]",
+                    "-o", str(out)], check=True, capture_output=True)
+    cfg = str(ROOT / "rig-configs" / "etc-prototype.toml")
+    script = HAMMER_PEER.replace("ROOT_FIXTURES", repr(str(ROOT / "tests" / "fixtures")))
+    peer, ours = [], []
+    for _ in range(rounds):
+        res = subprocess.run([sys.executable, "-c", script, str(out), cfg, "decode"],
+                             check=True, capture_output=True, text=True)
+        peer.append(float(res.stdout.split()[0]))
+        ours.append(spinrig("replay", "--json", str(out)))
+    return {"row": "run-up replay, 20.5 s at 51.2 kHz",
+            "peer": "Python mcap + protobuf decode alone, in process",
+            "peer_s": statistics.median(peer),
+            "spinrig": "replay --json whole process, with the run-up analysis",
+            "spinrig_s": statistics.median(ours)}
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--json", action="store_true")
     a = p.parse_args()
-    rows = [campbell(a.rounds), free_free(a.rounds), *hammer_rows(a.rounds)]
+    rows = [campbell(a.rounds), free_free(a.rounds), *hammer_rows(a.rounds),
+            runup_row(a.rounds)]
     for r in rows:
         r["ratio"] = r["peer_s"] / r["spinrig_s"]
     if a.json:

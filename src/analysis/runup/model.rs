@@ -18,6 +18,11 @@ use crate::predict::CampbellReport;
 use crate::rig::{Arrangement, RPM, RigModel};
 
 pub(super) const GRID_STEP_RPM: f64 = 200.0;
+/// The unit responses are solved every this many grid steps and interpolated between (cubic,
+/// Catmull-Rom). Against a solve every 10 rpm to 70 krpm, the largest error as a share of the
+/// peak on the prototype is 1.1e-4 (5.2e-4 with the O-rings 10 K colder, the sharpest peak
+/// tried), where the linear interpolation of a solve every grid step was 3.0e-4 (7.9e-4).
+const SOLVED_EVERY: usize = 3;
 
 /// A measured critical is matched to a predicted one within this share of its speed.
 const MATCH_SHARE: f64 = 0.15;
@@ -29,8 +34,12 @@ const MAX_RELATIVE_STD: f64 = 0.1;
 #[derive(Default)]
 pub struct RunupModel {
     pub(super) grid_rpm: Vec<f64>,
-    /// Case acceleration (response units) per kg m of unbalance at angle 0, per plane, per speed.
+    /// Case acceleration (response units) per kg m of unbalance at angle 0, per plane, per
+    /// speed of `grid_rpm`.
     pub(super) unit_response: Vec<Vec<C64>>,
+    /// The same, per plane, solved every `SOLVED_EVERY` grid steps (what `unit_at`
+    /// interpolates).
+    solved_response: Vec<Vec<C64>>,
     pub(super) planes_mm: Vec<f64>,
     pub(super) rotor_mass_kg: f64,
     pub(super) rated_speed_rpm: f64,
@@ -97,29 +106,33 @@ impl RunupModel {
             ))
         })?;
         let grid_top = response_only_to_rpm.map_or(rated, |t| t.clamp(GRID_STEP_RPM, rated));
-        let n = (grid_top / GRID_STEP_RPM).ceil() as usize + 2;
-        let grid_rpm: Vec<f64> = (0..n).map(|i| i as f64 * GRID_STEP_RPM).collect();
-        let mut unit_response = vec![Vec::with_capacity(n); design.len()];
+        let solved_step_rpm = SOLVED_EVERY as f64 * GRID_STEP_RPM;
+        let solved = (grid_top / solved_step_rpm).ceil() as usize + 2;
+        let mut solved_response = vec![Vec::with_capacity(solved); design.len()];
         let mut solver = supported.system(Fidelity::Reduced).harmonic_solver();
-        for &rpm in &grid_rpm {
-            let w = rpm * RPM;
+        for i in 0..solved {
+            let w = i as f64 * solved_step_rpm * RPM;
             if w == 0.0 {
-                for row in &mut unit_response {
+                for row in &mut solved_response {
                     row.push(C64::new(0.0, 0.0));
                 }
                 continue;
             }
-            let loads: Vec<[(usize, C64); 1]> = design
-                .iter()
-                .map(|u| [(u.node, C64::new(w * w, 0.0))])
-                .collect();
-            let sets: Vec<&[(usize, C64)]> = loads.iter().map(|l| l.as_slice()).collect();
-            let forces =
-                transmitted_forces(&mut solver, supported, Fidelity::Reduced, &sets, w, w)?;
-            for (row, f) in unit_response.iter_mut().zip(forces) {
-                row.push(f / case_mass);
+            let units = unit_responses(&mut solver, supported, &design, w, case_mass)?;
+            for (row, h) in solved_response.iter_mut().zip(units) {
+                row.push(h);
             }
         }
+        let n = (solved - 1) * SOLVED_EVERY + 1;
+        let grid_rpm: Vec<f64> = (0..n).map(|i| i as f64 * GRID_STEP_RPM).collect();
+        let unit_response = solved_response
+            .iter()
+            .map(|row| {
+                (0..n)
+                    .map(|i| catmull_rom(row, i as f64 / SOLVED_EVERY as f64))
+                    .collect()
+            })
+            .collect();
         let (forward_criticals_rpm, first_flexural_rpm, burst_rpm, campbell) =
             match response_only_to_rpm {
                 Some(_) => (Vec::new(), None, None, CampbellReport::default()),
@@ -149,6 +162,7 @@ impl RunupModel {
         Ok(Self {
             grid_rpm,
             unit_response,
+            solved_response,
             planes_mm,
             rotor_mass_kg: model.rotor_mass_kg(),
             rated_speed_rpm: rated,
@@ -197,14 +211,12 @@ impl RunupModel {
         .collect()
     }
 
-    /// The unit responses at `rpm` (linear between grid speeds).
+    /// The unit responses at `rpm` (cubic between the solved speeds).
     pub(super) fn unit_at(&self, rpm: f64) -> Vec<C64> {
-        let pos = (rpm / GRID_STEP_RPM).max(0.0);
-        let i = (pos.floor() as usize).min(self.grid_rpm.len() - 2);
-        let g = (pos - i as f64).clamp(0.0, 1.0);
-        self.unit_response
+        let pos = (rpm / (SOLVED_EVERY as f64 * GRID_STEP_RPM)).max(0.0);
+        self.solved_response
             .iter()
-            .map(|row| row[i] + (row[i + 1] - row[i]) * g)
+            .map(|row| catmull_rom(row, pos))
             .collect()
     }
 
@@ -314,6 +326,49 @@ impl RunupModel {
             ..measured
         }
     }
+}
+
+/// The case acceleration per kg m of unbalance at angle 0 in each plane of `design`, spinning
+/// synchronously at `w` rad/s (`w > 0`).
+fn unit_responses(
+    solver: &mut crate::fem::system::HarmonicSolver<'_>,
+    supported: &crate::fem::supported::SupportedRotor,
+    design: &[crate::fem::response::Unbalance],
+    w: f64,
+    case_mass_kg: f64,
+) -> Result<Vec<C64>, crate::fem::FemError> {
+    let loads: Vec<[(usize, C64); 1]> = design
+        .iter()
+        .map(|u| [(u.node, C64::new(w * w, 0.0))])
+        .collect();
+    let sets: Vec<&[(usize, C64)]> = loads.iter().map(|l| l.as_slice()).collect();
+    let forces = transmitted_forces(solver, supported, Fidelity::Reduced, &sets, w, w)?;
+    Ok(forces.into_iter().map(|f| f / case_mass_kg).collect())
+}
+
+/// The Catmull-Rom cubic through `points` (equally spaced, at least two) at `pos` in units of
+/// their spacing, clamped to their span; the ends continued linearly.
+fn catmull_rom(points: &[C64], pos: f64) -> C64 {
+    let last = points.len().saturating_sub(1);
+    if last == 0 {
+        return points.first().copied().unwrap_or_default();
+    }
+    let pos = pos.clamp(0.0, last as f64);
+    let i = (pos.floor() as usize).min(last - 1);
+    let t = pos - i as f64;
+    let (p1, p2) = (points[i], points[i + 1]);
+    let p0 = if i == 0 { p1 * 2.0 - p2 } else { points[i - 1] };
+    let p3 = if i + 2 <= last {
+        points[i + 2]
+    } else {
+        p2 * 2.0 - p1
+    };
+    let (t2, t3) = (t * t, t * t * t);
+    (p1 * 2.0
+        + (p2 - p0) * t
+        + (p0 * 2.0 - p1 * 5.0 + p2 * 4.0 - p3) * t2
+        + (p1 * 3.0 - p0 - p2 * 3.0 + p3) * t3)
+        * 0.5
 }
 
 /// How a run-up's critical speeds are told from its 1X cut.
@@ -547,4 +602,40 @@ pub(super) fn sweeps(cut: &Cut<'_>) -> Vec<(&'static str, Vec<OrderPoint>)> {
         v.push(("coast-down", down));
     }
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::embedded_named;
+
+    /// The interpolated unit responses against solves at speeds between the solved ones, on
+    /// the default rig to 70 krpm (its first two critical speeds): within 2e-4 of the peak
+    /// (`SOLVED_EVERY`'s measurement gave 1.1e-4).
+    #[test]
+    fn interpolated_unit_responses_hold_direct_solves() {
+        let (config, _) = embedded_named("etc-prototype").unwrap();
+        let rig = RigModel::build(&config).unwrap();
+        let model = RunupModel::for_response(&rig, 70_000.0).unwrap();
+        let supported = rig.supported.as_ref().unwrap();
+        let (_, design) = rig.unbalance(Arrangement::Static).unwrap();
+        let case_mass = config.rig.case_mass_kg.unwrap();
+        let mut solver = supported.system(Fidelity::Reduced).harmonic_solver();
+        let mut worst = 0.0f64;
+        let mut peak = 0.0f64;
+        for i in 1..7000 {
+            let rpm = 10.0 * i as f64 + 3.0;
+            let direct =
+                unit_responses(&mut solver, supported, &design, rpm * RPM, case_mass).unwrap();
+            for (&d, h) in direct.iter().zip(model.unit_at(rpm)) {
+                peak = peak.max(d.norm());
+                worst = worst.max((d - h).norm());
+            }
+        }
+        assert!(
+            worst < 2e-4 * peak,
+            "worst {:.2e} of the peak",
+            worst / peak
+        );
+    }
 }

@@ -330,12 +330,13 @@ fn reverse_cuthill_mckee(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Vec<usize> {
     let mut seen = vec![false; n];
     let mut order = Vec::with_capacity(n);
     while order.len() < n {
-        let Some(start) = (0..n)
+        let Some(lowest) = (0..n)
             .filter(|&i| !seen[i])
             .min_by_key(|&i| (adjacency[i].len(), i))
         else {
             break;
         };
+        let start = pseudo_peripheral(lowest, &adjacency, &seen);
         seen[start] = true;
         let mut head = order.len();
         order.push(start);
@@ -352,6 +353,45 @@ fn reverse_cuthill_mckee(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Vec<usize> {
     }
     order.reverse();
     order
+}
+
+/// A node of `from`'s component (among the unseen) at nearly the largest distance from the
+/// others (George and Liu): from `from`, the lowest-degree node of the last breadth-first
+/// level, again while that level moves farther. Started there, the ordering runs along a
+/// shaft from one end; started at the lowest-degree node, a bearing mass's DOF (one
+/// neighbour) half way along, it runs both ways at once and doubles the band.
+fn pseudo_peripheral(from: usize, adjacency: &[Vec<usize>], seen: &[bool]) -> usize {
+    let n = adjacency.len();
+    let mut depth = vec![usize::MAX; n];
+    // (eccentricity, lowest-degree node of the last level)
+    let mut levels = |root: usize| -> (usize, usize) {
+        depth.iter_mut().for_each(|d| *d = usize::MAX);
+        depth[root] = 0;
+        let mut queue = std::collections::VecDeque::from([root]);
+        let (mut ecc, mut far) = (0, root);
+        while let Some(v) = queue.pop_front() {
+            let d = depth[v];
+            if d > ecc || (d == ecc && adjacency[v].len() < adjacency[far].len()) {
+                (ecc, far) = (d, v);
+            }
+            for &u in &adjacency[v] {
+                if !seen[u] && depth[u] == usize::MAX {
+                    depth[u] = d + 1;
+                    queue.push_back(u);
+                }
+            }
+        }
+        (ecc, far)
+    };
+    let (mut node, (mut ecc, mut far)) = (from, levels(from));
+    for _ in 0..n {
+        let (e, f) = levels(far);
+        if e <= ecc {
+            break;
+        }
+        (node, ecc, far) = (far, e, f);
+    }
+    node
 }
 
 #[cfg(test)]
@@ -392,6 +432,33 @@ mod tests {
                 assert!(r < 1e-10, "sigma {sigma}: residual {r:.1e}");
             }
         }
+    }
+
+    #[test]
+    fn a_mass_hung_half_way_along_a_beam_keeps_the_band_narrow() {
+        // a beam of 40 nodes (two DOFs each, every DOF of a node coupled to its neighbours'),
+        // and one DOF on a spring to the translation of node 20 (a bearing mass), last in the
+        // numbering; the bandwidth a beam's numbering gives is 3, with that DOF put beside
+        // its node 4, and an ordering started at it (fewest neighbours) runs both ways and
+        // gives 6
+        let nodes = 40;
+        let n = 2 * nodes + 1;
+        let mut k = DMatrix::zeros(n, n);
+        for e in 0..nodes - 1 {
+            for i in 2 * e..2 * e + 4 {
+                for j in 2 * e..2 * e + 4 {
+                    k[(i, j)] += if i == j { 4.0 } else { -1.0 };
+                }
+            }
+        }
+        let (u, b) = (2 * 20, n - 1);
+        k[(u, u)] += 2.0;
+        k[(b, b)] += 3.0;
+        k[(u, b)] -= 2.0;
+        k[(b, u)] -= 2.0;
+        let m = DMatrix::identity(n, n);
+        let p = BandPencil::new(&k, &m).unwrap();
+        assert!(p.b <= 4, "bandwidth {}", p.b);
     }
 
     #[test]
