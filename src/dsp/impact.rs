@@ -135,16 +135,25 @@ impl HitTrigger {
         }
         let n = force.len().min(response.len());
         self.next_index = Some(first + n as u64);
-        let s = &self.settings;
-        for i in 0..n {
-            let (f, x) = (f64::from(force[i]), f64::from(response[i]));
-            let index = first + i as u64;
+        let s = self.settings.clone();
+        let p = s.pretrigger_samples;
+        let mut i = 0;
+        while i < n {
             if let Some(r) = self.recording.as_mut() {
-                r.force.push(f);
-                r.response.push(x);
+                // the record takes what it still needs (at least one sample after its trigger)
+                let take = s
+                    .record_samples
+                    .saturating_sub(r.force.len())
+                    .max(1)
+                    .min(n - i);
+                r.force
+                    .extend(force[i..i + take].iter().map(|&v| f64::from(v)));
+                r.response
+                    .extend(response[i..i + take].iter().map(|&v| f64::from(v)));
+                i += take;
                 if r.force.len() >= s.record_samples {
                     if let Some(mut r) = self.recording.take() {
-                        judge(&mut r, s, self.sample_rate_hz);
+                        judge(&mut r, &s, self.sample_rate_hz);
                         out.push(r);
                     }
                     self.pre_force.clear();
@@ -152,40 +161,65 @@ impl HitTrigger {
                 }
                 continue;
             }
-            if !self.armed && f.abs() < 0.5 * s.level_n {
-                self.armed = true;
+            // the sample that triggers, if any: armed again once the force has fallen under
+            // half the level, and a full pretrigger history behind it
+            let held = self.pre_force.len();
+            let mut fired = None;
+            for (j, &v) in force.iter().enumerate().take(n).skip(i) {
+                let f = f64::from(v);
+                if !self.armed && f.abs() < 0.5 * s.level_n {
+                    self.armed = true;
+                }
+                if self.armed && f >= s.level_n && (held + (j - i)).min(p) >= p {
+                    fired = Some(j);
+                    break;
+                }
             }
-            if self.armed && f >= s.level_n && self.pre_force.len() >= s.pretrigger_samples {
-                let mut rf: Vec<f64> = Vec::with_capacity(s.record_samples);
-                let mut rx: Vec<f64> = Vec::with_capacity(s.record_samples);
-                rf.extend(self.pre_force.iter());
-                rx.extend(self.pre_response.iter());
-                let rms = |v: &[f64]| {
-                    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
-                };
-                let (noise, response_noise) = (rms(&rf), rms(&rx));
-                rf.push(f);
-                rx.push(x);
-                self.recording = Some(HitRecord {
-                    first_sample: index - s.pretrigger_samples as u64,
-                    trigger_sample: index,
-                    force: rf,
-                    response: rx,
-                    peak_force_n: 0.0,
-                    force_noise_n: noise,
-                    response_noise,
-                    rejection: None,
-                });
-                self.armed = false;
-                continue;
-            }
-            self.pre_force.push_back(f);
-            self.pre_response.push_back(x);
-            if self.pre_force.len() > s.pretrigger_samples {
-                self.pre_force.pop_front();
-                self.pre_response.pop_front();
-            }
+            let end = fired.unwrap_or(n);
+            keep_last(&mut self.pre_force, &force[i..end], p);
+            keep_last(&mut self.pre_response, &response[i..end], p);
+            let Some(j) = fired else {
+                break;
+            };
+            let mut rf: Vec<f64> = Vec::with_capacity(s.record_samples);
+            let mut rx: Vec<f64> = Vec::with_capacity(s.record_samples);
+            rf.extend(self.pre_force.iter());
+            rx.extend(self.pre_response.iter());
+            let rms =
+                |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+            let (noise, response_noise) = (rms(&rf), rms(&rx));
+            rf.push(f64::from(force[j]));
+            rx.push(f64::from(response[j]));
+            let index = first + j as u64;
+            self.recording = Some(HitRecord {
+                first_sample: index - p as u64,
+                trigger_sample: index,
+                force: rf,
+                response: rx,
+                peak_force_n: 0.0,
+                force_noise_n: noise,
+                response_noise,
+                rejection: None,
+            });
+            self.armed = false;
+            i = j + 1;
         }
+    }
+}
+
+/// `history` followed by `samples`, of which only the last `keep` stay.
+fn keep_last(history: &mut std::collections::VecDeque<f64>, samples: &[f32], keep: usize) {
+    if samples.len() >= keep {
+        history.clear();
+        history.extend(
+            samples[samples.len() - keep..]
+                .iter()
+                .map(|&v| f64::from(v)),
+        );
+    } else {
+        history.extend(samples.iter().map(|&v| f64::from(v)));
+        let excess = history.len().saturating_sub(keep);
+        history.drain(..excess);
     }
 }
 
@@ -283,6 +317,45 @@ mod tests {
             t.push(k as u64 * 1000, f, x, &mut out);
         }
         out
+    }
+
+    /// Hits every 3000 samples from sample 60 with noise under the re-arm level between them,
+    /// the response a ramp: the first triggers at 64, when its pretrigger history is full, the
+    /// sixth runs past the end; the same records whatever the blocks, each holding the
+    /// signal's own samples.
+    #[test]
+    fn the_records_do_not_depend_on_how_the_samples_are_blocked() {
+        let one = pulse(0.2, 50.0, None);
+        let start = one.iter().position(|&f| f >= 2.0).unwrap() - 60;
+        let force: Vec<f32> = (0..16_000)
+            .map(|n| {
+                let hit = one.get((n + start) % 3000).copied().unwrap_or(0.0);
+                hit + 0.3 * ((n as f32) * 0.7).sin()
+            })
+            .collect();
+        let response: Vec<f32> = (0..force.len()).map(|n| n as f32).collect();
+        let records = |sizes: &[usize]| {
+            let mut t = HitTrigger::new(settings(), 51_200.0);
+            let (mut out, mut at, mut k) = (Vec::new(), 0, 0);
+            while at < force.len() {
+                let end = (at + sizes[k % sizes.len()]).min(force.len());
+                t.push(at as u64, &force[at..end], &response[at..end], &mut out);
+                (at, k) = (end, k + 1);
+            }
+            out
+        };
+        let whole = records(&[force.len()]);
+        let triggers: Vec<u64> = whole.iter().map(|r| r.trigger_sample).collect();
+        assert_eq!(triggers, [64, 3060, 6060, 9060, 12060]);
+        for r in &whole {
+            assert_eq!(r.force.len(), 2048);
+            assert_eq!(r.first_sample + 64, r.trigger_sample);
+            assert_eq!(r.response[0], r.first_sample as f64);
+            assert_eq!(r.response[2047], (r.first_sample + 2047) as f64);
+        }
+        for sizes in [&[1usize][..], &[7, 64, 1], &[63, 65, 2048, 3], &[1024]] {
+            assert_eq!(records(sizes), whole, "blocks of {sizes:?}");
+        }
     }
 
     #[test]
