@@ -103,6 +103,7 @@ pub struct ReadStats {
 fn chunk_records(
     header: &mcap::records::ChunkHeader,
     data: &[u8],
+    scratch: &mut Vec<u8>,
     out: &mut Vec<Record<'static>>,
 ) -> Result<(), String> {
     if header.uncompressed_size > CHUNK_LIMIT {
@@ -112,12 +113,15 @@ fn chunk_records(
         ));
     }
     let size = header.uncompressed_size as usize;
-    let owned;
     let plain: &[u8] = match header.compression.as_str() {
         "" => data,
         "zstd" => {
-            owned = zstd::bulk::decompress(data, size).map_err(|e| format!("zstd: {e}"))?;
-            &owned
+            scratch.clear();
+            scratch.reserve(size);
+            zstd::bulk::Decompressor::new()
+                .and_then(|mut d| d.decompress_to_buffer(data, scratch))
+                .map_err(|e| format!("zstd: {e}"))?;
+            scratch
         }
         other => return Err(format!("compression '{other}' is not supported")),
     };
@@ -200,6 +204,8 @@ pub struct McapReader<R> {
     stats: ReadStats,
     /// The records of the chunk being read.
     pending: std::collections::VecDeque<Record<'static>>,
+    /// The last chunk's data decompressed (kept: each chunk reuses it).
+    decompressed: Vec<u8>,
     done: bool,
 }
 
@@ -230,6 +236,7 @@ impl<R: Read> McapReader<R> {
             channels: HashMap::new(),
             stats: ReadStats::default(),
             pending: Default::default(),
+            decompressed: Vec::new(),
             done: false,
         }
     }
@@ -293,19 +300,22 @@ impl<R: Read> McapReader<R> {
                 }
                 LinearReadEvent::Record { opcode, data } => {
                     let record = match mcap::parse_record(opcode, data) {
+                        Ok(Record::Chunk { header, data }) => {
+                            // opened from the reader's buffer: no copy of the compressed data
+                            let mut records = Vec::new();
+                            let read =
+                                chunk_records(&header, &data, &mut self.decompressed, &mut records);
+                            let chunk_len = data.len() as u64;
+                            self.chunk_read(header, chunk_len, read, records);
+                            continue;
+                        }
                         Ok(r) => r.into_owned(),
                         Err(e) => {
                             return Some(Err(self.damaged(format!("bad record: {e}"))));
                         }
                     };
-                    match record {
-                        Record::Footer(_) => self.stats.complete = true,
-                        Record::Chunk { header, data } => {
-                            let end = self.stats.bytes_read;
-                            self.open_chunk(header, &data, end);
-                            continue;
-                        }
-                        _ => {}
+                    if let Record::Footer(_) = record {
+                        self.stats.complete = true;
                     }
                     return Some(Ok(record));
                 }
@@ -313,13 +323,19 @@ impl<R: Read> McapReader<R> {
         }
     }
 
-    /// Queues the records of a chunk that ends at byte `end`, or lists it as damaged.
-    fn open_chunk(&mut self, header: mcap::records::ChunkHeader, data: &[u8], end: u64) {
+    /// Queues the records of a chunk (`chunk_len` bytes of data, ending where the reader
+    /// stands), or lists it as damaged.
+    fn chunk_read(
+        &mut self,
+        header: mcap::records::ChunkHeader,
+        chunk_len: u64,
+        read: Result<(), String>,
+        records: Vec<Record<'static>>,
+    ) {
+        let end = self.stats.bytes_read;
         let (start_ns, end_ns) = (header.message_start_time, header.message_end_time);
         // opcode and length, the header's fixed fields and its compression string, the data
-        let record_len = 9 + 40 + header.compression.len() as u64 + data.len() as u64;
-        let mut records = Vec::new();
-        let read = chunk_records(&header, data, &mut records);
+        let record_len = 9 + 40 + header.compression.len() as u64 + chunk_len;
         match read {
             Ok(()) => self.pending.extend(records),
             Err(e) => {
