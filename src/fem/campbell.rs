@@ -224,40 +224,51 @@ impl Campbell {
                 && m.eigenvalue_elastic.im.abs() / TAU <= TRACK_MARGIN * limit_hz
         })?;
         let n = speeds_rad_s.len();
-        let checkpoints = [n / 2, n - 1];
-        let mut tracker = PoleTracker::new(sys);
-        let dofs = sys.dof_count();
-        for (i, &speed) in speeds_rad_s.iter().enumerate().skip(1) {
-            let mut modes = Vec::with_capacity(branches.len());
-            for b in &branches {
-                let guess = extrapolate(&b.elastic, &speeds_rad_s[..i], speed);
-                let last = b.tracking.last().map(|t| t.rows(dofs, dofs).into_owned());
-                let Some(shape) = last else {
-                    return Ok(None);
-                };
-                let Some(m) = tracker.follow(speed, guess, shape.as_slice()) else {
-                    return Ok(None);
-                };
-                let v = m.tracking_vector();
-                let previous = b.tracking.last().unwrap_or(&v);
-                if mac(&v, previous) < MIN_STEP_MAC {
-                    return Ok(None);
-                }
-                modes.push((m, v));
-            }
+        // each branch followed on its own (the branches split over the cores: each follow
+        // depends only on its branch, so the result is the same on any number of threads),
+        // then the checks that need every branch at a speed
+        let threads = std::thread::available_parallelism()
+            .map_or(1, |t| t.get())
+            .clamp(1, branches.len().max(1));
+        let per_thread = branches.len().div_ceil(threads).max(1);
+        let followed: Vec<Option<Followed>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = branches
+                .chunks(per_thread)
+                .map(|part| scope.spawn(move || follow_branches(sys, part, speeds_rad_s)))
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| match h.join() {
+                    Ok(part) => part,
+                    Err(_) => vec![None],
+                })
+                .collect()
+        });
+        let Some(followed) = followed.into_iter().collect::<Option<Vec<_>>>() else {
+            return Ok(None);
+        };
+        for i in 1..n {
             // two branches that reached one pole have lost one of theirs
-            for (a, (ma, _)) in modes.iter().enumerate() {
-                for (mb, _) in &modes[a + 1..] {
+            for (a, fa) in followed.iter().enumerate() {
+                let ma = &fa[i - 1].0;
+                for fb in &followed[a + 1..] {
+                    let mb = &fb[i - 1].0;
                     let scale = ma.eigenvalue_elastic.norm().max(1.0);
                     if (ma.eigenvalue_elastic - mb.eigenvalue_elastic).norm() < 1e-7 * scale {
                         return Ok(None);
                     }
                 }
             }
-            if checkpoints.contains(&i) && !agrees_with_full_solve(sys, speed, &modes, limit_hz)? {
-                return Ok(None);
+            if [n / 2, n - 1].contains(&i) {
+                let modes: Vec<(SystemMode, DVector<C64>)> =
+                    followed.iter().map(|b| b[i - 1].clone()).collect();
+                if !agrees_with_full_solve(sys, speeds_rad_s[i], &modes, limit_hz)? {
+                    return Ok(None);
+                }
             }
-            for (b, (m, v)) in branches.iter_mut().zip(modes) {
+        }
+        for (b, steps) in branches.iter_mut().zip(followed) {
+            for (m, v) in steps {
                 b.eigenvalues.push(m.eigenvalue);
                 b.elastic.push(m.eigenvalue_elastic);
                 b.tracking.push(v);
@@ -413,6 +424,42 @@ fn standstill_branches(
 
 /// The pole at `speed` extrapolated from the last three of `poles` (at `speeds`) by the
 /// parabola through them (Newton's divided differences), or the line through two.
+/// A branch followed: its mode and tracking vector at each speed after the first.
+type Followed = Vec<(SystemMode, DVector<C64>)>;
+
+/// `branches` followed from their standstill poles over `speeds_rad_s[1..]`: per branch, its
+/// mode and tracking vector at each of those speeds; `None` for a branch whose Newton solve
+/// failed or whose shape jumped (MAC under `MIN_STEP_MAC`) at a step.
+fn follow_branches(
+    sys: &super::system::LinearSystem,
+    branches: &[Branch],
+    speeds_rad_s: &[f64],
+) -> Vec<Option<Followed>> {
+    let mut tracker = PoleTracker::new(sys);
+    let dofs = sys.dof_count();
+    branches
+        .iter()
+        .map(|b| {
+            let mut elastic = b.elastic.clone();
+            let mut last = b.tracking.last()?.clone();
+            let mut steps = Vec::with_capacity(speeds_rad_s.len().saturating_sub(1));
+            for (i, &speed) in speeds_rad_s.iter().enumerate().skip(1) {
+                let guess = extrapolate(&elastic, &speeds_rad_s[..i], speed);
+                let shape = last.rows(dofs, dofs).into_owned();
+                let m = tracker.follow(speed, guess, shape.as_slice())?;
+                let v = m.tracking_vector();
+                if mac(&v, &last) < MIN_STEP_MAC {
+                    return None;
+                }
+                elastic.push(m.eigenvalue_elastic);
+                last = v.clone();
+                steps.push((m, v));
+            }
+            Some(steps)
+        })
+        .collect()
+}
+
 fn extrapolate(poles: &[C64], speeds: &[f64], speed: f64) -> C64 {
     match (poles, speeds) {
         ([.., a, b, c], [.., sa, sb, sc]) if sa < sb && sb < sc => {
