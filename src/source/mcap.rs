@@ -104,7 +104,7 @@ fn chunk_records(
     header: &mcap::records::ChunkHeader,
     data: &[u8],
     scratch: &mut Vec<u8>,
-    out: &mut Vec<Record<'static>>,
+    out: &mut Vec<(u8, std::ops::Range<usize>)>,
 ) -> Result<(), String> {
     if header.uncompressed_size > CHUNK_LIMIT {
         return Err(format!(
@@ -114,7 +114,11 @@ fn chunk_records(
     }
     let size = header.uncompressed_size as usize;
     let plain: &[u8] = match header.compression.as_str() {
-        "" => data,
+        "" => {
+            scratch.clear();
+            scratch.extend_from_slice(data);
+            scratch
+        }
         "zstd" => {
             scratch.clear();
             scratch.reserve(size);
@@ -140,8 +144,11 @@ fn chunk_records(
             ));
         }
     }
-    let mut rest = plain;
-    while !rest.is_empty() {
+    // every record checked now, so that a damaged chunk is skipped whole; each is parsed
+    // again from the kept buffer when it is handed out
+    let mut at = 0;
+    while at < plain.len() {
+        let rest = &plain[at..];
         let (&op, after) = rest.split_first().ok_or("empty")?;
         let (len, after) = after
             .split_first_chunk::<8>()
@@ -150,13 +157,11 @@ fn chunk_records(
         if len > after.len() as u64 {
             return Err(format!("a record of {len} bytes runs past the chunk's end"));
         }
-        let (body, next) = after.split_at(len as usize);
-        out.push(
-            mcap::parse_record(op, body)
-                .map_err(|e| format!("bad record: {e}"))?
-                .into_owned(),
-        );
-        rest = next;
+        let start = at + 9;
+        let end = start + len as usize;
+        mcap::parse_record(op, &plain[start..end]).map_err(|e| format!("bad record: {e}"))?;
+        out.push((op, start..end));
+        at = end;
     }
     Ok(())
 }
@@ -202,8 +207,8 @@ pub struct McapReader<R> {
     schemas: HashMap<u16, (String, String)>,
     channels: HashMap<u16, ChannelInfo>,
     stats: ReadStats,
-    /// The records of the chunk being read.
-    pending: std::collections::VecDeque<Record<'static>>,
+    /// The records of the chunk being read: opcode and place in `decompressed`.
+    pending: std::collections::VecDeque<(u8, std::ops::Range<usize>)>,
     /// The last chunk's data decompressed (kept: each chunk reuses it).
     decompressed: Vec<u8>,
     done: bool,
@@ -256,15 +261,31 @@ impl<R: Read> McapReader<R> {
 
     /// The next raw record, owned; `None` at the end of the file.
     pub fn next_record(&mut self) -> Option<Result<Record<'static>, McapReadError>> {
-        if let Some(r) = self.pending.pop_front() {
-            return Some(Ok(r));
+        match self.fill()? {
+            Err(e) => Some(Err(e)),
+            Ok(Some(record)) => Some(Ok(record)),
+            Ok(None) => {
+                let (op, range) = self.pending.pop_front()?;
+                let parsed = mcap::parse_record(op, &self.decompressed[range])
+                    .map(|r| r.into_owned())
+                    .map_err(|e| format!("bad record: {e}"));
+                Some(parsed.map_err(|m| self.damaged(m)))
+            }
+        }
+    }
+
+    /// Reads on until a chunk's records wait in `pending` (`Ok(None)`) or a record outside
+    /// chunks comes (`Ok(Some)`); `None` at the end of the file.
+    fn fill(&mut self) -> Option<Result<Option<Record<'static>>, McapReadError>> {
+        if !self.pending.is_empty() {
+            return Some(Ok(None));
         }
         if self.done {
             return None;
         }
         loop {
-            if let Some(r) = self.pending.pop_front() {
-                return Some(Ok(r));
+            if !self.pending.is_empty() {
+                return Some(Ok(None));
             }
             let event = match self.reader.next_event() {
                 None => {
@@ -317,7 +338,7 @@ impl<R: Read> McapReader<R> {
                     if let Record::Footer(_) = record {
                         self.stats.complete = true;
                     }
-                    return Some(Ok(record));
+                    return Some(Ok(Some(record)));
                 }
             }
         }
@@ -330,7 +351,7 @@ impl<R: Read> McapReader<R> {
         header: mcap::records::ChunkHeader,
         chunk_len: u64,
         read: Result<(), String>,
-        records: Vec<Record<'static>>,
+        records: Vec<(u8, std::ops::Range<usize>)>,
     ) {
         let end = self.stats.bytes_read;
         let (start_ns, end_ns) = (header.message_start_time, header.message_end_time);
@@ -351,7 +372,7 @@ impl<R: Read> McapReader<R> {
         }
     }
 
-    fn item(&mut self, record: Record<'static>) -> Option<Result<Item, McapReadError>> {
+    fn item(&mut self, record: Record<'_>) -> Option<Result<Item, McapReadError>> {
         match record {
             Record::Schema { header, .. } => {
                 self.schemas
@@ -452,10 +473,26 @@ impl<R: Read> Iterator for McapReader<R> {
 
     fn next(&mut self) -> Option<Self::Item> {
         loop {
-            match self.next_record()? {
+            match self.fill()? {
                 Err(e) => return Some(Err(e)),
-                Ok(record) => {
+                Ok(Some(record)) => {
                     if let Some(item) = self.item(record) {
+                        return Some(item);
+                    }
+                }
+                Ok(None) => {
+                    let Some((op, range)) = self.pending.pop_front() else {
+                        continue;
+                    };
+                    // the record read in place from the chunk's buffer (taken out for the
+                    // while: `item` needs the reader)
+                    let buf = std::mem::take(&mut self.decompressed);
+                    let item = match mcap::parse_record(op, &buf[range]) {
+                        Ok(record) => self.item(record),
+                        Err(e) => Some(Err(self.damaged(format!("bad record: {e}")))),
+                    };
+                    self.decompressed = buf;
+                    if let Some(item) = item {
                         return Some(item);
                     }
                 }
