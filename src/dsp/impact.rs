@@ -135,7 +135,7 @@ impl HitTrigger {
         }
         let n = force.len().min(response.len());
         self.next_index = Some(first + n as u64);
-        let s = self.settings.clone();
+        let s = &self.settings;
         let p = s.pretrigger_samples;
         let mut i = 0;
         while i < n {
@@ -153,7 +153,7 @@ impl HitTrigger {
                 i += take;
                 if r.force.len() >= s.record_samples {
                     if let Some(mut r) = self.recording.take() {
-                        judge(&mut r, &s, self.sample_rate_hz);
+                        judge(&mut r, s, self.sample_rate_hz);
                         out.push(r);
                     }
                     self.pre_force.clear();

@@ -422,8 +422,6 @@ fn standstill_branches(
     Ok(branches)
 }
 
-/// The pole at `speed` extrapolated from the last three of `poles` (at `speeds`) by the
-/// parabola through them (Newton's divided differences), or the line through two.
 /// A branch followed: its mode and tracking vector at each speed after the first.
 type Followed = Vec<(SystemMode, DVector<C64>)>;
 
@@ -460,6 +458,8 @@ fn follow_branches(
         .collect()
 }
 
+/// The pole at `speed` extrapolated from the last three of `poles` (at `speeds`) by the
+/// parabola through them (Newton's divided differences), or the line through two.
 fn extrapolate(poles: &[C64], speeds: &[f64], speed: f64) -> C64 {
     match (poles, speeds) {
         ([.., a, b, c], [.., sa, sb, sc]) if sa < sb && sb < sc => {
