@@ -8,6 +8,7 @@ use crate::pipeline::checks::BlockChecks;
 use crate::pipeline::sources::{CandumpSource, FileSource, McapSource, is_candump};
 use crate::pipeline::{
     Driven, GivenConfig, PipelineError, Processing, SessionResults, SourceEvent, choose_config,
+    read_ahead,
 };
 use crate::record::Recorder;
 use crate::rig::RigModel;
@@ -220,111 +221,125 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
         tracing::warn!(file = %file, "not analysed: {e}");
         report.analysis_error = Some(e.to_string());
     };
-    for event in events.by_ref() {
-        match event {
-            SourceEvent::Session(session) => {
-                if report.session.is_empty() {
-                    report.session = session.fields();
-                }
-                if options.analyse {
-                    // a log's session carries the config it was decoded with
-                    let chosen = match &decode_config {
-                        Some(c) => Ok(c.clone()),
-                        None => choose_config(path, Some(&session), &options.config, None),
-                    };
-                    // a config or --set the user gave that does not load is bad input, not a
-                    // session that cannot be analysed
-                    if options.config.is_given()
-                        && let Err(e @ PipelineError::Config(_)) = chosen
-                    {
-                        return Err(e.into());
+    let mut consume = |events: &mut dyn Iterator<Item = SourceEvent>| -> Result<(), ReplayError> {
+        for event in events {
+            match event {
+                SourceEvent::Session(session) => {
+                    if report.session.is_empty() {
+                        report.session = session.fields();
                     }
-                    let setting_up = Instant::now();
-                    let set_up = chosen
-                        .and_then(|c| Processing::new(&c, &session, options.record.is_some()));
-                    report.setup_s += setting_up.elapsed().as_secs_f64();
-                    match set_up {
-                        Ok(p) => processing = Some(p),
-                        Err(e) => not_analysed(&mut report, &e),
+                    if options.analyse {
+                        // a log's session carries the config it was decoded with
+                        let chosen = match &decode_config {
+                            Some(c) => Ok(c.clone()),
+                            None => choose_config(path, Some(&session), &options.config, None),
+                        };
+                        // a config or --set the user gave that does not load is bad input, not a
+                        // session that cannot be analysed
+                        if options.config.is_given()
+                            && let Err(e @ PipelineError::Config(_)) = chosen
+                        {
+                            return Err(e.into());
+                        }
+                        let setting_up = Instant::now();
+                        let set_up = chosen
+                            .and_then(|c| Processing::new(&c, &session, options.record.is_some()));
+                        report.setup_s += setting_up.elapsed().as_secs_f64();
+                        match set_up {
+                            Ok(p) => processing = Some(p),
+                            Err(e) => not_analysed(&mut report, &e),
+                        }
+                    }
+                    if let Some(out) = &staged {
+                        recorder = Some(Recorder::create(out.partial(), &session)?);
+                    }
+                    report.contract = Some(*session);
+                }
+                SourceEvent::NoSession(reason) => {
+                    if options.analyse {
+                        not_analysed(&mut report, &reason);
+                    }
+                    if let Some(out) = &staged {
+                        // re-recorded as it is: the record as written, no config
+                        let mut meta = report.session.clone();
+                        meta.insert(
+                            "writer".into(),
+                            format!("spinrig {}", env!("CARGO_PKG_VERSION")),
+                        );
+                        recorder = Some(Recorder::create_with(out.partial(), meta, "", 0)?);
                     }
                 }
-                if let Some(out) = &staged {
-                    recorder = Some(Recorder::create(out.partial(), &session)?);
+                SourceEvent::Block(b) => {
+                    let verdict =
+                        checks
+                            .check(&b, &mut found)
+                            .map_err(|error| ReplayError::Block {
+                                file: path.to_path_buf(),
+                                error,
+                            })?;
+                    let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
+                    for e in found.drain(..) {
+                        *report.ingest_events.entry(e.kind.clone()).or_insert(0) += e.count;
+                        if report.ingest_notes.len() < INGEST_NOTES {
+                            report.ingest_notes.push(IngestNote {
+                                time_s: (e.t_ns as f64 - t0 as f64) * 1e-9,
+                                channel: e.channel,
+                                kind: e.kind,
+                                t_ns: e.t_ns,
+                                count: e.count,
+                                detail: e.detail,
+                            });
+                        } else {
+                            report.ingest_notes_left_off += 1;
+                        }
+                    }
+                    if let Some(used) = verdict.apply(&b) {
+                        report
+                            .channels
+                            .entry(used.channel.clone())
+                            .or_default()
+                            .add(&used);
+                        last_t0_ns = last_t0_ns.max(used.t0_ns);
+                        if let Some(p) = processing.as_mut()
+                            && let Err(e) = p.push(&used, &mut messages)
+                        {
+                            not_analysed(&mut report, &e);
+                            processing = None;
+                        }
+                    }
+                    if let Some(rec) = recorder.as_mut() {
+                        // re-recorded as read: the checks find the same on the copy
+                        rec.write_block(&b)?;
+                        for (topic, m) in messages.drain(..) {
+                            rec.write_result(topic, &m, b.t0_ns)?;
+                        }
+                    }
+                    messages.clear();
                 }
-                report.contract = Some(*session);
-            }
-            SourceEvent::NoSession(reason) => {
-                if options.analyse {
-                    not_analysed(&mut report, &reason);
-                }
-                if let Some(out) = &staged {
-                    // re-recorded as it is: the record as written, no config
-                    let mut meta = report.session.clone();
-                    meta.insert(
-                        "writer".into(),
-                        format!("spinrig {}", env!("CARGO_PKG_VERSION")),
-                    );
-                    recorder = Some(Recorder::create_with(out.partial(), meta, "", 0)?);
-                }
-            }
-            SourceEvent::Block(b) => {
-                let verdict = checks
-                    .check(&b, &mut found)
-                    .map_err(|error| ReplayError::Block {
-                        file: path.to_path_buf(),
-                        error,
-                    })?;
-                let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
-                for e in found.drain(..) {
+                SourceEvent::Ingest(e) => {
                     *report.ingest_events.entry(e.kind.clone()).or_insert(0) += e.count;
-                    if report.ingest_notes.len() < INGEST_NOTES {
-                        report.ingest_notes.push(IngestNote {
-                            time_s: (e.t_ns as f64 - t0 as f64) * 1e-9,
-                            channel: e.channel,
-                            kind: e.kind,
-                            t_ns: e.t_ns,
-                            count: e.count,
-                            detail: e.detail,
-                        });
-                    } else {
-                        report.ingest_notes_left_off += 1;
+                    if let Some(rec) = recorder.as_mut() {
+                        rec.write("/spinrig/ingest", &e, e.t_ns)?;
                     }
                 }
-                if let Some(used) = verdict.apply(&b) {
-                    report
-                        .channels
-                        .entry(used.channel.clone())
-                        .or_default()
-                        .add(&used);
-                    last_t0_ns = last_t0_ns.max(used.t0_ns);
-                    if let Some(p) = processing.as_mut()
-                        && let Err(e) = p.push(&used, &mut messages)
-                    {
-                        not_analysed(&mut report, &e);
-                        processing = None;
-                    }
+                SourceEvent::Recorded { topic } => {
+                    *report.results.entry(topic).or_insert(0) += 1;
                 }
-                if let Some(rec) = recorder.as_mut() {
-                    // re-recorded as read: the checks find the same on the copy
-                    rec.write_block(&b)?;
-                    for (topic, m) in messages.drain(..) {
-                        rec.write_result(topic, &m, b.t0_ns)?;
-                    }
-                }
-                messages.clear();
+                SourceEvent::Opened(_) | SourceEvent::Failed { .. } | SourceEvent::End(_) => {}
             }
-            SourceEvent::Ingest(e) => {
-                *report.ingest_events.entry(e.kind.clone()).or_insert(0) += e.count;
-                if let Some(rec) = recorder.as_mut() {
-                    rec.write("/spinrig/ingest", &e, e.t_ns)?;
-                }
-            }
-            SourceEvent::Recorded { topic } => {
-                *report.results.entry(topic).or_insert(0) += 1;
-            }
-            SourceEvent::Opened(_) | SourceEvent::Failed { .. } | SourceEvent::End(_) => {}
         }
-    }
+        Ok(())
+    };
+    // a file is decoded on a thread of its own, ahead of its analysis; a paced replay
+    // reads as it goes
+    let (events, consumed) = match options.realtime {
+        true => {
+            let r = consume(&mut events);
+            (events, r)
+        }
+        false => read_ahead(events, consume),
+    };
+    consumed?;
     if let Some(p) = &processing {
         match p.finish(&mut messages) {
             Ok(r) => {

@@ -17,6 +17,52 @@ pub enum ChannelRole {
     Tacho,
 }
 
+/// Lanes of the scans below: wide enough for the compiler to vectorise them.
+const LANES: usize = 16;
+
+/// Whether every sample is finite (no NaN, no infinity).
+pub fn all_finite(samples: &[f32]) -> bool {
+    // an exponent of all ones is an infinity or a NaN
+    const EXPONENT: u32 = 0x7f80_0000;
+    let mut chunks = samples.chunks_exact(LANES);
+    for c in chunks.by_ref() {
+        if c.iter()
+            .fold(false, |any, x| any | (x.to_bits() & EXPONENT == EXPONENT))
+        {
+            return false;
+        }
+    }
+    chunks.remainder().iter().all(|x| x.is_finite())
+}
+
+/// The least and the greatest sample, when every sample is finite (`None` otherwise, and for
+/// no samples).
+pub fn finite_range(samples: &[f32]) -> Option<(f32, f32)> {
+    if samples.is_empty() || !all_finite(samples) {
+        return None;
+    }
+    let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+    let mut chunks = samples.chunks_exact(LANES);
+    for c in chunks.by_ref() {
+        for j in 0..LANES {
+            // compare-and-select: the form a vector min and max take
+            lo[j] = if c[j] < lo[j] { c[j] } else { lo[j] };
+            hi[j] = if c[j] > hi[j] { c[j] } else { hi[j] };
+        }
+    }
+    let lo = chunks
+        .remainder()
+        .iter()
+        .chain(&lo)
+        .fold(f32::INFINITY, |a, &x| a.min(x));
+    let hi = chunks
+        .remainder()
+        .iter()
+        .chain(&hi)
+        .fold(f32::NEG_INFINITY, |a, &x| a.max(x));
+    Some((lo, hi))
+}
+
 /// Time of sample `index` of a channel that started at `start_ns`, ns since the Unix epoch.
 pub fn sample_time_ns(start_ns: u64, index: u64, sample_rate_hz: f64) -> u64 {
     start_ns.saturating_add((index as f64 * 1e9 / sample_rate_hz).round() as u64)
@@ -74,17 +120,23 @@ impl ChannelTally {
         } else if block.first_sample < self.end_sample {
             self.overlaps += 1;
         }
-        let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0u64);
-        let mut first_bad = None;
-        for (i, &x) in block.samples.iter().enumerate() {
-            if x.is_finite() {
-                lo = lo.min(x);
-                hi = hi.max(x);
-            } else {
-                first_bad.get_or_insert(i);
-                bad += 1;
+        let (lo, hi, bad, first_bad) = match finite_range(&block.samples) {
+            Some((lo, hi)) => (lo, hi, 0, None),
+            None => {
+                let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0u64);
+                let mut first_bad = None;
+                for (i, &x) in block.samples.iter().enumerate() {
+                    if x.is_finite() {
+                        lo = lo.min(x);
+                        hi = hi.max(x);
+                    } else {
+                        first_bad.get_or_insert(i);
+                        bad += 1;
+                    }
+                }
+                (lo, hi, bad, first_bad)
             }
-        }
+        };
         if lo <= hi {
             self.min = Some(self.min.map_or(lo, |m| m.min(lo)));
             self.max = Some(self.max.map_or(hi, |m| m.max(hi)));
@@ -113,3 +165,42 @@ impl ChannelTally {
 
 /// Tallies of every channel, by name.
 pub type Tallies = BTreeMap<String, ChannelTally>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_non_finite_sample_is_found_wherever_it_is() {
+        for len in 0..40 {
+            let clean: Vec<f32> = (0..len).map(|i| (i as f32 * 0.7).sin() * 3.0).collect();
+            assert!(all_finite(&clean), "len {len}");
+            for at in 0..len {
+                for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+                    let mut xs = clean.clone();
+                    xs[at] = bad;
+                    assert!(!all_finite(&xs), "len {len}, {bad} at {at}");
+                    assert_eq!(finite_range(&xs), None);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_range_is_the_least_and_greatest_sample() {
+        for len in 1..70 {
+            // the extremes fall in the lanes and in the remainder in turn
+            let xs: Vec<f32> = (0..len)
+                .map(|i| ((i * 37 % 23) as f32 - 11.0) * 0.25)
+                .collect();
+            let lo = xs.iter().copied().fold(f32::INFINITY, f32::min);
+            let hi = xs.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            assert_eq!(finite_range(&xs), Some((lo, hi)), "len {len}");
+        }
+        assert_eq!(finite_range(&[]), None);
+        assert_eq!(
+            finite_range(&[f32::MAX, -f32::MAX]),
+            Some((-f32::MAX, f32::MAX))
+        );
+    }
+}

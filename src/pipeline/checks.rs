@@ -86,6 +86,9 @@ pub struct BlockChecks {
 
 /// Number of non-finite samples in `samples`, and the index of the first.
 pub fn non_finite(samples: &[f32]) -> Option<(u64, usize)> {
+    if crate::signal::all_finite(samples) {
+        return None;
+    }
     let first = samples.iter().position(|x| !x.is_finite())?;
     let n = samples[first..].iter().filter(|x| !x.is_finite()).count();
     Some((n as u64, first))

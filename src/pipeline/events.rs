@@ -220,6 +220,62 @@ impl<S: Source> Iterator for Driven<S> {
     }
 }
 
+/// Events a reading thread hands on at once: at most this many ...
+const AHEAD_BATCH_EVENTS: usize = 64;
+/// ... or as many as hold this many samples.
+const AHEAD_BATCH_SAMPLES: usize = 1 << 16;
+/// Batches read ahead of the consumer: with the batch bounds, at most 1 M samples (4 MB)
+/// wait.
+const AHEAD_BATCHES: usize = 16;
+
+/// Reads `events` on a thread of its own, ahead of `consume`, which gets them in order on
+/// this one: decoding a file overlaps its analysis. What is read ahead is bounded
+/// (`AHEAD_BATCHES`); when `consume` returns early the reading stops at its next batch. The
+/// source comes back with what `consume` gave. Meant for sources read as fast as possible: a
+/// paced source would be handed on in batches.
+pub fn read_ahead<S, T>(
+    events: S,
+    consume: impl FnOnce(&mut dyn Iterator<Item = SourceEvent>) -> T,
+) -> (S, T)
+where
+    S: Iterator<Item = SourceEvent> + Send,
+{
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<SourceEvent>>(AHEAD_BATCHES);
+        let reader = scope.spawn(move || {
+            let mut events = events;
+            let mut batch = Vec::with_capacity(AHEAD_BATCH_EVENTS);
+            let mut samples = 0;
+            for e in events.by_ref() {
+                if let SourceEvent::Block(b) = &e {
+                    samples += b.samples.len();
+                }
+                batch.push(e);
+                if batch.len() >= AHEAD_BATCH_EVENTS || samples >= AHEAD_BATCH_SAMPLES {
+                    samples = 0;
+                    let full =
+                        std::mem::replace(&mut batch, Vec::with_capacity(AHEAD_BATCH_EVENTS));
+                    if tx.send(full).is_err() {
+                        return events;
+                    }
+                }
+            }
+            if !batch.is_empty() {
+                // the consumer may be gone: then nobody wants the rest
+                let _ = tx.send(batch);
+            }
+            events
+        });
+        let out = consume(&mut rx.iter().flatten());
+        drop(rx);
+        let events = match reader.join() {
+            Ok(events) => events,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        (events, out)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -247,6 +303,30 @@ mod tests {
                 .collect::<Vec<_>>()
                 .into_iter(),
         )
+    }
+
+    fn stamps(events: &mut dyn Iterator<Item = SourceEvent>) -> Vec<u64> {
+        events
+            .filter_map(|e| match e {
+                SourceEvent::Block(b) => Some(b.t0_ns),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn events_read_ahead_come_in_order_and_the_reading_stops_with_the_consumer() {
+        let direct = stamps(&mut Driven::new(blocks(5000, 10), None, None));
+        let (_, ahead) = read_ahead(Driven::new(blocks(5000, 10), None, None), |e| stamps(e));
+        assert_eq!(ahead, direct);
+        // a consumer that stops after three events: the reader stops within its bound
+        let (rest, taken) = read_ahead(blocks(100_000, 10), |e| e.take(3).count());
+        assert_eq!(taken, 3);
+        let left = rest.0.len();
+        assert!(
+            left > 100_000 - 3 - (AHEAD_BATCHES + 2) * AHEAD_BATCH_EVENTS,
+            "{left}"
+        );
     }
 
     #[test]

@@ -15,7 +15,7 @@ pub mod events;
 pub mod sources;
 
 pub use config::{ChosenConfig, GivenConfig, choose_config};
-pub use events::{Driven, DurationLimit, Pacer, Source, SourceEvent, StopReason};
+pub use events::{Driven, DurationLimit, Pacer, Source, SourceEvent, StopReason, read_ahead};
 
 use crate::analysis::{HammerAnalysis, HammerResults, ResultMessage, RunupAnalysis, RunupResults};
 use crate::config::{ConfigError, RigConfig};
