@@ -249,6 +249,7 @@ pub fn config_meshed(p: &[f64], kind: Kind, element_mm: f64) -> RigConfig {
         sleeves,
         supports,
         unbalance: None,
+        balancing: None,
         measurement_points: vec![],
         analysis: AnalysisSpec {
             campbell_speeds: 41,

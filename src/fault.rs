@@ -51,6 +51,7 @@ input_faults!(
     crate::diagnose::DiagnoseError,
     crate::blind::BlindError,
     crate::measured::MeasuredError,
+    crate::balance::BalanceError,
 );
 
 impl Fault for crate::record::RecordError {

@@ -26,6 +26,7 @@
 
 pub mod accept;
 pub mod analysis;
+pub mod balance;
 pub mod blind;
 pub mod compare;
 pub mod config;

@@ -278,3 +278,104 @@ pub fn blind_case(k: usize, seed: u64, case: &crate::blind::CaseReport, diagnosi
         case.nuisance[3],
     )
 }
+
+/// `spinrig balance`: each method's planes and corrections, the trial runs' effect, the
+/// measured coefficients against the model's, and the warnings.
+pub fn balance_table(b: &crate::balance::runs::BalanceOutcome) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "balancing rig '{}' from {}", b.rig, b.reference);
+    for t in &b.trials {
+        let _ = writeln!(
+            s,
+            "  trial run {}: {} mg at {:.1} deg, r = {} mm on plane {} ({})",
+            t.file, t.mass_mg, t.angle_deg, t.radius_mm, t.plane, t.from
+        );
+    }
+    let method = |s: &mut String, title: &str, m: &crate::balance::MethodResult| {
+        let _ = writeln!(s, "\n{title}");
+        let _ = writeln!(
+            s,
+            "  plane  at mm   unbalance g mm       angle deg      correction"
+        );
+        for p in &m.planes {
+            let _ = writeln!(
+                s,
+                "  {:>5}  {:>5.1}  {:>7.4} +/- {:<7.4}  {:>5.1} +/- {:<5.1}  {} {:.1} +/- {:.1} mg at {:.1} deg, r = {} mm",
+                p.plane,
+                p.position_mm,
+                p.amount_g_mm,
+                p.amount_std_g_mm,
+                p.angle_deg,
+                p.angle_std_deg,
+                p.correction,
+                p.correction_mass_mg,
+                p.correction_mass_std_mg,
+                p.correction_angle_deg,
+                p.correction_radius_mm
+            );
+        }
+        let _ = writeln!(
+            s,
+            "  grade G {:.2} mm/s now; after the correction G {:.2} mm/s (one sigma of the estimate): {} the target G {}",
+            m.grade_mm_s,
+            m.residual_grade_mm_s,
+            if m.meets_target {
+                "meets"
+            } else {
+                "does NOT meet"
+            },
+            m.target_grade_mm_s
+        );
+    };
+    match (&b.model, &b.model_error) {
+        (Some(m), _) => method(&mut s, "by the model (the reference run-up alone)", m),
+        (None, Some(e)) => {
+            let _ = writeln!(s, "\nby the model: none ({e})");
+        }
+        (None, None) => {}
+    }
+    if let Some(ic) = &b.influence_coefficients {
+        method(
+            &mut s,
+            &format!(
+                "by influence coefficients ({} speeds, {:.0} to {:.0} rpm; reduced chi2 {:.2})",
+                ic.speeds, ic.band_rpm[0], ic.band_rpm[1], ic.reduced_chi2
+            ),
+            &ic.result,
+        );
+        for e in &ic.trial_effects {
+            let _ = writeln!(
+                s,
+                "  trial on plane {}: 1X moved {:.0} % / {:.0} deg (medians over {} speeds), {}",
+                e.plane,
+                100.0 * e.median_amplitude_change,
+                e.median_phase_change_deg,
+                e.clear_speeds,
+                if e.enough {
+                    "enough to calibrate"
+                } else {
+                    "too little to calibrate well"
+                }
+            );
+        }
+    }
+    if !b.coefficients_against_model.is_empty() {
+        let _ = writeln!(s, "\nmeasured influence coefficients against the model's");
+        for c in &b.coefficients_against_model {
+            let _ = writeln!(
+                s,
+                "  plane {}: magnitude x{:.3}, phase {:+.1} deg (medians over the band); |measured/model - 1| {:.3} rms, {:.3} at most (at {:.0} rpm)",
+                c.plane,
+                c.median_magnitude_ratio,
+                c.median_phase_difference_deg,
+                c.rms_relative_difference,
+                c.max_relative_difference,
+                c.max_relative_difference_rpm
+            );
+        }
+    }
+    for w in &b.warnings {
+        let _ = writeln!(s, "\nwarning: {w}");
+    }
+    s
+}

@@ -187,6 +187,46 @@ pub struct SimRunup {
     /// natural frequencies visible in a waterfall.
     #[serde(default = "default_broadband")]
     pub broadband_force_n: f64,
+    /// The rotor's own unbalance (default: the design grade of `[unbalance]`, equal in each
+    /// plane, at angles drawn from the seed).
+    pub unbalance: Option<SimUnbalance>,
+    /// Masses on the correction planes: a trial mass, corrections made.
+    #[serde(default)]
+    pub masses: Vec<SimMass>,
+}
+
+/// The simulated rotor's unbalance, per plane of `unbalance.planes_mm`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimUnbalance {
+    /// Equal amounts in the planes that make this balance grade, mm/s ...
+    pub grade_mm_s: Option<f64>,
+    /// ... or each plane's amount, g mm.
+    pub amount_g_mm: Option<Vec<f64>>,
+    /// Each plane's angle on the rotor from the tacho mark, degrees (default: drawn from
+    /// `angle_seed`).
+    pub angle_deg: Option<Vec<f64>>,
+    /// The seed the angles are drawn from (default: the session's): one rotor, many runs.
+    pub angle_seed: Option<u64>,
+}
+
+/// A mass on a correction plane of the simulated rotor.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimMass {
+    /// 1-based, in the order of `unbalance.planes_mm`.
+    pub plane: usize,
+    pub mass_mg: f64,
+    /// On the rotor from the tacho mark, degrees.
+    pub angle_deg: f64,
+    /// Default: the plane's `balancing.radius_mm`.
+    pub radius_mm: Option<f64>,
+    /// Removed (drilled away) rather than added.
+    #[serde(default)]
+    pub removed: bool,
+    /// A trial mass: recorded in the session metadata (`trial_mass`) for `spinrig balance`.
+    #[serde(default)]
+    pub trial: bool,
 }
 
 fn default_rise_us() -> f64 {

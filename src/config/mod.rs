@@ -19,8 +19,8 @@ pub(crate) use validate::LIMITS;
 pub(crate) use validate::Validator;
 
 pub use acquisition::{
-    CanLayout, CanSection, ChannelSpec, DaqSection, ProfileStep, SampleFormat, SimHammer, SimRunup,
-    SimulatorSection, TestSpec,
+    CanLayout, CanSection, ChannelSpec, DaqSection, ProfileStep, SampleFormat, SimHammer, SimMass,
+    SimRunup, SimUnbalance, SimulatorSection, TestSpec,
 };
 pub use operation::{
     AcceptanceSection, DaemonSection, DaemonSource, DiagnosisSection, HammerProcessing,
@@ -254,6 +254,57 @@ pub struct UnbalanceSpec {
     pub planes_mm: Vec<f64>,
 }
 
+/// How the rotor is balanced (`spinrig balance`): on the planes of `[unbalance]`, mass
+/// removed or added at a radius, to a target grade.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BalancingSpec {
+    /// Whether mass is removed from the planes (drilled, ground) or added to them.
+    #[serde(default)]
+    pub correction: CorrectionKind,
+    /// The correction radius of each plane, mm, in the order of `unbalance.planes_mm`.
+    pub radius_mm: Vec<f64>,
+    /// The balance grade to reach, mm/s (ISO 21940-11).
+    #[serde(default = "default_target_grade")]
+    pub target_grade_mm_s: f64,
+    /// The run-up speeds the influence coefficients are measured over, rpm (default: 2000 rpm
+    /// to `rig.max_speed_rpm`; only what every run reaches is used).
+    pub band_rpm: Option<[f64; 2]>,
+    /// Spacing of those speeds, rpm.
+    #[serde(default = "default_balancing_step")]
+    pub step_rpm: f64,
+}
+
+impl Default for BalancingSpec {
+    fn default() -> Self {
+        Self {
+            correction: CorrectionKind::default(),
+            radius_mm: Vec::new(),
+            target_grade_mm_s: default_target_grade(),
+            band_rpm: None,
+            step_rpm: default_balancing_step(),
+        }
+    }
+}
+
+/// Lowest speed of the default balancing band, rpm: below it a run-up's 1X is mostly noise.
+pub const DEFAULT_BALANCING_FROM_RPM: f64 = 2000.0;
+
+fn default_target_grade() -> f64 {
+    2.5
+}
+fn default_balancing_step() -> f64 {
+    250.0
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CorrectionKind {
+    #[default]
+    Remove,
+    Add,
+}
+
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MeasurementPointSpec {
@@ -326,6 +377,7 @@ pub struct RigConfig {
     #[serde(default)]
     pub radial_springs: Vec<RadialSpringSpec>,
     pub unbalance: Option<UnbalanceSpec>,
+    pub balancing: Option<BalancingSpec>,
     #[serde(default)]
     pub measurement_points: Vec<MeasurementPointSpec>,
     #[serde(default)]

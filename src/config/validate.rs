@@ -239,6 +239,31 @@ impl RigConfig {
                 v.position(&format!("unbalance.planes_mm[{i}]"), z, length);
             }
         }
+        if let Some(b) = &self.balancing {
+            let planes = self.unbalance.as_ref().map_or(0, |u| u.planes_mm.len());
+            if b.radius_mm.len() != planes {
+                v.add(
+                    "balancing.radius_mm",
+                    format!(
+                        "needs a radius for each of the {planes} planes of unbalance.planes_mm, got {}",
+                        b.radius_mm.len()
+                    ),
+                );
+            }
+            for (i, &r) in b.radius_mm.iter().enumerate() {
+                v.positive(&format!("balancing.radius_mm[{i}]"), r);
+            }
+            v.positive("balancing.target_grade_mm_s", b.target_grade_mm_s);
+            v.positive("balancing.step_rpm", b.step_rpm);
+            if let Some([lo, hi]) = b.band_rpm
+                && !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo)
+            {
+                v.add(
+                    "balancing.band_rpm",
+                    format!("must be [low, high] rpm with 0 <= low < high, got [{lo}, {hi}]"),
+                );
+            }
+        }
         v.unique(
             "measurement_points",
             self.measurement_points.iter().map(|p| p.name.as_str()),

@@ -99,21 +99,54 @@ impl RunupAnalysis {
     }
 
     pub(super) fn balance_message(&self, b: &BalanceReport, time_s: f64) -> pb::BalanceEstimate {
-        pb::BalanceEstimate {
-            t_ns: self.t_ns(time_s),
-            planes: b
-                .planes
+        // the corrections as they converge, where the rig config says how it is balanced
+        let corrected = self.model.balancing.as_ref().and_then(|spec| {
+            let estimates: Vec<_> = b
+                .unbalance
                 .iter()
-                .map(|q| pb::PlaneUnbalance {
+                .zip(&b.unbalance_std)
+                .map(|(&u, &s)| crate::balance::PlaneEstimate::new(u, s))
+                .collect();
+            let basis = crate::balance::GradeBasis {
+                rotor_mass_kg: self.model.rotor_mass_kg,
+                max_speed_rad_s: self.model.rated_speed_rpm * crate::rig::RPM,
+            };
+            let positions: Vec<f64> = b.planes.iter().map(|q| q.position_mm).collect();
+            crate::balance::corrections("model", &estimates, &positions, spec, basis).ok()
+        });
+        let planes = b
+            .planes
+            .iter()
+            .enumerate()
+            .map(|(i, q)| {
+                let mut m = pb::PlaneUnbalance {
                     position_mm: q.position_mm,
                     amount_g_mm: q.amount_g_mm,
                     angle_deg: q.angle_deg,
-                })
-                .collect(),
+                    ..Default::default()
+                };
+                if let Some(c) = corrected.as_ref().and_then(|c| c.planes.get(i)) {
+                    m.amount_std_g_mm = c.amount_std_g_mm;
+                    m.angle_std_deg = c.angle_std_deg;
+                    m.correction = c.correction.into();
+                    m.correction_mass_mg = c.correction_mass_mg;
+                    m.correction_mass_std_mg = c.correction_mass_std_mg;
+                    m.correction_angle_deg = c.correction_angle_deg;
+                    m.correction_radius_mm = c.correction_radius_mm;
+                }
+                m
+            })
+            .collect();
+        pb::BalanceEstimate {
+            t_ns: self.t_ns(time_s),
+            planes,
             balance_grade_mm_s: b.balance_grade_mm_s,
             limit_mm_s: b.limit_mm_s,
             predicted_one_x_at_max_speed: b.predicted_one_x_at_max_speed,
             fit_error_pct: b.fit_error_pct,
+            residual_grade_mm_s: corrected.as_ref().map_or(0.0, |c| c.residual_grade_mm_s),
+            target_grade_mm_s: corrected.as_ref().map_or(0.0, |c| c.target_grade_mm_s),
+            meets_target: corrected.as_ref().is_some_and(|c| c.meets_target),
         }
     }
 

@@ -47,6 +47,8 @@ pub struct RunupModel {
     pub(super) first_flexural_rpm: Option<f64>,
     pub(super) burst_rpm: Option<f64>,
     pub(super) campbell: CampbellReport,
+    /// How the rig is balanced, for the corrections the balance messages carry.
+    pub(super) balancing: Option<crate::config::BalancingSpec>,
     pub(super) design_unbalance: Vec<C64>,
     pub(super) design_grade_mm_s: f64,
     /// The natural frequencies (whirl modes, Hz) at the speeds asked for (`for_response`).
@@ -170,6 +172,7 @@ impl RunupModel {
             first_flexural_rpm,
             burst_rpm,
             campbell,
+            balancing: config.balancing.clone(),
             design_unbalance: design
                 .iter()
                 .map(|u| C64::from_polar(u.amount_kg_m, u.phase_rad))
@@ -211,8 +214,9 @@ impl RunupModel {
         .collect()
     }
 
-    /// The unit responses at `rpm` (cubic between the solved speeds).
-    pub(super) fn unit_at(&self, rpm: f64) -> Vec<C64> {
+    /// The case's 1X per kg m of unbalance at angle 0 in each plane at `rpm` (cubic between
+    /// the solved speeds): the model's influence coefficients.
+    pub fn unit_at(&self, rpm: f64) -> Vec<C64> {
         let pos = (rpm / (SOLVED_EVERY as f64 * GRID_STEP_RPM)).max(0.0);
         self.solved_response
             .iter()
@@ -468,6 +472,8 @@ pub(super) fn balance_of(
                 1,
             )?;
             let fit = if planes > 1 { "static" } else { "one plane" };
+            // the scale's error shared in the design arrangement
+            let std = shape.iter().map(|x| x.norm() * std[0]).collect();
             (shape.iter().map(|x| x * s[0]).collect(), std, fit)
         }
     };
@@ -496,6 +502,7 @@ pub(super) fn balance_of(
         fit_error_pct: 100.0 * (res / tot.max(f64::MIN_POSITIVE)).sqrt(),
         points: rows.len(),
         predicted_one_x_at_max_speed: m.response(&unbalance, m.rated_speed_rpm).norm(),
+        unbalance_std: std,
         unbalance,
     })
 }

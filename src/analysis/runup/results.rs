@@ -27,8 +27,12 @@ pub struct BalanceReport {
     pub fit_error_pct: f64,
     pub points: usize,
     pub predicted_one_x_at_max_speed: f64,
+    /// The fitted plane unbalances, kg m at their angle.
     #[serde(skip)]
-    pub(super) unbalance: Vec<C64>,
+    pub unbalance: Vec<C64>,
+    /// One sigma of each, kg m (of the complex value).
+    #[serde(skip)]
+    pub unbalance_std: Vec<f64>,
 }
 
 #[derive(Clone, Debug, serde::Serialize)]

@@ -39,6 +39,27 @@ pub enum Command {
     /// it, how far the gap shrinks with it (and on the recordings not fitted); `--blind N`
     /// checks the diagnosis on simulated sessions whose effect it is not told.
     Diagnose(DiagnoseArgs),
+    /// Two-plane balancing from run-ups: each plane's unbalance and the correction mass, by
+    /// the model from one run-up, and by influence coefficients from a reference run-up and
+    /// one trial run per plane.
+    Balance(BalanceArgs),
+}
+
+#[derive(Args)]
+pub struct BalanceArgs {
+    /// The reference run-up (.mcap or .log), then one trial run per plane, each with a known
+    /// trial mass on its plane.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// The trial mass of each trial run, in their order: `PLANE:MASS_MG@ANGLE_DEG`, with
+    /// `/RADIUS_MM` when not at the config's balancing.radius_mm (default: each run's session
+    /// metadata, `trial_mass`).
+    #[arg(long = "trial-mass", value_name = "PLANE:MASS_MG@ANGLE_DEG")]
+    pub trial_mass: Vec<spinrig::balance::runs::TrialMassArg>,
+    #[command(flatten)]
+    pub config: AnalysisConfigArgs,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args)]
@@ -209,6 +230,18 @@ pub struct SimulateArgs {
     /// Pace at real time and time-stamp with the wall clock (as a live source).
     #[arg(long)]
     pub realtime: bool,
+    /// A trial mass on the rotor of a run-up, `PLANE:MASS_MG@ANGLE_DEG[/RADIUS_MM]` (default
+    /// radius: balancing.radius_mm), recorded in the session metadata for `spinrig balance`.
+    #[arg(long = "trial-mass", value_name = "PLANE:MASS_MG@ANGLE_DEG")]
+    pub trial_mass: Option<spinrig::balance::runs::TrialMassArg>,
+    /// Make the corrections of a `spinrig balance --json` output on the rotor of a run-up
+    /// (repeatable: corrections made one after the other).
+    #[arg(long = "correct", value_name = "BALANCE_JSON")]
+    pub correct: Vec<PathBuf>,
+    /// Which method's corrections `--correct` makes: `model` or `influence_coefficients`
+    /// (default: the influence coefficients' when the file has them, else the model's).
+    #[arg(long = "correct-by", value_name = "METHOD", requires = "correct")]
+    pub correct_by: Option<String>,
     #[arg(long)]
     pub json: bool,
 }

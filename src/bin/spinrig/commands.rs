@@ -3,8 +3,8 @@
 //! acceptance, as a value).
 
 use crate::args::{
-    AcceptArgs, DiagnoseArgs, ExportArgs, PredictArgs, RecoverArgs, ReplayArgs, RunArgs,
-    SimulateArgs,
+    AcceptArgs, BalanceArgs, DiagnoseArgs, ExportArgs, PredictArgs, RecoverArgs, ReplayArgs,
+    RunArgs, SimulateArgs,
 };
 use crate::{Failure, out, outln};
 use spinrig::effects::Effect;
@@ -40,7 +40,34 @@ pub fn predict(args: &PredictArgs) -> Result<(), Failure> {
 }
 
 pub fn simulate(args: &SimulateArgs) -> Result<(), Failure> {
-    let chosen = args.config.given()?.chosen()?;
+    let mut masses = Vec::new();
+    if let Some(t) = &args.trial_mass {
+        masses.push(spinrig::balance::runs::MassOnRotor::trial(t));
+    }
+    for file in &args.correct {
+        let text = std::fs::read_to_string(file)
+            .map_err(|e| Failure::BadInput(format!("--correct {}: {e}", file.display())))?;
+        let made = spinrig::balance::runs::correction_masses(&text, args.correct_by.as_deref())
+            .map_err(|e| Failure::BadInput(format!("--correct {}: {e}", file.display())))?;
+        masses.extend(made);
+    }
+    let mut config = args.config.given()?;
+    if !masses.is_empty() {
+        if args
+            .config
+            .set
+            .iter()
+            .any(|s| s.trim_start().starts_with("simulator.runup.masses"))
+        {
+            return Err(Failure::BadInput(
+                "--trial-mass and --correct set simulator.runup.masses: do not --set it too".into(),
+            ));
+        }
+        let mut set = args.config.set.clone();
+        set.push(spinrig::balance::runs::masses_override(&masses));
+        config = spinrig::pipeline::GivenConfig::load(args.config.config.as_deref(), &set)?;
+    }
+    let chosen = config.chosen()?;
     let effects = args
         .effects
         .iter()
@@ -245,6 +272,22 @@ pub fn accept(args: &AcceptArgs) -> Result<(), Failure> {
         true => Ok(()),
         false => Err(Failure::Rejected),
     }
+}
+
+pub fn balance(args: &BalanceArgs) -> Result<(), Failure> {
+    let outcome = spinrig::balance::runs::balance(&spinrig::balance::runs::BalanceOptions {
+        runs: args.runs.clone(),
+        trial_masses: args.trial_mass.clone(),
+        config: args.config.given()?,
+    })?;
+    for w in &outcome.warnings {
+        tracing::warn!("{w}");
+    }
+    if args.json {
+        return print_json(&outcome);
+    }
+    out!("{}", spinrig::render::balance_table(&outcome));
+    Ok(())
 }
 
 pub fn recover(args: &RecoverArgs) -> Result<(), Failure> {

@@ -102,6 +102,7 @@ fn main() -> ExitCode {
         Command::Accept(args) => commands::accept(args),
         Command::Diagnose(args) => commands::diagnose(args),
         Command::Run(args) => commands::run(args),
+        Command::Balance(args) => commands::balance(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -152,7 +152,12 @@ pub struct RunupSim {
     ols_in: Vec<f64>,
     ols_spec: Vec<C64>,
     ols_out: Vec<f64>,
+    /// The rotor's unbalance with the masses on its planes (what a balancing should find).
     unbalance_planes: Vec<serde_json::Value>,
+    /// The rotor's own unbalance, without them.
+    rotor_planes: Vec<serde_json::Value>,
+    /// The trial mass, as `spinrig balance` reads it from the session metadata.
+    trial_mass: Option<String>,
     /// The model of the simulated rig (the config with the effects added).
     model: Arc<RigModel>,
     pulses_per_rev: u32,
@@ -196,11 +201,23 @@ impl RunupSim {
             .ok_or_else(|| setup("a run-up needs [unbalance] and rig.max_speed_rpm"))?;
         // residual unbalance at random angles in its planes (deterministic for the seed)
         let mut rng = Rng::fork(common.seed, 10);
-        let planes: Vec<(usize, f64, f64)> = loads
+        let drawn: Vec<(usize, f64, f64)> = loads
             .iter()
             .map(|u| (u.node, u.amount_kg_m, rng.range(0.0, 2.0 * PI)))
             .collect();
-        let two_x_angles: Vec<f64> = planes.iter().map(|_| rng.range(0.0, 2.0 * PI)).collect();
+        let two_x_angles: Vec<f64> = drawn.iter().map(|_| rng.range(0.0, 2.0 * PI)).collect();
+        let rotor = rotor_unbalance(config, &settings, &drawn)
+            .map_err(|m| setup(&format!("simulator.runup.{m}")))?;
+        let planes: Vec<(usize, f64, f64)> =
+            match settings.unbalance.is_none() && settings.masses.is_empty() {
+                // the drawn default as it is
+                true => drawn.clone(),
+                false => drawn
+                    .iter()
+                    .zip(&rotor.total)
+                    .map(|(&(n, _, _), u)| (n, u.norm(), u.arg().rem_euclid(2.0 * PI)))
+                    .collect(),
+            };
         let profile = Profile::new(&settings);
         let fid = Fidelity::Reduced;
         let n_one = (profile.max_speed_rad_s / (ONE_X_STEP_RPM * RPM)).ceil() as usize + 2;
@@ -213,7 +230,7 @@ impl RunupSim {
                 .iter()
                 .map(|&(n, u, a)| (n, C64::from_polar(w * w * u, a)))
                 .collect();
-            let l2: Vec<(usize, C64)> = planes
+            let l2: Vec<(usize, C64)> = drawn
                 .iter()
                 .zip(&two_x_angles)
                 .map(|(&(n, u, _), &a)| {
@@ -263,11 +280,15 @@ impl RunupSim {
         let fft = planner.plan_fft_forward(OLS_FFT);
         let ifft = planner.plan_fft_inverse(OLS_FFT);
         let ols_spec = fft.make_output_vec();
+        let plane_json = |n: usize, u: f64, a: f64| json!({"position_mm": supported.rotor.node_z_m[n] * 1e3, "amount_g_mm": u * 1e6, "angle_deg": a.to_degrees()});
         let unbalance_planes = planes
             .iter()
-            .map(|&(n, u, a)| {
-                json!({"position_mm": supported.rotor.node_z_m[n] * 1e3, "amount_g_mm": u * 1e6, "angle_deg": a.to_degrees()})
-            })
+            .map(|&(n, u, a)| plane_json(n, u, a))
+            .collect();
+        let rotor_planes = drawn
+            .iter()
+            .zip(&rotor.own)
+            .map(|(&(n, _, _), &u)| plane_json(n, u.norm(), u.arg().rem_euclid(2.0 * PI)))
             .collect();
         Ok(Self {
             total_samples: (profile.duration_s * common.sample_rate_hz).ceil() as u64,
@@ -297,6 +318,8 @@ impl RunupSim {
             fft,
             ifft,
             unbalance_planes,
+            rotor_planes,
+            trial_mass: rotor.trial,
             pulses_per_rev: config
                 .channel(ChannelRole::Tacho)
                 .map_or(1, |c| c.pulses_per_rev),
@@ -310,7 +333,12 @@ impl RunupSim {
     }
 
     pub fn session(&self) -> Session {
-        self.common.session(TestKind::Runup, None, None)
+        let mut s = self.common.session(TestKind::Runup, None, None);
+        if let Some(t) = &self.trial_mass {
+            s.extra
+                .insert(crate::balance::runs::TRIAL_MASS_KEY.into(), t.clone());
+        }
+        s
     }
 
     pub fn duration_s(&self) -> f64 {
@@ -364,6 +392,7 @@ impl RunupSim {
             "profile": self.profile.segments,
             "max_speed_rpm": self.profile.max_speed_rad_s / RPM,
             "unbalance_planes": self.unbalance_planes,
+            "rotor_unbalance_planes": self.rotor_planes,
             "critical_speeds": criticals,
             "one_x_case_accel_peaks": peaks,
             "tacho": "rising edge at shaft angle 0; 1X phase is relative to it",
@@ -535,4 +564,130 @@ fn broadband_table(
                 .collect()
         })
         .collect()
+}
+
+/// The simulated rotor's plane unbalances, kg m: its own and with the masses on its planes,
+/// and the trial mass among them (`PLANE:MASS_MG@ANGLE_DEG/RADIUS_MM`). `drawn` holds the
+/// default: the design amounts at angles drawn from the session's seed. An error names the
+/// field under `simulator.runup`.
+struct RotorUnbalance {
+    own: Vec<C64>,
+    total: Vec<C64>,
+    trial: Option<String>,
+}
+
+fn rotor_unbalance(
+    config: &crate::config::RigConfig,
+    settings: &SimRunup,
+    drawn: &[(usize, f64, f64)],
+) -> Result<RotorUnbalance, String> {
+    let planes = drawn.len();
+    let mut own: Vec<C64> = drawn
+        .iter()
+        .map(|&(_, u, a)| C64::from_polar(u, a))
+        .collect();
+    if let Some(spec) = &settings.unbalance {
+        let design_grade = config
+            .unbalance
+            .as_ref()
+            .map_or(0.0, |u| u.balance_grade_mm_s);
+        let amounts: Vec<f64> = match (&spec.amount_g_mm, spec.grade_mm_s) {
+            (Some(_), Some(_)) => {
+                return Err("unbalance: give grade_mm_s or amount_g_mm, not both".into());
+            }
+            (Some(a), None) if a.len() != planes => {
+                return Err(format!(
+                    "unbalance.amount_g_mm: {} amounts for {planes} planes",
+                    a.len()
+                ));
+            }
+            (Some(a), None) => a.iter().map(|g| g * 1e-6).collect(),
+            (None, Some(g)) if !(g.is_finite() && g >= 0.0) => {
+                return Err(format!("unbalance.grade_mm_s: must be 0 or more, got {g}"));
+            }
+            (None, Some(g)) => drawn
+                .iter()
+                .map(|&(_, u, _)| u * g / design_grade.max(f64::MIN_POSITIVE))
+                .collect(),
+            (None, None) => drawn.iter().map(|&(_, u, _)| u).collect(),
+        };
+        if amounts.iter().any(|a| !(a.is_finite() && *a >= 0.0)) {
+            return Err("unbalance.amount_g_mm: amounts must be 0 or more".into());
+        }
+        let angles: Vec<f64> = match (&spec.angle_deg, spec.angle_seed) {
+            (Some(a), _) if a.len() != planes => {
+                return Err(format!(
+                    "unbalance.angle_deg: {} angles for {planes} planes",
+                    a.len()
+                ));
+            }
+            (Some(a), _) => a.iter().map(|d| d.to_radians()).collect(),
+            (None, Some(seed)) => {
+                let mut rng = Rng::fork(seed, 10);
+                (0..planes).map(|_| rng.range(0.0, 2.0 * PI)).collect()
+            }
+            (None, None) => drawn.iter().map(|&(_, _, a)| a).collect(),
+        };
+        own = amounts
+            .iter()
+            .zip(&angles)
+            .map(|(&u, &a)| C64::from_polar(u, a))
+            .collect();
+    }
+    let mut total = own.clone();
+    let mut trial = None;
+    for (i, m) in settings.masses.iter().enumerate() {
+        let field = |what: &str| format!("masses[{i}].{what}");
+        if m.plane == 0 || m.plane > planes {
+            return Err(format!("{}: plane {} of {planes}", field("plane"), m.plane));
+        }
+        if !(m.mass_mg.is_finite() && m.mass_mg >= 0.0) {
+            return Err(format!(
+                "{}: must be 0 or more, got {}",
+                field("mass_mg"),
+                m.mass_mg
+            ));
+        }
+        let radius_mm = match m.radius_mm {
+            Some(r) => r,
+            None => config
+                .balancing
+                .as_ref()
+                .and_then(|b| b.radius_mm.get(m.plane - 1).copied())
+                .ok_or_else(|| {
+                    format!(
+                        "{}: not given, and the config has no balancing.radius_mm for plane {}",
+                        field("radius_mm"),
+                        m.plane
+                    )
+                })?,
+        };
+        if !(radius_mm.is_finite() && radius_mm > 0.0) {
+            return Err(format!(
+                "{}: must be positive, got {radius_mm}",
+                field("radius_mm")
+            ));
+        }
+        let mass = crate::balance::PlaneMass {
+            plane: m.plane - 1,
+            mass_kg: m.mass_mg * 1e-6,
+            radius_m: radius_mm * 1e-3,
+            angle_rad: m.angle_deg.to_radians(),
+            removed: m.removed,
+        };
+        total[m.plane - 1] += mass.unbalance_kg_m();
+        if m.trial {
+            if trial.is_some() {
+                return Err(format!(
+                    "{}: a second trial mass; a trial run has one",
+                    field("trial")
+                ));
+            }
+            trial = Some(format!(
+                "{}:{}@{}/{}",
+                m.plane, m.mass_mg, m.angle_deg, radius_mm
+            ));
+        }
+    }
+    Ok(RotorUnbalance { own, total, trial })
 }
