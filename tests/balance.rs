@@ -49,6 +49,26 @@ fn simulate(out: &Path, seed: u64, sets: &[&str], args: &[&str]) -> Value {
     serde_json::from_str(&std::fs::read_to_string(truth).unwrap()).unwrap()
 }
 
+/// A reference run-up (seed 1) and a trial run per plane (seeds 2 and 3, with `trials`), each
+/// with `sets` and `extra` arguments: their paths and the reference's truth.
+fn three_runs(d: &Dir, sets: &[&str], extra: &[&str], trials: [&str; 2]) -> ([PathBuf; 3], Value) {
+    let runs = [
+        d.path("ref.mcap"),
+        d.path("trial1.mcap"),
+        d.path("trial2.mcap"),
+    ];
+    let truth = simulate(&runs[0], 1, sets, extra);
+    for (i, t) in trials.iter().enumerate() {
+        simulate(
+            &runs[i + 1],
+            2 + i as u64,
+            sets,
+            &[extra, &["--trial-mass", t]].concat(),
+        );
+    }
+    (runs, truth)
+}
+
 /// `spinrig balance --json` of `runs`: exit code, JSON (if any), stderr.
 fn balance(runs: &[&Path], args: &[&str]) -> (i32, Option<Value>, String) {
     let o = spinrig()
@@ -134,26 +154,9 @@ fn procedure(tag: &str, angle_seed: u64, effect: &[&str], model_must_reach: bool
     let d = Dir::new(tag);
     let rotor = format!("simulator.runup.unbalance={{grade_mm_s=40.0,angle_seed={angle_seed}}}");
     let sets = [rotor.as_str()];
-    let (r0, r1, r2) = (
-        d.path("ref.mcap"),
-        d.path("trial1.mcap"),
-        d.path("trial2.mcap"),
-    );
-    let t0 = simulate(&r0, 1, &sets, effect);
+    let ([r0, r1, r2], t0) = three_runs(&d, &sets, effect, ["1:25@0", "2:25@90"]);
     let truth = truth_planes(&t0);
     assert!((grade(&truth) - 40.0).abs() < 0.5, "{}", grade(&truth));
-    simulate(
-        &r1,
-        2,
-        &sets,
-        &[effect, &["--trial-mass", "1:25@0"]].concat(),
-    );
-    simulate(
-        &r2,
-        3,
-        &sets,
-        &[effect, &["--trial-mass", "2:25@90"]].concat(),
-    );
     let (code, b, err) = balance(&[&r0, &r1, &r2], &[]);
     assert_eq!(code, 0, "{err}");
     let b = b.unwrap();
@@ -264,10 +267,7 @@ fn the_thesis_correction_is_recovered() {
     // unbalance that asks for it is that mass times the radius at the same angles
     let d = Dir::new("thesis");
     let rotor = "simulator.runup.unbalance={amount_g_mm=[1.988,2.24],angle_deg=[37.0,240.0]}";
-    let (r0, r1, r2) = (d.path("ref.mcap"), d.path("t1.mcap"), d.path("t2.mcap"));
-    simulate(&r0, 1, &[rotor], &[]);
-    simulate(&r1, 2, &[rotor], &["--trial-mass", "1:100@0"]);
-    simulate(&r2, 3, &[rotor], &["--trial-mass", "2:100@180"]);
+    let ([r0, r1, r2], _) = three_runs(&d, &[rotor], &[], ["1:100@0", "2:100@180"]);
     let (code, b, err) = balance(&[&r0, &r1, &r2], &[]);
     assert_eq!(code, 0, "{err}");
     let b = b.unwrap();
@@ -294,10 +294,7 @@ fn the_thesis_correction_is_recovered() {
 fn bad_runs_are_refused_naming_the_file_and_the_reason() {
     let d = Dir::new("bad");
     let rotor = "simulator.runup.unbalance={grade_mm_s=40.0,angle_seed=3}";
-    let (r0, r1, r2) = (d.path("ref.mcap"), d.path("t1.mcap"), d.path("t2.mcap"));
-    simulate(&r0, 1, &[rotor], &[]);
-    simulate(&r1, 2, &[rotor], &["--trial-mass", "1:25@0"]);
-    simulate(&r2, 3, &[rotor], &["--trial-mass", "2:25@90"]);
+    let ([r0, r1, r2], _) = three_runs(&d, &[rotor], &[], ["1:25@0", "2:25@90"]);
     let refused = |runs: &[&Path], args: &[&str], file: &Path, why: &str| {
         let (code, json, err) = balance(runs, args);
         println!("{err}");
@@ -350,6 +347,22 @@ fn bad_runs_are_refused_naming_the_file_and_the_reason() {
     let tiny = d.path("tiny.mcap");
     simulate(&tiny, 8, &[rotor], &["--trial-mass", "2:0.001@90"]);
     refused(&[&r0, &r1, &tiny], &[], &tiny, "moved nothing");
+    // a trial mass that moved the 1X, but by less than the usual 30 % or 30 deg: a warning
+    let small = d.path("small.mcap");
+    simulate(&small, 9, &[rotor], &["--trial-mass", "2:3@90"]);
+    let (code, b, err) = balance(&[&r0, &r1, &small], &[]);
+    assert_eq!(code, 0, "{err}");
+    let b = b.unwrap();
+    let e = &b["influence_coefficients"]["trial_effects"][1];
+    println!("a 3 mg trial: {e}");
+    assert_eq!(e["enough"], false, "{e}");
+    assert!(
+        b["warnings"]
+            .to_string()
+            .contains("too little to calibrate"),
+        "{}",
+        b["warnings"]
+    );
     // trial masses on the command line: one per trial run
     let (code, _, err) = balance(&[&r0, &r1, &r2], &["--trial-mass", "1:25@0"]);
     assert_eq!(code, 2, "{err}");
