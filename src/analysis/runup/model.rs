@@ -399,6 +399,9 @@ pub(super) struct Limits<'a> {
     pub(super) acceptance: &'a AcceptanceSection,
 }
 
+/// The largest point-to-point correlation of the fit's residuals taken into its spread.
+const MAX_RESIDUAL_CORRELATION: f64 = 0.99;
+
 /// The plane unbalances fitted to the 1X cut through the model's unit responses (two planes
 /// when they are told apart, else one static unbalance); `None` without phase.
 pub(super) fn balance_of(
@@ -425,39 +428,63 @@ pub(super) fn balance_of(
         return None;
     }
     // complex least squares; each parameter's standard deviation from the residual variance
-    let solve = |basis: &dyn Fn(&[C64]) -> Vec<C64>, k: usize| -> Option<(Vec<C64>, Vec<f64>)> {
-        let mut a = nalgebra::DMatrix::<C64>::zeros(k, k);
-        let mut b = nalgebra::DVector::<C64>::zeros(k);
-        for (h, x) in &rows {
-            let g = basis(h);
-            for i in 0..k {
-                for j in 0..k {
-                    a[(i, j)] += g[i].conj() * g[j];
-                }
-                b[i] += g[i].conj() * x;
-            }
-        }
-        let inv = a.try_inverse()?;
-        let u = &inv * b;
-        let res: f64 = rows
-            .iter()
-            .map(|(h, x)| {
+    // (the parameters, their standard deviations as if the residuals were independent, and
+    // the factor that widens those for the residuals' correlation)
+    let solve =
+        |basis: &dyn Fn(&[C64]) -> Vec<C64>, k: usize| -> Option<(Vec<C64>, Vec<f64>, f64)> {
+            let mut a = nalgebra::DMatrix::<C64>::zeros(k, k);
+            let mut b = nalgebra::DVector::<C64>::zeros(k);
+            for (h, x) in &rows {
                 let g = basis(h);
-                (x - g.iter().zip(u.iter()).map(|(p, q)| p * q).sum::<C64>()).norm_sqr()
-            })
-            .sum();
-        let sigma2 = res / (rows.len() as f64 - k as f64).max(1.0);
-        let std = (0..k)
-            .map(|i| (sigma2 * inv[(i, i)].re.abs()).sqrt())
-            .collect();
-        Some((u.iter().copied().collect(), std))
-    };
+                for i in 0..k {
+                    for j in 0..k {
+                        a[(i, j)] += g[i].conj() * g[j];
+                    }
+                    b[i] += g[i].conj() * x;
+                }
+            }
+            let inv = a.try_inverse()?;
+            let u = &inv * b;
+            let res: f64 = rows
+                .iter()
+                .map(|(h, x)| {
+                    let g = basis(h);
+                    (x - g.iter().zip(u.iter()).map(|(p, q)| p * q).sum::<C64>()).norm_sqr()
+                })
+                .sum();
+            let sigma2 = res / (rows.len() as f64 - k as f64).max(1.0);
+            let std = (0..k)
+                .map(|i| (sigma2 * inv[(i, i)].re.abs()).sqrt())
+                .collect();
+            // residuals that follow each other (the ramp's transient, the model's own error) tell
+            // less than as many independent ones: the variance widened by (1 + r) / (1 - r), r the
+            // residuals' correlation from one point to the next
+            let residual = |(h, x): &(&[C64], C64)| {
+                let g = basis(h);
+                x - g.iter().zip(u.iter()).map(|(p, q)| p * q).sum::<C64>()
+            };
+            let lag: f64 = rows
+                .windows(2)
+                .map(|w| (residual(&w[0]) * residual(&w[1]).conj()).re)
+                .sum();
+            let r = (lag / res.max(f64::MIN_POSITIVE)).clamp(0.0, MAX_RESIDUAL_CORRELATION);
+            Some((
+                u.iter().copied().collect(),
+                std,
+                ((1.0 + r) / (1.0 - r)).sqrt(),
+            ))
+        };
     let two = solve(&|h: &[C64]| h.to_vec(), planes);
     let identified = |u: &[C64], std: &[f64]| {
         std.iter().sum::<f64>() <= MAX_RELATIVE_STD * u.iter().map(|x| x.norm()).sum::<f64>()
     };
+    // whether the planes are told apart is judged on the independent-residual spread, as tuned
     let (unbalance, std, fit) = match two {
-        Some((u, std)) if planes > 1 && identified(&u, &std) => (u, std, "two planes"),
+        Some((u, std, widen)) if planes > 1 && identified(&u, &std) => (
+            u,
+            std.iter().map(|s| s * widen).collect::<Vec<_>>(),
+            "two planes",
+        ),
         _ => {
             // one complex scale on the design arrangement (equal amounts, in phase)
             let d = &m.design_unbalance;
@@ -467,10 +494,11 @@ pub(super) fn balance_of(
                 .sum::<f64>()
                 .max(f64::MIN_POSITIVE);
             let shape: Vec<C64> = d.iter().map(|x| x / total).collect();
-            let (s, std) = solve(
+            let (s, std, widen) = solve(
                 &|h: &[C64]| vec![h.iter().zip(&shape).map(|(a, b)| a * b).sum()],
                 1,
             )?;
+            let std = [std[0] * widen];
             let fit = if planes > 1 { "static" } else { "one plane" };
             // the scale's error shared in the design arrangement
             let std = shape.iter().map(|x| x.norm() * std[0]).collect();
