@@ -176,6 +176,18 @@ fn procedure(tag: &str, angle_seed: u64, effect: &[&str], model_must_reach: bool
         "{tag}: G {:.2} -> {g_ic:.3} mm/s by the influence coefficients",
         grade(&truth)
     );
+    // the check run tells what is left: its model-based grade against the truth's
+    let (code, check, err) = balance(&[&d.path("ic.mcap")], &[]);
+    assert_eq!(code, 0, "{err}");
+    let check = check.unwrap();
+    let g_check = check["model"]["grade_mm_s"].as_f64().unwrap();
+    println!(
+        "{tag}: the check run finds G {g_check:.3} (truth {g_ic:.3}), chi2 {:.2}",
+        check["model_reduced_chi2"]
+    );
+    if effect.is_empty() {
+        assert!((g_check - g_ic).abs() < 0.5, "{g_check} against {g_ic}");
+    }
     assert!(
         g_ic < 2.5,
         "{tag}: G {g_ic} after the influence coefficients' correction"

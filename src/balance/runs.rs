@@ -154,6 +154,9 @@ pub struct BalanceOutcome {
     pub model: Option<MethodResult>,
     /// Why the model-based method gave nothing, when it did not.
     pub model_error: Option<String>,
+    /// The model-based fit's residuals over the reference's 1X noise variance, per degree of
+    /// freedom (about 1 where the model holds the run to its noise).
+    pub model_reduced_chi2: Option<f64>,
     pub influence_coefficients: Option<InfluenceResult>,
     /// The measured coefficients against the model's (a mismatch is a sim-to-real gap).
     pub coefficients_against_model: Vec<CoefficientMismatch>,
@@ -300,32 +303,33 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
     };
     let mut warnings = Vec::new();
     // the model-based method, from the reference alone
+    let mut model_reduced_chi2 = None;
     let (model, model_error) = match reference.results.balance.as_ref() {
-        Some(b) if b.unbalance.len() == planes => {
-            let estimates: Vec<PlaneEstimate> = b
-                .unbalance
+        Some(b) if b.for_correction().0.len() == planes => {
+            let (unbalance, std) = b.for_correction();
+            let estimates: Vec<PlaneEstimate> = unbalance
                 .iter()
-                .zip(&b.unbalance_std)
+                .zip(std)
                 .map(|(&u, &s)| PlaneEstimate::new(u, s))
                 .collect();
-            let in_noise = b.fit_error_pct > NOISE_MISFIT_PCT
-                && b.balance_grade_mm_s <= spec.target_grade_mm_s;
-            if in_noise {
+            // the misfit against the 1X's own noise: a small unbalance leaves a 1X that is
+            // mostly noise, which the model need not explain
+            let chi2 = reference.report.analysis_model.as_ref().and_then(|rig| {
+                model_chi2(rig, &Rising::new(&points(&reference.results)), unbalance)
+            });
+            model_reduced_chi2 = chi2;
+            if let Some(c) = chi2
+                && c > MAX_MODEL_CHI2
+            {
                 warnings.push(format!(
-                    "the reference run-up's 1X is at its noise level (misfit {:.0} %, G {:.2} mm/s): the rotor's unbalance is below what this run resolves, and needs no correction it could give",
-                    b.fit_error_pct, b.balance_grade_mm_s
-                ));
-            } else if b.fit_error_pct > MAX_MODEL_MISFIT_PCT {
-                warnings.push(format!(
-                    "the model does not hold the reference run-up (its 1X misfit is {:.0} %): the model-based correction is not to be trusted; balance by influence coefficients (trial runs), and `spinrig diagnose` the gap",
-                    b.fit_error_pct
+                    "the model does not hold the reference run-up: its two-plane fit misses the 1X by {:.0} % ({c:.0} times the 1X's noise variance): the model-based correction is not to be trusted; balance by influence coefficients (trial runs), and `spinrig diagnose` the gap",
+                    b.correction_fit_error_pct()
                 ));
             }
             if b.fit != "two planes" {
-                warnings.push(format!(
-                    "the model-based fit could not tell the planes apart ({}): its planes share one unbalance in the design arrangement",
-                    b.fit
-                ));
+                warnings.push(
+                    "the reference run-up hardly tells the two planes apart: the model-based corrections are uncertain (their spread says how much)".into(),
+                );
             }
             (
                 Some(super::corrections(
@@ -485,19 +489,35 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
         trials: infos,
         model,
         model_error,
+        model_reduced_chi2,
         influence_coefficients: influence_result,
         coefficients_against_model: mismatch,
         warnings,
     })
 }
 
-/// A model-based fit that misses the 1X by more than this, %, is not trusted.
-const MAX_MODEL_MISFIT_PCT: f64 = 10.0;
-/// A fit this far off a rotor already within the target is fitting noise, %.
-const NOISE_MISFIT_PCT: f64 = 50.0;
+/// A model-based fit whose residuals are this many times the 1X's noise variance (on
+/// average over the run) is not trusted.
+const MAX_MODEL_CHI2: f64 = 25.0;
 /// Measured coefficients further than this (rms of `|measured / model - 1|`) from the
 /// model's are a gap worth a warning (noise alone gives about 0.07 on the simulated rig).
 const MAX_COEFFICIENT_MISMATCH: f64 = 0.2;
+
+/// The reduced chi-square of the model's 1X for plane unbalances `u` against the run's 1X
+/// and its noise, over the run's rising part.
+fn model_chi2(rig: &Arc<RigModel>, run: &Rising, u: &[C64]) -> Option<f64> {
+    let model = RunupModel::for_response(rig, 1.1 * run.top_rpm()).ok()?;
+    let (mut chi2, mut n) = (0.0, 0usize);
+    for ((&rpm, &x), &v) in run.speed_rpm.iter().zip(&run.one_x).zip(&run.noise_var) {
+        if !(v.is_finite() && v > 0.0) {
+            continue;
+        }
+        let p: C64 = model.unit_at(rpm).iter().zip(u).map(|(h, u)| h * u).sum();
+        chi2 += (x - p).norm_sqr() / v;
+        n += 1;
+    }
+    (n > u.len()).then(|| chi2 / (n - u.len()) as f64)
+}
 
 /// Spacing of the coefficient points reported.
 const MISMATCH_STEP_RPM: f64 = 2000.0;

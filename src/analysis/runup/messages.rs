@@ -101,10 +101,10 @@ impl RunupAnalysis {
     pub(super) fn balance_message(&self, b: &BalanceReport, time_s: f64) -> pb::BalanceEstimate {
         // the corrections as they converge, where the rig config says how it is balanced
         let corrected = self.model.balancing.as_ref().and_then(|spec| {
-            let estimates: Vec<_> = b
-                .unbalance
+            let (unbalance, std) = b.for_correction();
+            let estimates: Vec<_> = unbalance
                 .iter()
-                .zip(&b.unbalance_std)
+                .zip(std)
                 .map(|(&u, &s)| crate::balance::PlaneEstimate::new(u, s))
                 .collect();
             let basis = crate::balance::GradeBasis {

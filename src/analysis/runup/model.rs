@@ -475,6 +475,11 @@ pub(super) fn balance_of(
             ))
         };
     let two = solve(&|h: &[C64]| h.to_vec(), planes);
+    // the two-plane fit whatever it tells, for a balancing: a couple needs both planes
+    let (two_plane_unbalance, two_plane_std) = match (&two, planes > 1) {
+        (Some((u, std, widen)), true) => (u.clone(), std.iter().map(|s| s * widen).collect()),
+        _ => (Vec::new(), Vec::new()),
+    };
     let identified = |u: &[C64], std: &[f64]| {
         std.iter().sum::<f64>() <= MAX_RELATIVE_STD * u.iter().map(|x| x.norm()).sum::<f64>()
     };
@@ -505,12 +510,15 @@ pub(super) fn balance_of(
             (shape.iter().map(|x| x * s[0]).collect(), std, fit)
         }
     };
-    let (mut res, mut tot) = (0.0, 0.0);
-    for (h, x) in &rows {
-        let p: C64 = h.iter().zip(&unbalance).map(|(a, b)| a * b).sum();
-        res += (x - p).norm_sqr();
-        tot += x.norm_sqr();
-    }
+    let misfit_pct = |u: &[C64]| {
+        let (mut res, mut tot) = (0.0, 0.0);
+        for (h, x) in &rows {
+            let p: C64 = h.iter().zip(u).map(|(a, b)| a * b).sum();
+            res += (x - p).norm_sqr();
+            tot += x.norm_sqr();
+        }
+        100.0 * (res / tot.max(f64::MIN_POSITIVE)).sqrt()
+    };
     Some(BalanceReport {
         planes: unbalance
             .iter()
@@ -527,10 +535,13 @@ pub(super) fn balance_of(
         limit_mm_s: acceptance.max_balance_grade_mm_s,
         design_grade_mm_s: m.design_grade_mm_s,
         fit,
-        fit_error_pct: 100.0 * (res / tot.max(f64::MIN_POSITIVE)).sqrt(),
+        fit_error_pct: misfit_pct(&unbalance),
+        two_plane_fit_error_pct: misfit_pct(&two_plane_unbalance),
         points: rows.len(),
         predicted_one_x_at_max_speed: m.response(&unbalance, m.rated_speed_rpm).norm(),
         unbalance_std: std,
+        two_plane_unbalance,
+        two_plane_std,
         unbalance,
     })
 }

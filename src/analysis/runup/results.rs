@@ -33,6 +33,33 @@ pub struct BalanceReport {
     /// One sigma of each, kg m (of the complex value).
     #[serde(skip)]
     pub unbalance_std: Vec<f64>,
+    /// The two-plane fit and its spread even when it does not tell the planes apart (empty for
+    /// one plane): what a balancing corrects, since a couple needs both planes.
+    #[serde(skip)]
+    pub two_plane_unbalance: Vec<C64>,
+    #[serde(skip)]
+    pub two_plane_std: Vec<f64>,
+    #[serde(skip)]
+    pub two_plane_fit_error_pct: f64,
+}
+
+impl BalanceReport {
+    /// The planes' estimates a balancing corrects: the two-plane fit when there is one, else
+    /// the fit reported.
+    pub fn for_correction(&self) -> (&[C64], &[f64]) {
+        match self.two_plane_unbalance.is_empty() {
+            true => (&self.unbalance, &self.unbalance_std),
+            false => (&self.two_plane_unbalance, &self.two_plane_std),
+        }
+    }
+
+    /// The misfit of `for_correction`'s fit, %.
+    pub fn correction_fit_error_pct(&self) -> f64 {
+        match self.two_plane_unbalance.is_empty() {
+            true => self.fit_error_pct,
+            false => self.two_plane_fit_error_pct,
+        }
+    }
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
