@@ -349,6 +349,8 @@ fn bad_runs_are_refused_naming_the_file_and_the_reason() {
         .output()
         .unwrap();
     assert!(o.status.success());
+    // as the reference too: the model-based method has nothing to fit below the band
+    refused(&[&slow], &[], &slow, "does not reach the balancing band");
     refused(
         &[&r0, &r1, &slow],
         &[],

@@ -260,6 +260,24 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
             spec.radius_mm.len()
         )));
     }
+    // every run reaches the band: below it a run-up's 1X is noise to either method
+    let band_low = spec.band_rpm.map_or(DEFAULT_BALANCING_FROM_RPM, |b| b[0]);
+    for r in std::iter::once(&reference).chain(&trials) {
+        let top = r
+            .results
+            .order_1x
+            .iter()
+            .map(|p| p.speed_rpm)
+            .fold(0.0, f64::max);
+        if top <= band_low {
+            return Err(BalanceError::Run {
+                file: r.file.clone(),
+                message: format!(
+                    "does not reach the balancing band: its top speed is {top:.0} rpm, the band starts at {band_low:.0} rpm (balancing.band_rpm)"
+                ),
+            });
+        }
+    }
     // runs of one rotor: the same rig, the same rotor, the same rotor id where both give one
     let fingerprint = rotor_fingerprint(cfg);
     let rotor_id = reference.report.session.get(ROTOR_KEY);
