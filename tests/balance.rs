@@ -317,25 +317,28 @@ fn bad_runs_are_refused_naming_the_file_and_the_reason() {
             "{err}"
         );
     };
+    // a trial run simulated with `sets` and `extra` into `name`
+    let run = |name: &str, seed: u64, sets: &[&str], extra: &[&str]| {
+        let p = d.path(name);
+        simulate(&p, seed, &[&[rotor], sets].concat(), extra);
+        p
+    };
     // a trial run without a trial mass
-    let plain = d.path("plain.mcap");
-    simulate(&plain, 4, &[rotor], &[]);
+    let plain = run("plain.mcap", 4, &[], &[]);
     refused(&[&r0, &r1, &plain], &[], &plain, "without a trial mass");
     // a trial run of another rotor (a thinner active part)
-    let other = d.path("other.mcap");
-    simulate(
-        &other,
+    let other = run(
+        "other.mcap",
         5,
-        &[rotor, "active_part.outer_diameter_mm=34.0"],
+        &["active_part.outer_diameter_mm=34.0"],
         &["--trial-mass", "2:25@90"],
     );
     refused(&[&r0, &r1, &other], &[], &other, "another rotor");
     // of another rig
-    let rig = d.path("rig.mcap");
-    simulate(
-        &rig,
+    let rig = run(
+        "rig.mcap",
         6,
-        &[rotor, "rig.name=\"bench-2\""],
+        &["rig.name=\"bench-2\""],
         &["--trial-mass", "2:25@90"],
     );
     refused(&[&r0, &r1, &rig], &[], &rig, "of rig 'bench-2'");
@@ -358,12 +361,10 @@ fn bad_runs_are_refused_naming_the_file_and_the_reason() {
         "does not reach the balancing band",
     );
     // a trial mass that moved nothing
-    let tiny = d.path("tiny.mcap");
-    simulate(&tiny, 8, &[rotor], &["--trial-mass", "2:0.001@90"]);
+    let tiny = run("tiny.mcap", 8, &[], &["--trial-mass", "2:0.001@90"]);
     refused(&[&r0, &r1, &tiny], &[], &tiny, "moved nothing");
     // a trial mass that moved the 1X, but by less than the usual 30 % or 30 deg: a warning
-    let small = d.path("small.mcap");
-    simulate(&small, 9, &[rotor], &["--trial-mass", "2:3@90"]);
+    let small = run("small.mcap", 9, &[], &["--trial-mass", "2:3@90"]);
     let (code, b, err) = balance(&[&r0, &r1, &small], &[]);
     assert_eq!(code, 0, "{err}");
     let b = b.unwrap();

@@ -10,9 +10,7 @@ use crate::analysis::runup::RunupModel;
 use crate::config::{DEFAULT_BALANCING_FROM_RPM, RigConfig};
 use crate::pipeline::GivenConfig;
 use crate::replay::{ReplayReport, replay_analysed};
-use crate::rig::RigModel;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 /// Metadata key of a recording's trial mass (`PLANE:MASS_MG@ANGLE_DEG[/RADIUS_MM]`).
 pub const TRIAL_MASS_KEY: &str = "trial_mass";
@@ -177,10 +175,10 @@ fn read_run(path: &Path, given: &GivenConfig) -> Result<Run, BalanceError> {
         file: file.clone(),
         message,
     };
-    let report = replay_analysed(path, given)?;
-    let results = match report.analysis.as_ref().and_then(|a| a.runup()) {
-        Some(r) => r.clone(),
-        None => {
+    let mut report = replay_analysed(path, given)?;
+    let results = match report.analysis.take() {
+        Some(crate::pipeline::SessionResults::Runup(r)) => *r,
+        _ => {
             return Err(run_err(
                 "is not a run-up: a hammer test cannot be balanced from".into(),
             ));
@@ -204,17 +202,15 @@ fn read_run(path: &Path, given: &GivenConfig) -> Result<Run, BalanceError> {
     })
 }
 
-/// The rotor as the config defines it: runs of one rotor agree on it.
-fn rotor_fingerprint(c: &RigConfig) -> String {
-    serde_json::json!({
-        "shaft": format!("{:?}", c.shaft),
-        "active_part": format!("{:?}", c.active_part),
-        "point_masses": format!("{:?}", c.point_masses),
-        "sleeves": format!("{:?}", c.sleeves),
-        "materials": format!("{:?}", c.materials),
-        "planes": format!("{:?}", c.unbalance.as_ref().map(|u| &u.planes_mm)),
-    })
-    .to_string()
+/// Whether two configs define the same rotor: runs of one rotor agree on it.
+fn same_rotor(a: &RigConfig, b: &RigConfig) -> bool {
+    let planes = |c: &RigConfig| c.unbalance.as_ref().map(|u| u.planes_mm.clone());
+    a.shaft == b.shaft
+        && a.active_part == b.active_part
+        && a.point_masses == b.point_masses
+        && a.sleeves == b.sleeves
+        && a.materials == b.materials
+        && planes(a) == planes(b)
 }
 
 fn points(r: &RunupResults) -> Vec<(f64, C64)> {
@@ -254,12 +250,6 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
         .map(|u| u.planes_mm.clone())
         .unwrap_or_default();
     let planes = positions_mm.len();
-    if spec.radius_mm.len() != planes {
-        return Err(BalanceError::Config(format!(
-            "balancing.radius_mm has {} radii for the {planes} planes of unbalance.planes_mm",
-            spec.radius_mm.len()
-        )));
-    }
     // every run reaches the band: below it a run-up's 1X is noise to either method
     let band_low = spec.band_rpm.map_or(DEFAULT_BALANCING_FROM_RPM, |b| b[0]);
     for r in std::iter::once(&reference).chain(&trials) {
@@ -279,7 +269,6 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
         }
     }
     // runs of one rotor: the same rig, the same rotor, the same rotor id where both give one
-    let fingerprint = rotor_fingerprint(cfg);
     let rotor_id = reference.report.session.get(ROTOR_KEY);
     for t in &trials {
         let err = |message: String| BalanceError::Run {
@@ -292,7 +281,7 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
                 t.config.rig.name, reference.file, cfg.rig.name
             )));
         }
-        if rotor_fingerprint(&t.config) != fingerprint {
+        if !same_rotor(&t.config, cfg) {
             return Err(err(format!(
                 "its config's rotor (shaft, active part, masses, materials or planes) differs from the reference {}'s: another rotor",
                 reference.file
@@ -307,10 +296,11 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
             )));
         }
     }
+    let rig = reference.report.analysis_model.clone().ok_or_else(|| {
+        BalanceError::Config(format!("{}: analysed without a model", reference.file))
+    })?;
     let basis = GradeBasis {
-        rotor_mass_kg: RigModel::build(cfg)
-            .map(|m| m.rotor_mass_kg())
-            .map_err(|e| BalanceError::Config(e.to_string()))?,
+        rotor_mass_kg: rig.rotor_mass_kg(),
         max_speed_rad_s: cfg.rig.max_speed_rpm.ok_or_else(|| {
             BalanceError::Config(format!(
                 "rig '{}': rig.max_speed_rpm is needed for the balance grade",
@@ -320,6 +310,9 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
             / 30.0,
     };
     let mut warnings = Vec::new();
+    let rising = Rising::new(&points(&reference.results));
+    // the model's response per unit unbalance, for the misfit and the coefficients
+    let response = RunupModel::for_response(&rig, 1.1 * rising.top_rpm()).ok();
     // the model-based method, from the reference alone
     let mut model_reduced_chi2 = None;
     let (model, model_error) = match reference.results.balance.as_ref() {
@@ -332,9 +325,9 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
                 .collect();
             // the misfit against the 1X's own noise: a small unbalance leaves a 1X that is
             // mostly noise, which the model need not explain
-            let chi2 = reference.report.analysis_model.as_ref().and_then(|rig| {
-                model_chi2(rig, &Rising::new(&points(&reference.results)), unbalance)
-            });
+            let chi2 = response
+                .as_ref()
+                .and_then(|m| model_chi2(m, &rising, unbalance));
             model_reduced_chi2 = chi2;
             if let Some(c) = chi2
                 && c > MAX_MODEL_CHI2
@@ -441,23 +434,16 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
             )));
         }
         let runs: Vec<TrialRun> = by_plane.into_iter().flatten().collect();
-        let rising = Rising::new(&points(&reference.results));
         let top = cfg.rig.max_speed_rpm.unwrap_or(f64::INFINITY);
         let band = spec.band_rpm.unwrap_or([DEFAULT_BALANCING_FROM_RPM, top]);
-        let names: Vec<String> = std::iter::once(reference.file.clone())
-            .chain(infos.iter().map(|i| i.file.clone()))
-            .collect();
         // the trial runs sorted by plane: their names in that order
         let mut plane_names = vec![String::new(); planes];
         for i in &infos {
             plane_names[i.plane - 1] = i.file.clone();
         }
-        let name = |i: usize| {
-            if i == 0 {
-                names[0].clone()
-            } else {
-                plane_names[i - 1].clone()
-            }
+        let name = |i: usize| match i {
+            0 => reference.file.clone(),
+            i => plane_names[i - 1].clone(),
         };
         let fit = influence::fit(&rising, &runs, band, spec.step_rpm, &name)?;
         for e in &fit.effects {
@@ -479,8 +465,8 @@ pub fn balance(options: &BalanceOptions) -> Result<BalanceOutcome, BalanceError>
             basis,
         )?;
         // the measured coefficients against the model's
-        if let Some(rig) = reference.report.analysis_model.as_ref() {
-            mismatch = against_model(rig, &fit.coefficients, planes);
+        if let Some(m) = &response {
+            mismatch = against_model(m, &fit.coefficients, planes);
         }
         for c in &mismatch {
             if c.rms_relative_difference > MAX_COEFFICIENT_MISMATCH {
@@ -523,8 +509,7 @@ const MAX_COEFFICIENT_MISMATCH: f64 = 0.2;
 
 /// The reduced chi-square of the model's 1X for plane unbalances `u` against the run's 1X
 /// and its noise, over the run's rising part.
-fn model_chi2(rig: &Arc<RigModel>, run: &Rising, u: &[C64]) -> Option<f64> {
-    let model = RunupModel::for_response(rig, 1.1 * run.top_rpm()).ok()?;
+fn model_chi2(model: &RunupModel, run: &Rising, u: &[C64]) -> Option<f64> {
     let (mut chi2, mut n) = (0.0, 0usize);
     for ((&rpm, &x), &v) in run.speed_rpm.iter().zip(&run.one_x).zip(&run.noise_var) {
         if !(v.is_finite() && v > 0.0) {
@@ -541,14 +526,10 @@ fn model_chi2(rig: &Arc<RigModel>, run: &Rising, u: &[C64]) -> Option<f64> {
 const MISMATCH_STEP_RPM: f64 = 2000.0;
 
 fn against_model(
-    rig: &Arc<RigModel>,
+    model: &RunupModel,
     measured: &[influence::Coefficients],
     planes: usize,
 ) -> Vec<CoefficientMismatch> {
-    let top = measured.last().map_or(0.0, |c| c.speed_rpm);
-    let Ok(model) = RunupModel::for_response(rig, 1.1 * top) else {
-        return Vec::new();
-    };
     (0..planes)
         .map(|p| {
             let mut ratios = Vec::new();
