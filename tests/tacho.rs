@@ -219,3 +219,45 @@ fn a_live_tacho_is_not_overruled_by_the_1x_line_at_low_speed() {
     // the first edges come within 0.2 s at this ramp (the shaft at 300 rpm after 0.1 s)
     assert!(vibration.iter().all(|&(t, _)| t < 0.3), "{vibration:?}");
 }
+
+#[test]
+fn the_edges_do_not_depend_on_how_the_samples_are_split_into_blocks() {
+    // glitches, dropouts and a non-finite sample: every branch of the edge detector
+    let (cfg, sim) = simulation(&[
+        format!("simulator.runup.profile={HOLD}"),
+        "simulator.runup.tacho_dropouts_per_s=3.0".into(),
+        "simulator.runup.tacho_glitches_per_s=40.0".into(),
+    ]);
+    let mut samples: Vec<f32> = sim
+        .filter(|b| b.channel == "tacho")
+        .flat_map(|b| b.samples)
+        .collect();
+    samples[10_000] = f32::NAN;
+    let feed = |block: usize| {
+        let mut p = TachoProcessor::new(TachoSettings::default(), cfg.daq.sample_rate_hz);
+        let (mut speeds, mut events) = (Vec::new(), Vec::new());
+        for (i, chunk) in samples.chunks(block).enumerate() {
+            p.push((i * block) as u64, chunk, &mut speeds, &mut events);
+        }
+        (speeds, events)
+    };
+    let whole = feed(samples.len());
+    let glitches = whole
+        .1
+        .iter()
+        .filter(|e| matches!(e, TachoEvent::Glitch { .. }));
+    let dropouts = whole
+        .1
+        .iter()
+        .filter(|e| matches!(e, TachoEvent::Dropout { .. }));
+    println!(
+        "{} estimates, {} glitches, {} dropouts",
+        whole.0.len(),
+        glitches.count(),
+        dropouts.count()
+    );
+    assert!(whole.1.len() > 20 && whole.0.len() > 100);
+    for block in [1, 3, 7, 1024, 5000] {
+        assert_eq!(feed(block), whole, "blocks of {block} samples");
+    }
+}

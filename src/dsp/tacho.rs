@@ -116,13 +116,13 @@ impl TachoProcessor {
         }
     }
 
-    /// Pulses per revolution this processor was set up with.
     /// Time of the last accepted edge, s: the tacho's last sign of life (its speed estimates
     /// are centred `fit_edges / 2` edges earlier).
     pub fn last_edge_s(&self) -> Option<f64> {
         self.last_edge_s
     }
 
+    /// Pulses per revolution this processor was set up with.
     pub fn pulses_per_rev(&self) -> u32 {
         self.settings.pulses_per_rev
     }
@@ -149,8 +149,36 @@ impl TachoProcessor {
             self.previous = None;
             self.armed = false;
         }
-        for (k, &v) in samples.iter().enumerate() {
-            let v = f64::from(v);
+        let n = samples.len();
+        let mut k = 0;
+        while k < n {
+            if self.pending.is_none() {
+                // Between edges only three things change the state: a sample below `low_v`
+                // (unarmed), one above `high_v` (armed), and the first index past the dropout
+                // limit; the samples before the next of them are passed over in one scan.
+                let end = match self.dropout_index {
+                    Some(d) if !self.edges.is_empty() => {
+                        usize::try_from((d + 1).saturating_sub(first))
+                            .map_or(n, |e| e.min(n))
+                            .max(k)
+                    }
+                    _ => n,
+                };
+                let rest = &samples[k..end];
+                let found = match self.armed {
+                    true => rest.iter().position(|&v| f64::from(v) > s.high_v),
+                    false => rest.iter().position(|&v| f64::from(v) < s.low_v),
+                };
+                let next = found.map_or(end, |j| k + j);
+                if next > k {
+                    self.previous = Some((first + next as u64 - 1, f64::from(samples[next - 1])));
+                    k = next;
+                }
+                if k == n {
+                    break;
+                }
+            }
+            let v = f64::from(samples[k]);
             let index = first + k as u64;
             if let Some((t, high)) = self.pending {
                 if v < mid {
@@ -187,6 +215,7 @@ impl TachoProcessor {
                 self.edges.clear();
             }
             self.previous = Some((index, v));
+            k += 1;
         }
     }
 
