@@ -89,7 +89,7 @@ fn export_session(
                     response_point_mm,
                     date: match session.start_ns {
                         0 => String::new(),
-                        t => utc_date(t),
+                        t => crate::session::utc_date(t),
                     },
                 };
                 // in place of `out` only once it is whole
@@ -351,28 +351,6 @@ pub fn write_csv(dir: &std::path::Path, r: &HammerResults) -> io::Result<Vec<std
     Ok(out.written)
 }
 
-/// `YYYY-MM-DD HH:MM:SS UTC` of a time in ns since the Unix epoch (civil calendar).
-pub fn utc_date(t_ns: u64) -> String {
-    let secs = t_ns / 1_000_000_000;
-    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
-    // days to civil date (H. Hinnant's algorithm)
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}-{m:02}-{d:02} {:02}:{:02}:{:02} UTC",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
-}
-
 /// A directory the CSV tables go into, and the files written.
 struct CsvDir<'a> {
     dir: &'a std::path::Path,
@@ -507,15 +485,7 @@ pub fn write_runup_csv(
 #[cfg(test)]
 mod tests {
     #[test]
-    fn dates_and_fortran_exponents() {
-        assert_eq!(
-            super::utc_date(1_767_225_600_000_000_000),
-            "2026-01-01 00:00:00 UTC"
-        );
-        assert_eq!(
-            super::utc_date(951_782_400_000_000_000),
-            "2000-02-29 00:00:00 UTC"
-        );
+    fn fortran_exponents() {
         assert_eq!(super::e13(6.25), "  6.25000e+00");
         assert_eq!(super::e20(-1.5e-7), "  -1.50000000000e-07");
     }

@@ -73,6 +73,26 @@ impl Recorder<BufWriter<File>> {
         )
     }
 
+    /// `create`, but only if nothing is at `path` yet (an existing file is an error of kind
+    /// `AlreadyExists`, and stays as it is).
+    pub fn create_new(path: &Path, session: &Session) -> Result<Self, RecordError> {
+        let file = File::options()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(|source| RecordError::Create {
+                file: path.to_path_buf(),
+                source,
+            })?;
+        Self::with_metadata(
+            BufWriter::with_capacity(1 << 20, file),
+            path,
+            session.metadata(),
+            &session.config_toml,
+            session.start_ns,
+        )
+    }
+
     /// `create` with a metadata record as given (a recording whose session record is not a
     /// spinrig session, re-recorded as it is) and the config text (`""`: none).
     pub fn create_with(

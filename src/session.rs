@@ -161,6 +161,31 @@ impl Session {
     }
 }
 
+/// The UTC date and time of `t_ns` (ns since the Unix epoch), `2026-12-18 15:14:43 UTC`.
+pub fn utc_date(t_ns: u64) -> String {
+    utc(
+        t_ns,
+        time::macros::format_description!("[year]-[month]-[day] [hour]:[minute]:[second] UTC"),
+    )
+}
+
+/// `utc_date` as a file-name part, `2026-12-18T15-14-43Z`: it sorts as the time does and needs
+/// no quoting in a shell.
+pub fn utc_file_stamp(t_ns: u64) -> String {
+    utc(
+        t_ns,
+        time::macros::format_description!("[year]-[month]-[day]T[hour]-[minute]-[second]Z"),
+    )
+}
+
+fn utc(t_ns: u64, format: &[time::format_description::BorrowedFormatItem<'_>]) -> String {
+    // every u64 of nanoseconds is a date `time` can format (up to the year 2554)
+    time::OffsetDateTime::from_unix_timestamp_nanos(i128::from(t_ns))
+        .ok()
+        .and_then(|t| t.format(format).ok())
+        .unwrap_or_else(|| format!("{t_ns}ns"))
+}
+
 impl serde::Serialize for Session {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         self.fields().serialize(s)
@@ -170,6 +195,22 @@ impl serde::Serialize for Session {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dates_in_utc_as_text_and_as_file_names() {
+        // the values the hand-written civil calendar gave: a new year, a leap day
+        assert_eq!(
+            utc_date(1_767_225_600_000_000_000),
+            "2026-01-01 00:00:00 UTC"
+        );
+        assert_eq!(utc_date(951_782_400_000_000_000), "2000-02-29 00:00:00 UTC");
+        assert_eq!(
+            utc_file_stamp(1_797_606_883_224_874_489),
+            "2026-12-18T15-14-43Z"
+        );
+        assert_eq!(utc_file_stamp(0), "1970-01-01T00-00-00Z");
+        assert_eq!(utc_file_stamp(u64::MAX), "2554-07-21T23-34-33Z");
+    }
 
     #[test]
     fn a_session_read_back_is_the_session_written() {

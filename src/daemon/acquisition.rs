@@ -49,8 +49,7 @@ impl Acquisition {
         processing: Processing,
         dir: &Path,
     ) -> Result<Self, DaemonError> {
-        let path = file_for(dir, &session, 1);
-        let recorder = create_in(dir, &path, &session)?;
+        let (path, file_index, recorder) = create_in(dir, &session, 1)?;
         tracing::info!(file = %path.display(), test = ?session.test, "recording");
         Ok(Self {
             session,
@@ -58,7 +57,7 @@ impl Acquisition {
             recorder,
             dir: dir.to_path_buf(),
             path,
-            file_index: 1,
+            file_index,
             files: Vec::new(),
             last_t0_ns: 0,
             blocks: 0,
@@ -145,12 +144,11 @@ impl Acquisition {
 
     /// Closes the current file and continues in the next (SIGHUP).
     pub(super) fn next_file(&mut self) -> Result<(), DaemonError> {
-        let next = file_for(&self.dir, &self.session, self.file_index + 1);
-        let recorder = create_in(&self.dir, &next, &self.session)?;
+        let (next, index, recorder) = create_in(&self.dir, &self.session, self.file_index + 1)?;
         let stats = std::mem::replace(&mut self.recorder, recorder).finish()?;
         tracing::info!(file = %self.path.display(), blocks = stats.blocks, "session file closed (SIGHUP)");
         self.files.push(self.path.display().to_string());
-        self.file_index += 1;
+        self.file_index = index;
         self.path = next;
         Ok(())
     }
@@ -286,9 +284,9 @@ impl Acquisition {
 /// ran is made again (the file being closed stays where it was opened).
 fn create_in(
     dir: &Path,
-    path: &Path,
     session: &Session,
-) -> Result<Recorder<BufWriter<File>>, DaemonError> {
+    first: usize,
+) -> Result<(PathBuf, usize, Recorder<BufWriter<File>>), DaemonError> {
     if !dir.is_dir() {
         tracing::warn!(dir = %dir.display(), "the record directory is gone; making it again");
         std::fs::create_dir_all(dir).map_err(|source| crate::record::RecordError::Create {
@@ -296,17 +294,33 @@ fn create_in(
             source,
         })?;
     }
-    Ok(Recorder::create(path, session)?)
+    // the name holds the start to the second: a session begun in the same second as one
+    // already in `dir` (a quick restart) takes the next free number, never the other's file
+    let mut n = first;
+    loop {
+        let path = file_for(dir, session, n);
+        match Recorder::create_new(&path, session) {
+            Ok(recorder) => return Ok((path, n, recorder)),
+            Err(crate::record::RecordError::Create { source, .. })
+                if source.kind() == std::io::ErrorKind::AlreadyExists && n < first + 999 =>
+            {
+                n += 1;
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
 }
 
-/// Session file `n` of `session` in `dir`. The rig's name comes from a config or a recording:
-/// only its letters, digits, `.`, `_` and `-` are kept (any other character becomes `-`, and
-/// leading dots and dashes go), so that the file stays in `dir` and needs no quoting.
+/// Session file `n` of `session` in `dir`: `<rig>_<UTC start>_<n>.mcap`, e.g.
+/// `etc-prototype_2026-12-18T15-14-43Z_001.mcap`, so that a directory listed by name is
+/// listed by time. The rig's name comes from a config or a recording: only its letters,
+/// digits, `.`, `_` and `-` are kept (any other character becomes `-`, and leading dots and
+/// dashes go), so that the file stays in `dir` and needs no quoting.
 pub(super) fn file_for(dir: &Path, session: &Session, n: usize) -> PathBuf {
     dir.join(format!(
-        "{}-{}-{n:03}.mcap",
+        "{}_{}_{n:03}.mcap",
         file_part(&session.rig),
-        session.start_ns
+        crate::session::utc_file_stamp(session.start_ns)
     ))
 }
 
@@ -358,9 +372,36 @@ mod tests {
             assert_eq!(path.parent(), Some(dir), "{rig}");
             assert_eq!(
                 path.file_name().and_then(|n| n.to_str()),
-                Some(format!("{part}-7-001.mcap").as_str()),
+                Some(format!("{part}_1970-01-01T00-00-00Z_001.mcap").as_str()),
                 "{rig}"
             );
         }
+    }
+
+    #[test]
+    fn a_session_begun_in_the_same_second_takes_the_next_number() {
+        let dir = tempfile::tempdir().unwrap();
+        let session = Session {
+            test: crate::session::TestKind::Runup,
+            rig: "etc-prototype".into(),
+            excitation_point_mm: None,
+            response_point_mm: None,
+            source: "sim".into(),
+            start_ns: 1_797_606_883_224_874_489,
+            config_toml: String::new(),
+            extra: Default::default(),
+        };
+        let taken = dir
+            .path()
+            .join("etc-prototype_2026-12-18T15-14-43Z_001.mcap");
+        std::fs::write(&taken, b"an earlier session").unwrap();
+        let (path, n, recorder) = create_in(dir.path(), &session, 1).unwrap();
+        drop(recorder);
+        assert_eq!(n, 2);
+        assert_eq!(
+            path.file_name().and_then(|n| n.to_str()),
+            Some("etc-prototype_2026-12-18T15-14-43Z_002.mcap")
+        );
+        assert_eq!(std::fs::read(&taken).unwrap(), b"an earlier session");
     }
 }

@@ -96,7 +96,7 @@ impl SourceSpec {
 
 #[derive(Clone, Debug)]
 pub struct RunOptions {
-    /// Where the session files go (`<rig>-<start_ns>-<n>.mcap`).
+    /// Where the session files go (`<rig>_<UTC start>_<n>.mcap`).
     pub record_dir: PathBuf,
     /// Stop by itself after this much data (otherwise at the end of the simulated session or
     /// on a signal).
