@@ -76,16 +76,9 @@ impl Recorder<BufWriter<File>> {
     /// `create`, but only if nothing is at `path` yet (an existing file is an error of kind
     /// `AlreadyExists`, and stays as it is).
     pub fn create_new(path: &Path, session: &Session) -> Result<Self, RecordError> {
-        let file = File::options()
-            .write(true)
-            .create_new(true)
-            .open(path)
-            .map_err(|source| RecordError::Create {
-                file: path.to_path_buf(),
-                source,
-            })?;
-        Self::with_metadata(
-            BufWriter::with_capacity(1 << 20, file),
+        let file = File::options().write(true).create_new(true).open(path);
+        Self::on_file(
+            file,
             path,
             session.metadata(),
             &session.config_toml,
@@ -101,7 +94,17 @@ impl Recorder<BufWriter<File>> {
         config_toml: &str,
         start_ns: u64,
     ) -> Result<Self, RecordError> {
-        let file = File::create(path).map_err(|source| RecordError::Create {
+        Self::on_file(File::create(path), path, metadata, config_toml, start_ns)
+    }
+
+    fn on_file(
+        file: std::io::Result<File>,
+        path: &Path,
+        metadata: BTreeMap<String, String>,
+        config_toml: &str,
+        start_ns: u64,
+    ) -> Result<Self, RecordError> {
+        let file = file.map_err(|source| RecordError::Create {
             file: path.to_path_buf(),
             source,
         })?;
