@@ -119,23 +119,35 @@ struct LiveClient {
 
 impl LiveClient {
     fn connect(port: u16) -> Self {
+        Self::connect_as(port, "foxglove.sdk.v1").0
+    }
+
+    /// A client offering the subprotocols `offered`, and the one the server chose.
+    fn connect_as(port: u16, offered: &str) -> (Self, String) {
         use tungstenite::client::IntoClientRequest;
         let mut request = format!("ws://127.0.0.1:{port}")
             .into_client_request()
             .unwrap();
         request
             .headers_mut()
-            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+            .insert("Sec-WebSocket-Protocol", offered.parse().unwrap());
         let stream = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
-        let (ws, _) = tungstenite::client(request, stream).unwrap();
+        let (ws, response) = tungstenite::client(request, stream).unwrap();
+        let chosen = response
+            .headers()
+            .get("Sec-WebSocket-Protocol")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or_default()
+            .to_string();
         ws.get_ref()
             .set_read_timeout(Some(Duration::from_millis(500)))
             .unwrap();
-        Self {
+        let client = Self {
             ws,
             topics: Default::default(),
             subscriptions: Default::default(),
-        }
+        };
+        (client, chosen)
     }
 
     /// Reads until channels of the raw display (`/live/...`) are advertised, or `limit_s`
@@ -329,6 +341,40 @@ fn live_view_serves_speed_and_raw_channels_of_a_run_up_and_the_frf_of_a_hammer_t
         "{speed:?}"
     );
     assert_eq!(speed.source, "tacho");
+    // a viewer of the ws-protocol generation, which knows the protocol by its older name
+    let (mut old, chosen) = LiveClient::connect_as(port, "foxglove.websocket.v1");
+    assert_eq!(chosen, "foxglove.websocket.v1");
+    let speed_old = old.receive(&["/spinrig/speed"], 10.0);
+    let speed_old = spinrig::proto::Speed::decode(speed_old["/spinrig/speed"].as_slice()).unwrap();
+    println!(
+        "a foxglove.websocket.v1 client: {:.0} rpm on /spinrig/speed",
+        speed_old.speed_rpm
+    );
+    assert!(speed_old.speed_rpm > 100.0);
+    drop(old);
+    // the newest the server speaks is chosen as before; a client offering none is refused
+    let (newest, chosen) = LiveClient::connect_as(port, "foxglove.websocket.v1, foxglove.sdk.v1.1");
+    assert_eq!(chosen, "foxglove.sdk.v1.1");
+    drop(newest);
+    {
+        use tungstenite::client::IntoClientRequest;
+        let mut request = format!("ws://127.0.0.1:{port}")
+            .into_client_request()
+            .unwrap();
+        request
+            .headers_mut()
+            .insert("Sec-WebSocket-Protocol", "chat".parse().unwrap());
+        let stream = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+        match tungstenite::client(request, stream) {
+            Err(tungstenite::HandshakeError::Failure(tungstenite::Error::Http(r))) => {
+                assert_eq!(r.status(), 400)
+            }
+            other => panic!(
+                "a client offering no Foxglove subprotocol: {:?}",
+                other.is_ok()
+            ),
+        }
+    }
     let raw = spinrig::proto::SampleBlock::decode(got["/live/accel"].as_slice()).unwrap();
     println!(
         "first /live/accel: {} samples at {} Hz",

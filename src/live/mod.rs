@@ -3,7 +3,8 @@
 //! message on the same `/spinrig/...` topic and schema as the recording, so one Foxglove
 //! layout serves the live rig and recorded sessions' results alike. Messages are encoded only
 //! for topics someone subscribed to; a slow client loses its oldest messages, never the
-//! daemon's time.
+//! daemon's time. Viewers connect through `front`, which also lets in those that speak the
+//! protocol under its older name.
 
 use crate::analysis::ResultMessage;
 use crate::config::LiveSection;
@@ -12,6 +13,9 @@ use crate::proto::{FILE_DESCRIPTOR_SET, SampleBlock};
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use std::collections::HashMap;
 use std::sync::Arc;
+
+mod front;
+pub use front::WEBSOCKET_V1;
 
 /// Topic prefix of the decimated raw channels.
 pub const LIVE_PREFIX: &str = "/live/";
@@ -62,6 +66,9 @@ struct RawDisplay {
 pub struct LiveView {
     context: Arc<Context>,
     server: Option<foxglove::WebSocketServerHandle>,
+    /// The viewers' port (`front`), and the task that accepts on it.
+    port: u16,
+    front: tokio::task::JoinHandle<()>,
     channels: HashMap<String, Arc<RawChannel>>,
     raw: HashMap<String, RawDisplay>,
     display_rate_hz: f64,
@@ -88,21 +95,34 @@ impl LiveView {
             messages = backlog,
             "live view: each client's queue; a slow client loses its oldest messages"
         );
+        let listen_error = |message: String| LiveError::Listen {
+            host: config.host.clone(),
+            port: config.port,
+            message,
+        };
+        // viewers connect to `front`; the server listens on loopback behind it
+        let listener = tokio::net::TcpListener::bind((config.host.as_str(), config.port))
+            .await
+            .map_err(|e| listen_error(e.to_string()))?;
+        let port = listener
+            .local_addr()
+            .map_err(|e| listen_error(e.to_string()))?
+            .port();
         let server = WebSocketServer::new()
             .name(format!("spinrig {rig}"))
             .message_backlog_size(backlog)
             .context(&context)
-            .bind(config.host.clone(), config.port)
+            .bind("127.0.0.1", 0)
             .start()
             .await
-            .map_err(|e| LiveError::Listen {
-                host: config.host.clone(),
-                port: config.port,
-                message: e.to_string(),
-            })?;
+            .map_err(|e| listen_error(format!("the server behind the port: {e}")))?;
+        let inner = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
+        let front = tokio::spawn(front::serve(listener, inner));
         Ok(Self {
             context,
             server: Some(server),
+            port,
+            front,
             channels: HashMap::new(),
             raw: HashMap::new(),
             display_rate_hz: config.display_rate_hz,
@@ -115,7 +135,7 @@ impl LiveView {
 
     /// The port listened on (the configured one, or the system's choice for 0).
     pub fn port(&self) -> u16 {
-        self.server.as_ref().map_or(0, |s| s.port())
+        self.port
     }
 
     /// Clients connected now.
@@ -225,10 +245,10 @@ impl LiveView {
         Ok(())
     }
 
-    /// Stops the server, closing the clients' connections.
-    /// Stops the server; clients that do not take the close (they never read) are not
+    /// Stops the server, closing the clients' connections; clients that do not take the close (they never read) are not
     /// waited for beyond `STOP_WAIT`.
     pub async fn stop(mut self) {
+        self.front.abort();
         if let Some(s) = self.server.take()
             && tokio::time::timeout(STOP_WAIT, s.stop().wait())
                 .await
@@ -236,6 +256,12 @@ impl LiveView {
         {
             tracing::debug!("live view: clients did not close in time; not waited for");
         }
+    }
+}
+
+impl Drop for LiveView {
+    fn drop(&mut self) {
+        self.front.abort();
     }
 }
 
