@@ -44,6 +44,7 @@ fn record(
         &Output::Mcap(out.clone()),
         None,
         false,
+        &spinrig::progress::Unwatched,
     )
     .expect("simulate");
     out

@@ -44,6 +44,7 @@ pub mod output;
 pub mod pipeline;
 pub mod plots;
 pub mod predict;
+pub mod progress;
 pub mod proto;
 pub mod record;
 pub mod recover;

@@ -48,6 +48,25 @@ pub struct SimulateReport {
     pub wall_time_s: f64,
 }
 
+/// Whole seconds of the session simulated, told to a `Progress` as they pass.
+struct SecondsDone {
+    start_ns: u64,
+    told: u64,
+}
+
+impl SecondsDone {
+    fn at(&mut self, t_ns: u64, progress: &dyn crate::progress::Progress) {
+        let done = t_ns.saturating_sub(self.start_ns) / 1_000_000_000;
+        if done > self.told {
+            progress.advance(done - self.told);
+            self.told = done;
+        }
+    }
+}
+
+/// Simulates one session of `config` into `output` (which takes its place only once whole),
+/// and its truth into `truth`; at real time with `realtime`. `progress` is told of each
+/// simulated second.
 pub fn simulate(
     config: &RigConfig,
     config_toml: &str,
@@ -55,6 +74,7 @@ pub fn simulate(
     output: &Output,
     truth: Option<&Path>,
     realtime: bool,
+    progress: &dyn crate::progress::Progress,
 ) -> Result<SimulateReport, SimulateError> {
     let started = std::time::Instant::now();
     let mut options = options.clone();
@@ -79,6 +99,11 @@ pub fn simulate(
         None => None,
     };
     let mut pacer = Pacer::new(1.0);
+    progress.begin(Some(sim.duration_s().ceil() as u64), "simulated s");
+    let mut seconds = SecondsDone {
+        start_ns: session.start_ns,
+        told: 0,
+    };
     let (mut blocks, mut samples, mut frames) = (0u64, 0u64, 0u64);
     let path = match output {
         Output::Mcap(p) | Output::Candump(p) => p.clone(),
@@ -96,6 +121,7 @@ pub fn simulate(
                 if realtime {
                     pacer.wait_until(block.t0_ns);
                 }
+                seconds.at(block.t0_ns, progress);
                 rec.write_block(&block)?;
             }
             let RecordStats {
@@ -123,6 +149,7 @@ pub fn simulate(
             while let Some(block) = stream.next() {
                 blocks += 1;
                 samples += block.samples.len() as u64;
+                seconds.at(block.t0_ns, progress);
                 enc.encode(&block, &mut out);
                 produced += 1;
                 // the simulator gives one block per channel per round: write a round in time order

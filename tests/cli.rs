@@ -155,3 +155,32 @@ fn simulate_refuses_a_bad_effect_and_a_bad_override_with_exit_2() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn long_work_draws_no_progress_when_stderr_is_not_a_terminal() {
+    // the bar is for a person at a terminal (a tmux capture is in the note): piped,
+    // as under CI, a pipeline or systemd, a successful run writes nothing on stderr
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("h.mcap");
+    let o = spinrig()
+        .args([
+            "simulate",
+            "--config",
+            "rig-configs/free-free.toml",
+            "--hits",
+            "3",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert_eq!(String::from_utf8_lossy(&o.stderr), "");
+    let o = spinrig()
+        .args(["diagnose", "--blind", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert_eq!(String::from_utf8_lossy(&o.stderr), "");
+    serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap();
+}

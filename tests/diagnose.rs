@@ -489,8 +489,8 @@ fn blind_cases_on_two_threads_give_the_serial_report() {
         }
         v
     };
-    let serial = spinrig::blind::run_on(4, 3, true, 1).unwrap();
-    let parallel = spinrig::blind::run_on(4, 3, true, 2).unwrap();
+    let serial = spinrig::blind::run_on(4, 3, true, 1, &spinrig::progress::Unwatched).unwrap();
+    let parallel = spinrig::blind::run_on(4, 3, true, 2, &spinrig::progress::Unwatched).unwrap();
     let cases: Vec<usize> = parallel.cases.iter().map(|c| c.case).collect();
     assert_eq!(cases, [0, 1, 2, 3]);
     assert_eq!(strip(&serial), strip(&parallel));

@@ -119,6 +119,7 @@ fn one_session_gives_the_same_results_through_every_source() {
         &Output::Mcap(mcap.clone()),
         None,
         false,
+        &spinrig::progress::Unwatched,
     )
     .unwrap();
     simulate(
@@ -128,6 +129,7 @@ fn one_session_gives_the_same_results_through_every_source() {
         &Output::Candump(log.clone()),
         None,
         false,
+        &spinrig::progress::Unwatched,
     )
     .unwrap();
 
@@ -266,6 +268,7 @@ fn a_hammer_rig_with_two_accelerometers_gives_the_frf_of_the_one_named() {
         &Output::Mcap(two.clone()),
         None,
         false,
+        &spinrig::progress::Unwatched,
     )
     .unwrap();
     // the second accelerometer sees half the first one's signal

@@ -504,20 +504,28 @@ fn withheld_gap(
 
 /// Runs `n` cases from `seed`, realistic or ideal, on as many threads as the machine has
 /// cores, and scores them.
-pub fn run(n: usize, seed: u64, realistic: bool) -> Result<BlindReport, BlindError> {
+pub fn run(
+    n: usize,
+    seed: u64,
+    realistic: bool,
+    progress: &dyn crate::progress::Progress,
+) -> Result<BlindReport, BlindError> {
     let cores = std::thread::available_parallelism().map_or(1, |p| p.get());
-    run_on(n, seed, realistic, cores)
+    run_on(n, seed, realistic, cores, progress)
 }
 
 /// `run` on `threads` threads (at least one): each case is drawn from its own index and
-/// seed, so the report is the same on any number of threads, cases in order.
+/// seed, so the report is the same on any number of threads, cases in order. `progress` is
+/// told of each case as it ends.
 pub fn run_on(
     n: usize,
     seed: u64,
     realistic: bool,
     threads: usize,
+    progress: &dyn crate::progress::Progress,
 ) -> Result<BlindReport, BlindError> {
     let started = std::time::Instant::now();
+    progress.begin(Some(n as u64), "cases");
     let workers = threads.max(1).min(n.max(1));
     let next = std::sync::atomic::AtomicUsize::new(0);
     let rigs = Rigs::new()?;
@@ -530,7 +538,12 @@ pub fn run_on(
                     if i >= n {
                         break;
                     }
-                    let r = run_case(i, seed, &rigs, realistic).map(|(c, _)| c);
+                    // a case's own logs (the alarms of its hidden rotor, which its results
+                    // hold) are not its reader's concern: only the outcome is logged
+                    let r = tracing::subscriber::with_default(
+                        tracing::subscriber::NoSubscriber::default(),
+                        || run_case(i, seed, &rigs, realistic).map(|(c, _)| c),
+                    );
                     match &r {
                         Ok(c) => tracing::info!(
                             case = i,
@@ -545,6 +558,7 @@ pub fn run_on(
                     if let Ok(mut v) = results.lock() {
                         v.push((i, r));
                     }
+                    progress.advance(1);
                 }
             });
         }

@@ -15,7 +15,7 @@ pub mod separate;
 pub mod stats;
 pub mod table;
 
-pub use fit::{Diagnosis, diagnose};
+pub use fit::{Diagnosis, diagnose, diagnose_watched};
 pub use observe::{MeasuredSession, Measurement};
 
 /// Why a diagnosis cannot be made.

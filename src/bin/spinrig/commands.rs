@@ -105,6 +105,7 @@ pub fn simulate(args: &SimulateArgs) -> Result<(), Failure> {
         &output,
         args.truth.as_deref(),
         args.realtime,
+        &crate::progress::Bar::new("simulate", args.json),
     )?;
     if args.json {
         return print_json(&report);
@@ -211,7 +212,9 @@ pub fn diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
         return Ok(());
     }
     if let Some(n) = args.blind {
-        let report = spinrig::blind::run(n, args.seed, !args.ideal)?;
+        let bar = crate::progress::Bar::new("blind", args.json);
+        let report = spinrig::blind::run(n, args.seed, !args.ideal, &bar)?;
+        drop(bar);
         if args.json {
             return print_json(&report);
         }
@@ -235,7 +238,9 @@ pub fn diagnose(args: &DiagnoseArgs) -> Result<(), Failure> {
         sessions.extend(spinrig::measured::sessions(table)?);
     }
     let analysed_s = started.elapsed().as_secs_f64();
-    let d = spinrig::diagnose::diagnose(&sessions)?;
+    let bar = crate::progress::Bar::new("diagnose", args.json);
+    let d = spinrig::diagnose::diagnose_watched(&sessions, &bar)?;
+    drop(bar);
     tracing::info!(
         analysed_s,
         diagnosed_s = started.elapsed().as_secs_f64() - analysed_s,

@@ -7,6 +7,7 @@
 
 mod args;
 mod commands;
+mod progress;
 
 use args::{Cli, Command};
 use clap::Parser;
@@ -83,7 +84,7 @@ fn init_logging(cli: &Cli) {
         None => registry
             .with(
                 tracing_subscriber::fmt::layer()
-                    .with_writer(std::io::stderr)
+                    .with_writer(progress::LogWriter)
                     .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())),
             )
             .init(),

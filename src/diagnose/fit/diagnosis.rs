@@ -85,10 +85,29 @@ pub fn diagnose(sessions: &[MeasuredSession]) -> Result<Diagnosis, DiagnoseError
     diagnose_with(sessions, &Baseline::new(sessions)?)
 }
 
+/// `diagnose`, telling `progress` of every model evaluation (their number is not known in
+/// advance).
+pub fn diagnose_watched(
+    sessions: &[MeasuredSession],
+    progress: &dyn crate::progress::Progress,
+) -> Result<Diagnosis, DiagnoseError> {
+    let base = Baseline::new(sessions)?;
+    progress.begin(None, "model evaluations");
+    fit_all(sessions, &base, progress)
+}
+
 /// `diagnose` with the sessions' baseline already computed.
 pub fn diagnose_with(
     sessions: &[MeasuredSession],
     base: &Baseline,
+) -> Result<Diagnosis, DiagnoseError> {
+    fit_all(sessions, base, &crate::progress::Unwatched)
+}
+
+fn fit_all(
+    sessions: &[MeasuredSession],
+    base: &Baseline,
+    progress: &dyn crate::progress::Progress,
 ) -> Result<Diagnosis, DiagnoseError> {
     let first = sessions
         .first()
@@ -140,6 +159,7 @@ pub fn diagnose_with(
         sessions,
         base,
         evaluations: 0,
+        progress,
         memo: Default::default(),
     };
     let everyone = vec![true; sessions.len()];

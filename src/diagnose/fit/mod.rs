@@ -44,7 +44,7 @@ use std::collections::BTreeMap;
 mod diagnosis;
 mod pairs;
 
-pub use diagnosis::{diagnose, diagnose_with, gap_pct};
+pub use diagnosis::{diagnose, diagnose_watched, diagnose_with, gap_pct};
 
 /// AICc gain over the nominal model beyond which a candidate explains the gap ("very
 /// strong" support in Burnham and Anderson's reading of AIC differences).
@@ -71,6 +71,8 @@ struct Evaluator<'a> {
     sessions: &'a [MeasuredSession],
     base: &'a Baseline,
     evaluations: usize,
+    /// Told of every evaluation as it is made.
+    progress: &'a dyn crate::progress::Progress,
     /// Predictions already made, by effects and sessions (exact parameters: a fit ends where
     /// its last step was evaluated, and a start grid holds the nominal model).
     memo: std::collections::HashMap<String, Option<(DVector<f64>, bool)>>,
@@ -89,11 +91,16 @@ impl Evaluator<'_> {
         let predicted = (|| {
             let changed = observe_with(self.sessions, effects, which, Scope::Fitted).ok()?;
             let evaluated = changed.iter().filter(|c| c.is_some()).count();
-            self.evaluations += evaluated;
+            self.count(evaluated);
             Some((self.base.predicted_with(&changed)?, evaluated > 0))
         })();
         self.memo.insert(key, predicted.clone());
         predicted
+    }
+
+    fn count(&mut self, evaluations: usize) {
+        self.evaluations += evaluations;
+        self.progress.advance(evaluations as u64);
     }
 
     /// Full item lists with `effects` on every session (for the report; the nominal lists
@@ -101,7 +108,7 @@ impl Evaluator<'_> {
     fn items(&mut self, effects: &[Effect]) -> Vec<Vec<GapItem>> {
         let all = vec![true; self.sessions.len()];
         let changed = observe_with(self.sessions, effects, &all, Scope::All).unwrap_or_default();
-        self.evaluations += changed.iter().filter(|c| c.is_some()).count();
+        self.count(changed.iter().filter(|c| c.is_some()).count());
         self.base.items_with(changed)
     }
 }
@@ -268,7 +275,7 @@ fn relinearised(ev: &mut Evaluator<'_>, c: &Candidate, fit: FitOutcome) -> FitOu
         let (cov, n) =
             ev.base
                 .covariance_with(ev.sessions, std::slice::from_ref(&f.effect), &f.predicted)?;
-        ev.evaluations += n;
+        ev.count(n);
         let w = ev.base.whitener_of(&cov, &all)?;
         let chi2 = w.whiten(&f.predicted)?.norm_squared();
         Some((w, chi2))
