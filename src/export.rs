@@ -290,65 +290,131 @@ pub fn write_uff58(w: &mut impl Write, frf: &FrfReport, info: &UffInfo) -> io::R
 /// CSV tables of a hammer session: `frf.csv`, `hits.csv`, `modes.csv`, `comparison.csv`.
 pub fn write_csv(dir: &std::path::Path, r: &HammerResults) -> io::Result<Vec<std::path::PathBuf>> {
     let mut out = CsvDir::create(dir)?;
-    let mut file = |name: &str, text: String| out.write(name, text);
-    let mut s = String::from("index,time_s,peak_force_n,accepted,reason,coherence_with\n");
+    let mut t = Table::new(&[
+        "index",
+        "time_s",
+        "peak_force_n",
+        "accepted",
+        "reason",
+        "coherence_with",
+    ])?;
     for h in &r.hits {
-        s += &format!(
-            "{},{},{},{},\"{}\",{}\n",
-            h.index,
-            h.time_s,
-            h.peak_force_n,
-            h.accepted,
-            h.reason.clone().unwrap_or_default().replace('"', "'"),
-            h.coherence_with.map_or(String::new(), |c| c.to_string())
-        );
+        t.cell(h.index)?;
+        t.cell(h.time_s)?;
+        t.cell(h.peak_force_n)?;
+        t.cell(h.accepted)?;
+        t.cell(h.reason.as_deref().unwrap_or_default())?;
+        t.opt(h.coherence_with)?;
+        t.end()?;
     }
-    file("hits.csv", s)?;
+    out.write("hits.csv", t)?;
     if let Some(f) = &r.frf {
         // accelerance, m/s^2 per N: the unit is in every column name
-        let mut s = String::from(
-            "freq_hz,h1_re_m_s2_per_n,h1_im_m_s2_per_n,h2_re_m_s2_per_n,h2_im_m_s2_per_n,\
-             hv_re_m_s2_per_n,hv_im_m_s2_per_n,coherence,predicted_re_m_s2_per_n,\
-             predicted_im_m_s2_per_n\n",
-        );
+        let mut t = Table::new(&[
+            "freq_hz",
+            "h1_re_m_s2_per_n",
+            "h1_im_m_s2_per_n",
+            "h2_re_m_s2_per_n",
+            "h2_im_m_s2_per_n",
+            "hv_re_m_s2_per_n",
+            "hv_im_m_s2_per_n",
+            "coherence",
+            "predicted_re_m_s2_per_n",
+            "predicted_im_m_s2_per_n",
+        ])?;
         for k in 0..f.freq_hz.len() {
-            s += &format!(
-                "{},{},{},{},{},{},{},{},{},{}\n",
-                f.freq_hz[k],
-                f.h1_re[k],
-                f.h1_im[k],
-                f.h2_re[k],
-                f.h2_im[k],
-                f.hv_re[k],
-                f.hv_im[k],
-                f.coherence[k],
-                f.predicted_re[k],
-                f.predicted_im[k]
-            );
+            for column in [
+                &f.freq_hz,
+                &f.h1_re,
+                &f.h1_im,
+                &f.h2_re,
+                &f.h2_im,
+                &f.hv_re,
+                &f.hv_im,
+                &f.coherence,
+                &f.predicted_re,
+                &f.predicted_im,
+            ] {
+                t.opt(column.get(k).copied())?;
+            }
+            t.end()?;
         }
-        file("frf.csv", s)?;
+        out.write("frf.csv", t)?;
     }
-    let mut s = String::from("freq_hz,damping_ratio,freq_std_hz,damping_ratio_std\n");
+    let mut t = Table::new(&[
+        "freq_hz",
+        "damping_ratio",
+        "freq_std_hz",
+        "damping_ratio_std",
+    ])?;
     for m in &r.modes {
-        s += &format!(
-            "{},{},{},{}\n",
-            m.freq_hz, m.damping_ratio, m.freq_std_hz, m.damping_ratio_std
-        );
+        for v in [
+            m.freq_hz,
+            m.damping_ratio,
+            m.freq_std_hz,
+            m.damping_ratio_std,
+        ] {
+            t.cell(v)?;
+        }
+        t.end()?;
     }
-    file("modes.csv", s)?;
-    let mut s = String::from("mode,measured_hz,predicted_hz,error_pct\n");
+    out.write("modes.csv", t)?;
+    let mut t = Table::new(&["mode", "measured_hz", "predicted_hz", "error_pct"])?;
     for c in &r.comparison {
-        let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
-        s += &format!(
-            "{},{},{},{}\n",
-            c.mode,
-            opt(c.measured_hz),
-            c.predicted_hz,
-            opt(c.error_pct)
-        );
+        t.cell(c.mode)?;
+        t.opt(c.measured_hz)?;
+        t.cell(c.predicted_hz)?;
+        t.opt(c.error_pct)?;
+        t.end()?;
     }
-    file("comparison.csv", s)?;
+    out.write("comparison.csv", t)?;
     Ok(out.written)
+}
+
+/// One CSV table as it is written: quoted where a value needs it (RFC 4180, by the `csv`
+/// crate), numbers as Rust prints them (the shortest text that reads back to the same value).
+struct Table {
+    writer: csv::Writer<Vec<u8>>,
+    text: String,
+}
+
+impl Table {
+    fn new(header: &[&str]) -> io::Result<Self> {
+        let mut writer = csv::Writer::from_writer(Vec::new());
+        writer.write_record(header)?;
+        Ok(Self {
+            writer,
+            text: String::new(),
+        })
+    }
+
+    /// The next value of the current row.
+    fn cell(&mut self, value: impl std::fmt::Display) -> io::Result<()> {
+        use std::fmt::Write as _;
+        self.text.clear();
+        // writing into a String does not fail
+        let _ = write!(self.text, "{value}");
+        Ok(self.writer.write_field(&self.text)?)
+    }
+
+    /// `cell`, left empty for `None`.
+    fn opt(&mut self, value: Option<impl std::fmt::Display>) -> io::Result<()> {
+        match value {
+            Some(v) => self.cell(v),
+            None => Ok(self.writer.write_field("")?),
+        }
+    }
+
+    /// Ends the current row.
+    fn end(&mut self) -> io::Result<()> {
+        Ok(self.writer.write_record(None::<&[u8]>)?)
+    }
+
+    fn into_bytes(self) -> io::Result<Vec<u8>> {
+        self.writer
+            .into_inner()
+            .map_err(|e| io::Error::other(e.to_string()))
+    }
 }
 
 /// A directory the CSV tables go into, and the files written.
@@ -365,9 +431,9 @@ impl<'a> CsvDir<'a> {
             written: Vec::new(),
         })
     }
-    fn write(&mut self, name: &str, text: String) -> io::Result<()> {
+    fn write(&mut self, name: &str, table: Table) -> io::Result<()> {
         let p = self.dir.join(name);
-        crate::output::write_staged(&p, text.as_bytes())?;
+        crate::output::write_staged(&p, &table.into_bytes()?)?;
         self.written.push(p);
         Ok(())
     }
@@ -380,110 +446,138 @@ pub fn write_runup_csv(
     dir: &std::path::Path,
     r: &RunupResults,
 ) -> io::Result<Vec<std::path::PathBuf>> {
-    use std::fmt::Write as _;
     let mut out = CsvDir::create(dir)?;
-    let mut file = |name: &str, text: String| out.write(name, text);
-    let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
-    let mut s = String::from("time_s,speed_rpm,source,std_rpm\n");
+    let mut t = Table::new(&["time_s", "speed_rpm", "source", "std_rpm"])?;
     for e in &r.speed.trace {
-        let source = match e.source {
+        t.cell(e.time_s)?;
+        t.cell(e.speed_rpm)?;
+        t.cell(match e.source {
             crate::dsp::tacho::SpeedSource::Tacho => "tacho",
             crate::dsp::tacho::SpeedSource::Vibration => "vibration",
-        };
-        let _ = writeln!(
-            s,
-            "{},{},{source},{}",
-            e.time_s,
-            e.speed_rpm,
-            opt(e.std_rpm)
-        );
+        })?;
+        t.opt(e.std_rpm)?;
+        t.end()?;
     }
-    file("speed.csv", s)?;
-    let unit = "amplitude";
-    let mut s = format!("order,time_s,speed_rpm,{unit},phase_deg,predicted_{unit}\n");
+    out.write("speed.csv", t)?;
+    let mut t = Table::new(&[
+        "order",
+        "time_s",
+        "speed_rpm",
+        "amplitude",
+        "phase_deg",
+        "predicted_amplitude",
+    ])?;
     for (i, p) in r.order_1x.iter().enumerate() {
-        let phase = if p.phase_deg.is_finite() {
-            p.phase_deg.to_string()
-        } else {
-            String::new()
-        };
-        let _ = writeln!(
-            s,
-            "1,{},{},{},{phase},{}",
-            p.time_s,
-            p.speed_rpm,
-            p.amplitude,
-            opt(r.predicted_1x.get(i).copied())
-        );
+        t.cell(1)?;
+        t.cell(p.time_s)?;
+        t.cell(p.speed_rpm)?;
+        t.cell(p.amplitude)?;
+        t.opt(p.phase_deg.is_finite().then_some(p.phase_deg))?;
+        t.opt(r.predicted_1x.get(i))?;
+        t.end()?;
     }
     for p in &r.order_2x {
-        let _ = writeln!(
-            s,
-            "2,{},{},{},{},",
-            p.time_s, p.speed_rpm, p.amplitude, p.phase_deg
-        );
-    }
-    file("orders.csv", s)?;
-    let mut s = String::from("time_s,speed_rpm");
-    if let Some(w) = r.waterfall.first() {
-        for k in 0..w.amplitude.len() {
-            let _ = write!(s, ",{}_hz", k as f64 * w.freq_step_hz);
+        for v in [2.0, p.time_s, p.speed_rpm, p.amplitude, p.phase_deg] {
+            t.cell(v)?;
         }
+        t.opt(None::<f64>)?;
+        t.end()?;
     }
-    s.push('\n');
+    out.write("orders.csv", t)?;
+    let bins: Vec<String> = r.waterfall.first().map_or(Vec::new(), |w| {
+        (0..w.amplitude.len())
+            .map(|k| format!("{}_hz", k as f64 * w.freq_step_hz))
+            .collect()
+    });
+    let header: Vec<&str> = ["time_s", "speed_rpm"]
+        .into_iter()
+        .chain(bins.iter().map(String::as_str))
+        .collect();
+    let mut t = Table::new(&header)?;
     for w in &r.waterfall {
-        let _ = write!(s, "{},{}", w.time_s, w.speed_rpm);
+        t.cell(w.time_s)?;
+        t.cell(w.speed_rpm)?;
         for a in &w.amplitude {
-            let _ = write!(s, ",{a}");
+            t.cell(a)?;
         }
-        s.push('\n');
+        t.end()?;
     }
-    file("waterfall.csv", s)?;
-    let mut s = String::from("speed_rpm,freq_hz\n");
+    out.write("waterfall.csv", t)?;
+    let mut t = Table::new(&["speed_rpm", "freq_hz"])?;
     for (v, f) in &r.waterfall_peaks {
-        let _ = writeln!(s, "{v},{f}");
+        t.cell(v)?;
+        t.cell(f)?;
+        t.end()?;
     }
-    file("waterfall_peaks.csv", s)?;
-    let mut s = String::from(
-        "sweep,predicted_rpm,campbell_rpm,measured_rpm,error_pct,amplification_factor,\
-         phase_shift_deg,tolerance_pct,passed\n",
-    );
+    out.write("waterfall_peaks.csv", t)?;
+    let mut t = Table::new(&[
+        "sweep",
+        "predicted_rpm",
+        "campbell_rpm",
+        "measured_rpm",
+        "error_pct",
+        "amplification_factor",
+        "phase_shift_deg",
+        "tolerance_pct",
+        "passed",
+    ])?;
     for c in &r.critical_speeds {
         let m = c.measured.as_ref();
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},{},{}",
-            c.sweep,
-            c.predicted_rpm,
-            opt(c.campbell_rpm),
-            opt(m.map(|m| m.speed_rpm)),
-            opt(c.error_pct),
-            opt(m.and_then(|m| m.amplification_factor)),
-            opt(m.and_then(|m| m.phase_shift_deg)),
-            c.tolerance_pct,
-            c.passed
-        );
+        t.cell(c.sweep)?;
+        t.cell(c.predicted_rpm)?;
+        t.opt(c.campbell_rpm)?;
+        t.opt(m.map(|m| m.speed_rpm))?;
+        t.opt(c.error_pct)?;
+        t.opt(m.and_then(|m| m.amplification_factor))?;
+        t.opt(m.and_then(|m| m.phase_shift_deg))?;
+        t.cell(c.tolerance_pct)?;
+        t.cell(c.passed)?;
+        t.end()?;
     }
-    file("critical_speeds.csv", s)?;
+    out.write("critical_speeds.csv", t)?;
     let c = &r.campbell;
-    let mut s = String::from("speed_rpm");
-    for (i, b) in c.branches.iter().enumerate() {
-        let _ = write!(s, ",{}_{:?}_{i}_hz", b.mode.replace(' ', "_"), b.whirl);
-    }
-    s.push('\n');
+    let names: Vec<String> = c
+        .branches
+        .iter()
+        .enumerate()
+        .map(|(i, b)| format!("{}_{:?}_{i}_hz", b.mode.replace(' ', "_"), b.whirl))
+        .collect();
+    let header: Vec<&str> = std::iter::once("speed_rpm")
+        .chain(names.iter().map(String::as_str))
+        .collect();
+    let mut t = Table::new(&header)?;
     for (k, v) in c.speeds_rpm.iter().enumerate() {
-        let _ = write!(s, "{v}");
+        t.cell(v)?;
         for b in &c.branches {
-            let _ = write!(s, ",{}", opt(b.freq_hz.get(k).copied()));
+            t.opt(b.freq_hz.get(k))?;
         }
-        s.push('\n');
+        t.end()?;
     }
-    file("campbell.csv", s)?;
+    out.write("campbell.csv", t)?;
     Ok(out.written)
 }
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_value_holding_a_comma_and_a_quote_is_quoted_as_rfc_4180_says() {
+        let mut t = super::Table::new(&["index", "reason", "value"]).unwrap();
+        t.cell(1).unwrap();
+        t.cell("clipped, \"hard\" at 440 N").unwrap();
+        t.opt(Some(0.1 + 0.2)).unwrap();
+        t.end().unwrap();
+        t.cell(2).unwrap();
+        t.cell("").unwrap();
+        t.opt(None::<f64>).unwrap();
+        t.end().unwrap();
+        let text = String::from_utf8(t.into_bytes().unwrap()).unwrap();
+        println!("{text}");
+        assert_eq!(
+            text,
+            "index,reason,value\n1,\"clipped, \"\"hard\"\" at 440 N\",0.30000000000000004\n2,,\n"
+        );
+    }
+
     #[test]
     fn fortran_exponents() {
         assert_eq!(super::e13(6.25), "  6.25000e+00");
