@@ -189,13 +189,12 @@ impl AcceptReport {
         s
     }
 
+    /// The report as JUnit XML: a test suite per file, a test case per check, failed checks
+    /// as failures, files that could not be judged as errors. Written here rather than by
+    /// `quick-junit` 0.8, whose `skipped` attribute on `<testsuites>` the JUnit schema that
+    /// Jenkins publishes does not allow; this output validates against it.
     pub fn junit(&self) -> String {
-        let esc = |t: &str| {
-            t.replace('&', "&amp;")
-                .replace('<', "&lt;")
-                .replace('>', "&gt;")
-                .replace('"', "&quot;")
-        };
+        let esc = |t: &str| xml_attribute(t);
         let mut s = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
         let failures = self.checks.iter().filter(|c| !c.passed).count();
         let _ = writeln!(
@@ -242,6 +241,27 @@ impl AcceptReport {
         s.push_str("</testsuites>\n");
         s
     }
+}
+
+/// `text` as the value of an XML attribute: markup escaped, line breaks and tabs as character
+/// references (an XML parser turns them into spaces otherwise), and the control characters
+/// XML 1.0 does not allow dropped.
+fn xml_attribute(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\n' => out.push_str("&#10;"),
+            '\r' => out.push_str("&#13;"),
+            '\t' => out.push_str("&#9;"),
+            c if c < ' ' || c == '\u{fffe}' || c == '\u{ffff}' => {}
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 /// The checks of a spin-up session.
@@ -395,4 +415,15 @@ pub fn hammer_checks(file: &str, h: &HammerResults) -> Vec<Check> {
         },
     });
     v
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_attribute_keeps_its_line_breaks_and_loses_what_xml_forbids() {
+        assert_eq!(
+            super::xml_attribute("a <b> & \"c\"\n\td\u{1}e"),
+            "a &lt;b&gt; &amp; &quot;c&quot;&#10;&#9;de"
+        );
+    }
 }

@@ -455,7 +455,14 @@ pub fn case(
     seed: u64,
     realistic: bool,
 ) -> Result<(CaseReport, crate::diagnose::fit::Diagnosis), BlindError> {
-    run_case(index, seed, &Rigs::new()?, realistic)
+    let rigs = Rigs::new()?;
+    quietly(|| run_case(index, seed, &rigs, realistic))
+}
+
+/// `work` without its logs: a blind case's own analysis (the alarms of its hidden rotor,
+/// which its results hold) is not its reader's concern; only the outcome is logged.
+fn quietly<T>(work: impl FnOnce() -> T) -> T {
+    tracing::subscriber::with_default(tracing::subscriber::NoSubscriber::default(), work)
 }
 
 /// Chi-square of the change an effect makes to the predicted observables; infinite when the
@@ -538,12 +545,7 @@ pub fn run_on(
                     if i >= n {
                         break;
                     }
-                    // a case's own logs (the alarms of its hidden rotor, which its results
-                    // hold) are not its reader's concern: only the outcome is logged
-                    let r = tracing::subscriber::with_default(
-                        tracing::subscriber::NoSubscriber::default(),
-                        || run_case(i, seed, &rigs, realistic).map(|(c, _)| c),
-                    );
+                    let r = quietly(|| run_case(i, seed, &rigs, realistic).map(|(c, _)| c));
                     match &r {
                         Ok(c) => tracing::info!(
                             case = i,

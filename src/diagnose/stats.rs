@@ -1,34 +1,13 @@
 //! The statistics the diagnosis decides by: the chi-square upper tail and the AICc.
 
-/// Upper tail of the chi-square distribution (Wilson-Hilferty, ample for a decision at 1e-3).
+/// Upper tail of the chi-square distribution with `dof` degrees of freedom at `chi2`.
 pub fn chi2_p_value(chi2: f64, dof: usize) -> f64 {
+    use statrs::distribution::ContinuousCDF;
     // no degree of freedom left (as many parameters as observables): a fit that could meet
     // them all should; what it leaves is tested as one degree of freedom would be
     let k = dof.max(1) as f64;
-    let z = ((chi2 / k).cbrt() - (1.0 - 2.0 / (9.0 * k))) / (2.0 / (9.0 * k)).sqrt();
-    0.5 * erfc(z / std::f64::consts::SQRT_2)
-}
-
-/// Complementary error function (Numerical Recipes' Chebyshev fit, 1.2e-7 relative).
-fn erfc(x: f64) -> f64 {
-    let z = x.abs();
-    let t = 1.0 / (1.0 + 0.5 * z);
-    // Horner's rule from the highest coefficient (the nested form written out made rustfmt
-    // take half a minute on this file)
-    const COEFFICIENTS: [f64; 9] = [
-        1.000_023_68,
-        0.374_091_96,
-        0.096_784_18,
-        -0.186_288_06,
-        0.278_868_07,
-        -1.135_203_98,
-        1.488_515_87,
-        -0.822_152_23,
-        0.170_872_77,
-    ];
-    let poly = COEFFICIENTS.iter().rev().fold(0.0, |acc, &c| c + t * acc);
-    let r = t * (-z * z - 1.265_512_23 + t * poly).exp();
-    if x >= 0.0 { r } else { 2.0 - r }
+    // `new` refuses only a non-positive or NaN number of degrees of freedom
+    statrs::distribution::ChiSquared::new(k).map_or(f64::NAN, |d| d.sf(chi2))
 }
 
 /// AICc, `chi2 + 2k + 2k(k+1)/(n-k-1)`; where that correction is undefined (`n <= k + 1`: a
@@ -51,21 +30,24 @@ mod tests {
     use super::*;
 
     #[test]
-    fn erfc_meets_its_tabulated_values_within_the_fits_accuracy() {
-        // erfc to ten digits (Abramowitz and Stegun 7.1; scipy.special.erfc agrees)
-        for (x, exact) in [
-            (0.0, 1.0),
-            (0.5, 0.479_500_122_2),
-            (1.0, 0.157_299_207_1),
-            (2.0, 0.004_677_734_981),
-            (-1.0, 1.842_700_792_9),
+    fn p_values_are_scipys() {
+        // scipy.stats.chi2.sf(x, k), scipy 1.17.1
+        for (x, k, sf) in [
+            (1.0, 1, 0.317_310_507_862_911_15),
+            (3.84, 1, 0.050_043_521_248_705_19),
+            (10.0, 3, 0.018_566_135_463_043_25),
+            (25.0, 13, 0.023_083_728_033_730_17),
+            (40.0, 13, 0.000_138_235_485_611_986_1),
+            (8.1, 13, 0.837_024_933_318_099_5),
+            (125.0, 20, 3.357_147_029_387_279e-17),
+            (1000.0, 300, 3.729_320_485_567_897e-76),
         ] {
-            let rel = (erfc(x) / exact - 1.0).abs();
+            let p = chi2_p_value(x, k);
             assert!(
-                rel < 1.2e-7,
-                "erfc({x}) = {} vs {exact}: {rel:.1e}",
-                erfc(x)
+                (p / sf - 1.0).abs() < 1e-9,
+                "chi2 {x} on {k}: {p:e} vs {sf:e}"
             );
         }
+        assert_eq!(chi2_p_value(2.0, 0), chi2_p_value(2.0, 1));
     }
 }
