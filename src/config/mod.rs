@@ -510,7 +510,9 @@ impl RigConfig {
 }
 
 /// Applies `key.path=value` overrides to config text (value in TOML syntax; a bare word is
-/// taken as a string) and returns the new text, which is what a recording then attaches.
+/// taken as a string) and returns the new text, which is what a recording then attaches: the
+/// text as written, comments and layout kept, with only the overridden values changed
+/// (`toml_edit`).
 pub fn apply_overrides(
     text: &str,
     origin: &Path,
@@ -523,19 +525,14 @@ pub fn apply_overrides(
         file: origin.to_path_buf(),
         message,
     };
-    let mut table: toml::Table = toml::from_str(text).map_err(|e| perr(e.to_string()))?;
+    let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e| perr(format!("{e}")))?;
     for o in overrides {
         let (path, value) = o
             .split_once('=')
             .ok_or_else(|| perr(format!("--set '{o}': expected key.path=value")))?;
-        let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
-            Ok(mut t) => t
-                .remove("v")
-                .unwrap_or(toml::Value::String(value.to_string())),
-            Err(_) => toml::Value::String(value.to_string()),
-        };
+        let value = override_value(value);
         let keys: Vec<&str> = path.trim().split('.').collect();
-        let mut at = &mut table;
+        let mut at: &mut dyn toml_edit::TableLike = doc.as_table_mut();
         for (depth, k) in keys.iter().enumerate() {
             // `name[i]` picks the i-th table of an array of tables, e.g. `channels[1].range`
             let (name, index) = match k.split_once('[') {
@@ -549,30 +546,76 @@ pub fn apply_overrides(
                 None => (*k, None),
             };
             let last = depth + 1 == keys.len();
-            if last && index.is_none() {
-                at.insert(name.to_string(), value.clone());
-                break;
+            let no_entry = |i: usize| perr(format!("--set '{o}': '{name}' has no entry {i}"));
+            let not_table = || perr(format!("--set '{o}': '{k}' is not a table"));
+            match (index, last) {
+                (None, true) => {
+                    let entry = at.entry(name).or_insert(toml_edit::Item::None);
+                    set_keeping_comment(entry, value);
+                    break;
+                }
+                (None, false) => {
+                    at = at
+                        .entry(name)
+                        .or_insert(toml_edit::table())
+                        .as_table_like_mut()
+                        .ok_or_else(not_table)?;
+                }
+                (Some(i), true) => {
+                    let entry = at.get_mut(name).ok_or_else(|| no_entry(i))?;
+                    match entry {
+                        toml_edit::Item::ArrayOfTables(a) => {
+                            let toml_edit::Value::InlineTable(table) = value else {
+                                return Err(not_table());
+                            };
+                            let table = table.into_table();
+                            *a.get_mut(i).ok_or_else(|| no_entry(i))? = table;
+                        }
+                        toml_edit::Item::Value(toml_edit::Value::Array(a)) => {
+                            a.get_mut(i)
+                                .ok_or_else(|| no_entry(i))
+                                .map(|v| *v = value)?;
+                        }
+                        _ => return Err(no_entry(i)),
+                    }
+                    break;
+                }
+                (Some(i), false) => {
+                    let entry = at.get_mut(name).ok_or_else(|| no_entry(i))?;
+                    at = match entry {
+                        toml_edit::Item::ArrayOfTables(a) => {
+                            a.get_mut(i).ok_or_else(|| no_entry(i))?
+                                as &mut dyn toml_edit::TableLike
+                        }
+                        toml_edit::Item::Value(toml_edit::Value::Array(a)) => a
+                            .get_mut(i)
+                            .and_then(toml_edit::Value::as_inline_table_mut)
+                            .ok_or_else(|| no_entry(i))?,
+                        _ => return Err(no_entry(i)),
+                    };
+                }
             }
-            let entry = at
-                .entry(name.to_string())
-                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            let entry = match index {
-                None => entry,
-                Some(i) => entry
-                    .as_array_mut()
-                    .and_then(|a| a.get_mut(i))
-                    .ok_or_else(|| perr(format!("--set '{o}': '{name}' has no entry {i}")))?,
-            };
-            if last {
-                *entry = value.clone();
-                break;
-            }
-            at = entry
-                .as_table_mut()
-                .ok_or_else(|| perr(format!("--set '{o}': '{k}' is not a table")))?;
         }
     }
-    toml::to_string(&table).map_err(|e| perr(e.to_string()))
+    Ok(doc.to_string())
+}
+
+/// The value of an override: TOML syntax, or the text as a string when it is not.
+fn override_value(text: &str) -> toml_edit::Value {
+    format!("v = {text}")
+        .parse::<toml_edit::DocumentMut>()
+        .ok()
+        .and_then(|mut d| d.remove("v"))
+        .and_then(|item| item.into_value().ok())
+        .map_or_else(|| text.into(), |v| v.decorated(" ", ""))
+}
+
+/// Puts `value` in `entry`, keeping the comment that followed the value it replaces.
+fn set_keeping_comment(entry: &mut toml_edit::Item, mut value: toml_edit::Value) {
+    if let Some(old) = entry.as_value() {
+        *value.decor_mut() = old.decor().clone();
+    }
+    *entry = toml_edit::Item::Value(value);
 }
 
 impl crate::session::Session {
@@ -591,5 +634,26 @@ impl crate::session::Session {
             config_toml: config_toml.to_string(),
             extra: BTreeMap::new(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_override_changes_its_value_and_keeps_every_comment() {
+        let text = "# the bench\n[rig]\nname = \"a\" # its name\nmax_speed_rpm = 150000.0\n\n\
+                    [[channels]] # first\nrange = 10.0 # V\n";
+        let o = [
+            "rig.name=b".to_string(),
+            "channels[0].range=50.0".to_string(),
+            "daq.sample_rate_hz=25600".to_string(),
+        ];
+        let out = super::apply_overrides(text, std::path::Path::new("x.toml"), &o).unwrap();
+        println!("{out}");
+        assert_eq!(
+            out,
+            "# the bench\n[rig]\nname = \"b\" # its name\nmax_speed_rpm = 150000.0\n\n\
+             [[channels]] # first\nrange = 50.0 # V\n\n[daq]\nsample_rate_hz = 25600\n"
+        );
     }
 }
