@@ -67,7 +67,8 @@ impl Rising {
                 let lo = k.saturating_sub(NOISE_HALF_WINDOW);
                 let hi = (k + NOISE_HALF_WINDOW + 1).min(d3.len());
                 window.extend(d3[lo..hi].iter().copied().filter(|d| d.is_finite()));
-                median_of(&mut window).map_or(f64::NAN, |m| m / (20.0 * std::f64::consts::LN_2))
+                crate::dsp::median(&mut window)
+                    .map_or(f64::NAN, |m| m / (20.0 * std::f64::consts::LN_2))
             })
             .collect();
         Self {
@@ -105,18 +106,6 @@ impl Rising {
             self.noise_var[i - 1] * (1.0 - w).powi(2) + self.noise_var[i] * w.powi(2),
         ))
     }
-}
-
-pub fn median_of(xs: &mut [f64]) -> Option<f64> {
-    if xs.is_empty() {
-        return None;
-    }
-    xs.sort_by(f64::total_cmp);
-    let n = xs.len();
-    Some(match n % 2 {
-        1 => xs[n / 2],
-        _ => 0.5 * (xs[n / 2 - 1] + xs[n / 2]),
-    })
 }
 
 /// A trial run: its 1X and the trial unbalance it added (kg m at its angle), plane by plane
@@ -259,8 +248,8 @@ pub fn fit(
         .map(|p| TrialEffect {
             plane: p + 1,
             clear_speeds: clear[p],
-            median_amplitude_change: median_of(&mut amp_change[p]).unwrap_or(0.0),
-            median_phase_change_deg: median_of(&mut phase_change[p]).unwrap_or(0.0),
+            median_amplitude_change: crate::dsp::median(&mut amp_change[p]).unwrap_or(0.0),
+            median_phase_change_deg: crate::dsp::median(&mut phase_change[p]).unwrap_or(0.0),
             calibrating_share: calibrating[p] as f64 / clear[p].max(1) as f64,
             enough: 2 * calibrating[p] >= clear[p] && clear[p] > 0,
         })
@@ -406,7 +395,7 @@ mod tests {
         for noise in [1e-2, 5e-2] {
             let r = Rising::new(&run(&u, noise, &mut rng));
             let mut v: Vec<f64> = r.noise_var.clone();
-            let m = median_of(&mut v).unwrap().sqrt();
+            let m = crate::dsp::median(&mut v).unwrap().sqrt();
             // the resonance's own curvature adds a little where the noise is smallest
             assert!((m / noise - 1.0).abs() < 0.25, "{m} against {noise}");
         }

@@ -563,8 +563,8 @@ fn against_model(
             }
             CoefficientMismatch {
                 plane: p + 1,
-                median_magnitude_ratio: influence::median_of(&mut ratios).unwrap_or(f64::NAN),
-                median_phase_difference_deg: influence::median_of(&mut phases).unwrap_or(f64::NAN),
+                median_magnitude_ratio: crate::dsp::median(&mut ratios).unwrap_or(f64::NAN),
+                median_phase_difference_deg: crate::dsp::median(&mut phases).unwrap_or(f64::NAN),
                 rms_relative_difference: (sum2 / count.max(1) as f64).sqrt(),
                 max_relative_difference: worst,
                 max_relative_difference_rpm: worst_rpm,

@@ -306,14 +306,6 @@ fn with_ramp(toml_text: &str, ramp: &str) -> Result<(RigConfig, String), BlindEr
     Ok((parse(&text, "etc-prototype.toml")?, text))
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    Some(v[v.len() / 2])
-}
-
 /// The embedded nominal rigs of the cases: the free-free rotor and the two spin-ups.
 struct Rigs {
     hammer: RigConfig,

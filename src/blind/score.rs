@@ -41,7 +41,7 @@ pub(super) fn score(seed: u64, cases: Vec<CaseReport>, wall_time_s: f64) -> Blin
         .filter(|c| !named(c) && !c.confounded_with.contains(&c.class))
         .count();
     let named_right: Vec<&&CaseReport> = single.iter().filter(|c| named(c)).collect();
-    let shrink: Vec<f64> = named_right
+    let mut shrink: Vec<f64> = named_right
         .iter()
         .filter_map(
             |c| match (c.withheld_gap_before_pct, c.withheld_gap_after_pct) {
@@ -80,13 +80,13 @@ pub(super) fn score(seed: u64, cases: Vec<CaseReport>, wall_time_s: f64) -> Blin
         identifiable_single: single.len(),
         top1_accuracy: (!single.is_empty()).then(|| hits as f64 / single.len() as f64),
         undeclared_confusions: undeclared,
-        median_parameter_error: median(
-            named_right
+        median_parameter_error: crate::dsp::median(
+            &mut named_right
                 .iter()
                 .filter_map(|c| c.parameter_error)
-                .collect(),
+                .collect::<Vec<_>>(),
         ),
-        median_withheld_shrink: median(shrink),
+        median_withheld_shrink: crate::dsp::median(&mut shrink),
         no_effect_cases: no_effect.len(),
         none_rate: (!no_effect.is_empty()).then(|| {
             no_effect.iter().filter(|c| c.verdict == "none").count() as f64 / no_effect.len() as f64

@@ -201,10 +201,8 @@ pub fn hammer_gap(r: &HammerResults, band_hz: [f64; 2], d: &DiagnosisSection) ->
             if n < 4 {
                 continue;
             }
-            let median = |v: &mut Vec<f64>| {
-                v.sort_by(f64::total_cmp);
-                v[v.len() / 2]
-            };
+            // n >= 4: every median is there
+            let median = |v: &mut Vec<f64>| crate::dsp::median(v).unwrap_or(f64::NAN);
             let (m, p) = (median(&mut m_db), median(&mut p_db));
             // a median's standard error is about 1.25 times the mean's
             let sd_db = 1.25 * median(&mut sd) / (n as f64).sqrt();

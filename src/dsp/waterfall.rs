@@ -204,16 +204,6 @@ pub struct WaterfallBranch {
 /// Share of a frequency within which neighbouring humps belong to one branch.
 const BRANCH_GAP_SHARE: f64 = 0.03;
 
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// The branches of the humps `peaks` (`(speed rpm, Hz)`): humps sorted by frequency fall into
 /// one branch while each is within 3 % of the one before; a branch holds at least
 /// `min_points` humps (a line seen in a few rows is noise, not a mode).
@@ -239,12 +229,12 @@ pub fn branches(peaks: &[(f64, f64)], min_points: usize) -> Vec<WaterfallBranch>
         }
         let mut speeds: Vec<f64> = group.iter().map(|p| p.0).collect();
         let mut freqs: Vec<f64> = group.iter().map(|p| p.1).collect();
-        let freq_hz = median(&mut freqs);
+        let freq_hz = super::median(&mut freqs).unwrap_or(f64::NAN);
         let mut dev: Vec<f64> = freqs.iter().map(|f| (f - freq_hz).abs()).collect();
         out.push(WaterfallBranch {
-            speed_rpm: median(&mut speeds),
+            speed_rpm: super::median(&mut speeds).unwrap_or(f64::NAN),
             freq_hz,
-            scatter_hz: 1.4826 * median(&mut dev),
+            scatter_hz: 1.4826 * super::median(&mut dev).unwrap_or(f64::NAN),
             points: group.len(),
         });
     }
