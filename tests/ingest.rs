@@ -136,12 +136,29 @@ fn one_nan_in_an_accepted_hit_rejects_that_hit_and_reaches_no_result_or_export()
         .chain([dir.path().join("frf.uff")])
     {
         // no value is NaN or infinite (a rejection's reason may say "NaN" in words)
-        let text = std::fs::read_to_string(&f).unwrap().to_lowercase();
-        let unquoted: String = text.split('"').step_by(2).collect::<Vec<_>>().join(" ");
-        let bad = unquoted
-            .split(|c: char| c == ',' || c.is_whitespace())
-            .filter(|v| ["nan", "inf", "-inf", "+inf", "infinity"].contains(v))
-            .count();
+        let not_finite = |v: &str| {
+            ["nan", "inf", "-inf", "+inf", "infinity"].contains(&v.trim().to_lowercase().as_str())
+        };
+        let bad = match f.extension().is_some_and(|e| e == "csv") {
+            true => {
+                let mut r = csv::Reader::from_path(&f).unwrap();
+                let reason = r.headers().unwrap().iter().position(|h| h == "reason");
+                r.records()
+                    .map(|rec| {
+                        let rec = rec.unwrap();
+                        rec.iter()
+                            .enumerate()
+                            .filter(|(i, v)| Some(*i) != reason && not_finite(v))
+                            .count()
+                    })
+                    .sum::<usize>()
+            }
+            false => std::fs::read_to_string(&f)
+                .unwrap()
+                .split_whitespace()
+                .filter(|v| not_finite(v))
+                .count(),
+        };
         assert_eq!(bad, 0, "{}", f.display());
     }
 }
