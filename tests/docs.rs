@@ -1,5 +1,5 @@
-//! Every field of every command's `--json` output is named (in backquotes) on the command's
-//! docs page: the reference pages are checked against what the binary prints.
+//! Every option of every command and every field of its `--json` output is named on the
+//! command's docs page: the reference pages are checked against what the binary prints.
 
 use serde_json::Value;
 use std::collections::BTreeSet;
@@ -111,6 +111,58 @@ fn every_json_field_is_named_on_its_commands_page() {
             "spinrig {}: {} fields, {} not named",
             args.join(" "),
             found.len(),
+            missing.len()
+        );
+        if !missing.is_empty() {
+            unnamed.push(format!("docs/commands/{page}.md lacks {missing:?}"));
+        }
+    }
+    assert!(unnamed.is_empty(), "{unnamed:#?}");
+}
+
+#[test]
+fn every_option_is_named_on_its_commands_page() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut unnamed = Vec::new();
+    for page in [
+        "predict", "simulate", "replay", "accept", "export", "diagnose", "balance", "run",
+        "recover",
+    ] {
+        let help = spinrig().args([page, "--help"]).output().unwrap();
+        assert!(help.status.success());
+        let help = String::from_utf8_lossy(&help.stdout).into_owned();
+        let mut text =
+            std::fs::read_to_string(repo.join(format!("docs/commands/{page}.md"))).unwrap();
+        if page == "diagnose" {
+            text += &std::fs::read_to_string(repo.join("docs/diagnose.md")).unwrap();
+        }
+        // the long names clap lists at the start of its option lines
+        let options: BTreeSet<String> = help
+            .lines()
+            .filter_map(|l| {
+                let l = l.trim_start();
+                let l = l
+                    .strip_prefix('-')
+                    .filter(|r| !r.starts_with('-'))
+                    .map_or(l, |r| r.split_once(", ").map_or(l, |(_, long)| long));
+                l.strip_prefix("--")
+            })
+            .map(|l| {
+                let name: String = l
+                    .chars()
+                    .take_while(|c| c.is_ascii_alphanumeric() || *c == '-')
+                    .collect();
+                format!("--{name}")
+            })
+            .filter(|o| o != "--help" && o != "--")
+            .collect();
+        let missing: Vec<_> = options
+            .iter()
+            .filter(|o| !text.contains(o.as_str()))
+            .collect();
+        println!(
+            "spinrig {page}: {} options, {} not named",
+            options.len(),
             missing.len()
         );
         if !missing.is_empty() {
