@@ -183,15 +183,16 @@ impl OrderTracker {
         let mut rot = C64::from_polar(1.0, -theta0);
         let mut step = C64::from_polar(1.0, -step0);
         let change = C64::from_polar(1.0, -step_change);
-        // renormalise the phasors now and then so rounding does not grow
-        let mut since_norm = 0;
-        let direct = self.settings.orders == [1, 2];
-        for &x in self.samples.range(lo..hi) {
-            let x = f64::from(x);
-            if direct {
-                self.sums[0] += rot * x;
-                self.sums[1] += rot * rot * x;
-            } else {
+        if self.settings.orders == [1, 2] {
+            let (one, two) =
+                demodulate_1x_2x(&self.samples.make_contiguous()[lo..hi], rot, step, change);
+            self.sums[0] = one;
+            self.sums[1] = two;
+        } else {
+            // renormalise the phasors now and then so rounding does not grow
+            let mut since_norm = 0;
+            for &x in self.samples.range(lo..hi) {
+                let x = f64::from(x);
                 let mut p = rot;
                 for order in 1..=max_order {
                     if let Some(i) = self.settings.orders.iter().position(|&o| o == order) {
@@ -199,14 +200,14 @@ impl OrderTracker {
                     }
                     p *= rot;
                 }
-            }
-            rot *= step;
-            step *= change;
-            since_norm += 1;
-            if since_norm == 256 {
-                since_norm = 0;
-                rot /= rot.norm();
-                step /= step.norm();
+                rot *= step;
+                step *= change;
+                since_norm += 1;
+                if since_norm == 256 {
+                    since_norm = 0;
+                    rot /= rot.norm();
+                    step /= step.norm();
+                }
             }
         }
         let n = (hi - lo) as f64;
@@ -238,6 +239,50 @@ impl OrderTracker {
             self.first_index += n as u64;
         }
     }
+}
+
+/// The sums of `x_i r_i` and `x_i r_i^2` over `xs`, where the phasor of sample `i` is
+/// `r_i = rot step^i change^(i(i-1)/2)` (the recurrence `r_{i+1} = r_i s_i`,
+/// `s_{i+1} = s_i change`). Four samples apart the recurrence is of the same form (`r` times
+/// `s_i^4 change^6`, that factor times `change^16`), so four interleaved lanes run it: each
+/// multiplication waits on its own lane only.
+fn demodulate_1x_2x(xs: &[f32], rot: C64, step: C64, change: C64) -> (C64, C64) {
+    const LANES: usize = 4;
+    let zero = C64::new(0.0, 0.0);
+    let (mut r, mut big) = ([zero; LANES], [zero; LANES]);
+    let (mut r_i, mut s_i) = (rot, step);
+    for j in 0..LANES {
+        r[j] = r_i;
+        big[j] = s_i.powu(LANES as u32) * change.powu((LANES * (LANES - 1) / 2) as u32);
+        r_i *= s_i;
+        s_i *= change;
+    }
+    let big_change = change.powu((LANES * LANES) as u32);
+    let (mut one, mut two) = ([zero; LANES], [zero; LANES]);
+    let chunks = xs.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for (k, c) in chunks.enumerate() {
+        for j in 0..LANES {
+            let x = f64::from(c[j]);
+            one[j] += r[j] * x;
+            two[j] += r[j] * r[j] * x;
+            r[j] *= big[j];
+            big[j] *= big_change;
+        }
+        // renormalise the phasors now and then so rounding does not grow
+        if k % 64 == 63 {
+            for j in 0..LANES {
+                r[j] /= r[j].norm();
+                big[j] /= big[j].norm();
+            }
+        }
+    }
+    for (j, &x) in rest.iter().enumerate() {
+        let x = f64::from(x);
+        one[j] += r[j] * x;
+        two[j] += r[j] * r[j] * x;
+    }
+    (one.iter().sum(), two.iter().sum())
 }
 
 /// Least-squares `pulse = a + b x + q x^2`, `x = t - tm` over edges: `(a, b, q, tm)`.
@@ -328,5 +373,26 @@ mod tests {
                 "{p:?}"
             );
         }
+    }
+
+    /// The four-lane recurrence against the phase in closed form, `theta_i = theta_0 +
+    /// i s_0 + i(i-1)/2 c`, on a length that is not a multiple of four.
+    #[test]
+    fn the_lanes_give_the_closed_form_sums() {
+        let (theta0, s0, c) = (0.3, 0.021, 3e-7);
+        let xs: Vec<f32> = (0..10_003)
+            .map(|i| ((i as f32) * 0.37).sin() + 0.25)
+            .collect();
+        let phasor = |a: f64| C64::from_polar(1.0, -a);
+        let (one, two) = demodulate_1x_2x(&xs, phasor(theta0), phasor(s0), phasor(c));
+        let (mut e1, mut e2) = (C64::new(0.0, 0.0), C64::new(0.0, 0.0));
+        for (i, &x) in xs.iter().enumerate() {
+            let i = i as f64;
+            let theta = theta0 + i * s0 + 0.5 * i * (i - 1.0) * c;
+            e1 += phasor(theta) * f64::from(x);
+            e2 += phasor(2.0 * theta) * f64::from(x);
+        }
+        assert!((one - e1).norm() < 1e-9 * e1.norm(), "{one} vs {e1}");
+        assert!((two - e2).norm() < 1e-9 * e2.norm(), "{two} vs {e2}");
     }
 }
