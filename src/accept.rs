@@ -194,7 +194,6 @@ impl AcceptReport {
     /// `quick-junit` 0.8, whose `skipped` attribute on `<testsuites>` the JUnit schema that
     /// Jenkins publishes does not allow; this output validates against it.
     pub fn junit(&self) -> String {
-        let esc = |t: &str| xml_attribute(t);
         let mut s = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
         let failures = self.checks.iter().filter(|c| !c.passed).count();
         let _ = writeln!(
@@ -207,7 +206,7 @@ impl AcceptReport {
             let _ = writeln!(
                 s,
                 "  <testsuite name=\"{}\" tests=\"{}\" failures=\"{}\">",
-                esc(&f.file),
+                xml_attribute(&f.file),
                 f.checks,
                 f.failed
             );
@@ -215,8 +214,8 @@ impl AcceptReport {
                 let _ = write!(
                     s,
                     "    <testcase classname=\"spinrig.accept.{}\" name=\"{}\"",
-                    esc(&f.test),
-                    esc(&c.name)
+                    xml_attribute(&f.test),
+                    xml_attribute(&c.name)
                 );
                 if c.passed {
                     let _ = writeln!(s, "/>");
@@ -224,7 +223,7 @@ impl AcceptReport {
                     let _ = writeln!(
                         s,
                         ">\n      <failure message=\"{}\"/>\n    </testcase>",
-                        esc(&c.detail)
+                        xml_attribute(&c.detail)
                     );
                 }
             }
@@ -234,8 +233,8 @@ impl AcceptReport {
             let _ = writeln!(
                 s,
                 "  <testsuite name=\"{}\" tests=\"1\" errors=\"1\">\n    <testcase classname=\"spinrig.accept\" name=\"analysable\">\n      <error message=\"{}\"/>\n    </testcase>\n  </testsuite>",
-                esc(&n.file),
-                esc(&n.message)
+                xml_attribute(&n.file),
+                xml_attribute(&n.message)
             );
         }
         s.push_str("</testsuites>\n");

@@ -158,8 +158,9 @@ fn simulate_refuses_a_bad_effect_and_a_bad_override_with_exit_2() {
 
 #[test]
 fn long_work_draws_no_progress_when_stderr_is_not_a_terminal() {
-    // the bar is for a person at a terminal (a tmux capture is in the note): piped,
-    // as under CI, a pipeline or systemd, a successful run writes nothing on stderr
+    // piped, as under CI, a pipeline or systemd, a successful run writes nothing on stderr:
+    // no bar and no blind case's own logs (the bar's terminal rule itself is seen in a tmux
+    // capture, in the note: indicatif also hides a bar off a terminal)
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("h.mcap");
     let o = spinrig()

@@ -572,9 +572,7 @@ pub fn apply_overrides(
                             *a.get_mut(i).ok_or_else(|| no_entry(i))? = table;
                         }
                         toml_edit::Item::Value(toml_edit::Value::Array(a)) => {
-                            a.get_mut(i)
-                                .ok_or_else(|| no_entry(i))
-                                .map(|v| *v = value)?;
+                            *a.get_mut(i).ok_or_else(|| no_entry(i))? = value;
                         }
                         _ => return Err(no_entry(i)),
                     }

@@ -158,7 +158,7 @@ impl TachoProcessor {
                 // limit; the samples before the next of them are passed over in one scan.
                 let end = match self.dropout_index {
                     Some(d) if !self.edges.is_empty() => {
-                        usize::try_from((d + 1).saturating_sub(first))
+                        usize::try_from(d.saturating_add(1).saturating_sub(first))
                             .map_or(n, |e| e.min(n))
                             .max(k)
                     }

@@ -445,13 +445,17 @@ pub(super) fn balance_of(
             }
             let inv = a.try_inverse()?;
             let u = &inv * b;
-            let res: f64 = rows
+            let residuals: Vec<C64> = rows
                 .iter()
                 .map(|(h, x)| {
-                    let g = basis(h);
-                    (x - g.iter().zip(u.iter()).map(|(p, q)| p * q).sum::<C64>()).norm_sqr()
+                    x - basis(h)
+                        .iter()
+                        .zip(u.iter())
+                        .map(|(p, q)| p * q)
+                        .sum::<C64>()
                 })
-                .sum();
+                .collect();
+            let res: f64 = residuals.iter().map(|e| e.norm_sqr()).sum();
             let sigma2 = res / (rows.len() as f64 - k as f64).max(1.0);
             let std = (0..k)
                 .map(|i| (sigma2 * inv[(i, i)].re.abs()).sqrt())
@@ -459,14 +463,7 @@ pub(super) fn balance_of(
             // residuals that follow each other (the ramp's transient, the model's own error) tell
             // less than as many independent ones: the variance widened by (1 + r) / (1 - r), r the
             // residuals' correlation from one point to the next
-            let residual = |(h, x): &(&[C64], C64)| {
-                let g = basis(h);
-                x - g.iter().zip(u.iter()).map(|(p, q)| p * q).sum::<C64>()
-            };
-            let lag: f64 = rows
-                .windows(2)
-                .map(|w| (residual(&w[0]) * residual(&w[1]).conj()).re)
-                .sum();
+            let lag: f64 = residuals.windows(2).map(|w| (w[0] * w[1].conj()).re).sum();
             let r = (lag / res.max(f64::MIN_POSITIVE)).clamp(0.0, MAX_RESIDUAL_CORRELATION);
             Some((
                 u.iter().copied().collect(),
@@ -474,10 +471,14 @@ pub(super) fn balance_of(
                 ((1.0 + r) / (1.0 - r)).sqrt(),
             ))
         };
-    let two = solve(&|h: &[C64]| h.to_vec(), planes);
+    // (the fit, its independent-residual spread, that spread widened)
+    let two = solve(&|h: &[C64]| h.to_vec(), planes).map(|(u, std, widen)| {
+        let wide: Vec<f64> = std.iter().map(|s| s * widen).collect();
+        (u, std, wide)
+    });
     // the two-plane fit whatever it tells, for a balancing: a couple needs both planes
     let (two_plane_unbalance, two_plane_std) = match (&two, planes > 1) {
-        (Some((u, std, widen)), true) => (u.clone(), std.iter().map(|s| s * widen).collect()),
+        (Some((u, _, wide)), true) => (u.clone(), wide.clone()),
         _ => (Vec::new(), Vec::new()),
     };
     let identified = |u: &[C64], std: &[f64]| {
@@ -485,11 +486,7 @@ pub(super) fn balance_of(
     };
     // whether the planes are told apart is judged on the independent-residual spread, as tuned
     let (unbalance, std, fit) = match two {
-        Some((u, std, widen)) if planes > 1 && identified(&u, &std) => (
-            u,
-            std.iter().map(|s| s * widen).collect::<Vec<_>>(),
-            "two planes",
-        ),
+        Some((u, std, wide)) if planes > 1 && identified(&u, &std) => (u, wide, "two planes"),
         _ => {
             // one complex scale on the design arrangement (equal amounts, in phase)
             let d = &m.design_unbalance;
@@ -503,10 +500,9 @@ pub(super) fn balance_of(
                 &|h: &[C64]| vec![h.iter().zip(&shape).map(|(a, b)| a * b).sum()],
                 1,
             )?;
-            let std = [std[0] * widen];
             let fit = if planes > 1 { "static" } else { "one plane" };
             // the scale's error shared in the design arrangement
-            let std = shape.iter().map(|x| x.norm() * std[0]).collect();
+            let std = shape.iter().map(|x| x.norm() * (std[0] * widen)).collect();
             (shape.iter().map(|x| x * s[0]).collect(), std, fit)
         }
     };

@@ -82,7 +82,7 @@ fn gap_entries(
 
 /// Diagnoses `sessions` against their nominal models.
 pub fn diagnose(sessions: &[MeasuredSession]) -> Result<Diagnosis, DiagnoseError> {
-    diagnose_with(sessions, &Baseline::new(sessions)?)
+    diagnose_watched(sessions, &crate::progress::Unwatched)
 }
 
 /// `diagnose`, telling `progress` of every model evaluation (their number is not known in
