@@ -431,11 +431,13 @@ pub(super) fn balance_of(
     // (the parameters, their standard deviations as if the residuals were independent, and
     // the factor that widens those for the residuals' correlation)
     let solve =
-        |basis: &dyn Fn(&[C64]) -> Vec<C64>, k: usize| -> Option<(Vec<C64>, Vec<f64>, f64)> {
+        |basis: &dyn Fn(&[C64], &mut [C64]), k: usize| -> Option<(Vec<C64>, Vec<f64>, f64)> {
+            // one basis row, reused: this runs at every waterfall row over the whole cut
+            let mut g = vec![C64::new(0.0, 0.0); k];
             let mut a = nalgebra::DMatrix::<C64>::zeros(k, k);
             let mut b = nalgebra::DVector::<C64>::zeros(k);
             for (h, x) in &rows {
-                let g = basis(h);
+                basis(h, &mut g);
                 for i in 0..k {
                     for j in 0..k {
                         a[(i, j)] += g[i].conj() * g[j];
@@ -445,17 +447,18 @@ pub(super) fn balance_of(
             }
             let inv = a.try_inverse()?;
             let u = &inv * b;
-            let residuals: Vec<C64> = rows
-                .iter()
-                .map(|(h, x)| {
-                    x - basis(h)
-                        .iter()
-                        .zip(u.iter())
-                        .map(|(p, q)| p * q)
-                        .sum::<C64>()
-                })
-                .collect();
-            let res: f64 = residuals.iter().map(|e| e.norm_sqr()).sum();
+            // the residuals' sum of squares and their lag-one sum, in one pass
+            let (mut res, mut lag) = (0.0, 0.0);
+            let mut previous: Option<C64> = None;
+            for (h, x) in &rows {
+                basis(h, &mut g);
+                let e = x - g.iter().zip(u.iter()).map(|(p, q)| p * q).sum::<C64>();
+                res += e.norm_sqr();
+                if let Some(p) = previous {
+                    lag += (p * e.conj()).re;
+                }
+                previous = Some(e);
+            }
             let sigma2 = res / (rows.len() as f64 - k as f64).max(1.0);
             let std = (0..k)
                 .map(|i| (sigma2 * inv[(i, i)].re.abs()).sqrt())
@@ -463,7 +466,6 @@ pub(super) fn balance_of(
             // residuals that follow each other (the ramp's transient, the model's own error) tell
             // less than as many independent ones: the variance widened by (1 + r) / (1 - r), r the
             // residuals' correlation from one point to the next
-            let lag: f64 = residuals.windows(2).map(|w| (w[0] * w[1].conj()).re).sum();
             let r = (lag / res.max(f64::MIN_POSITIVE)).clamp(0.0, MAX_RESIDUAL_CORRELATION);
             Some((
                 u.iter().copied().collect(),
@@ -472,10 +474,11 @@ pub(super) fn balance_of(
             ))
         };
     // (the fit, its independent-residual spread, that spread widened)
-    let two = solve(&|h: &[C64]| h.to_vec(), planes).map(|(u, std, widen)| {
-        let wide: Vec<f64> = std.iter().map(|s| s * widen).collect();
-        (u, std, wide)
-    });
+    let two =
+        solve(&|h: &[C64], g: &mut [C64]| g.copy_from_slice(h), planes).map(|(u, std, widen)| {
+            let wide: Vec<f64> = std.iter().map(|s| s * widen).collect();
+            (u, std, wide)
+        });
     // the two-plane fit whatever it tells, for a balancing: a couple needs both planes
     let (two_plane_unbalance, two_plane_std) = match (&two, planes > 1) {
         (Some((u, _, wide)), true) => (u.clone(), wide.clone()),
@@ -497,7 +500,7 @@ pub(super) fn balance_of(
                 .max(f64::MIN_POSITIVE);
             let shape: Vec<C64> = d.iter().map(|x| x / total).collect();
             let (s, std, widen) = solve(
-                &|h: &[C64]| vec![h.iter().zip(&shape).map(|(a, b)| a * b).sum()],
+                &|h: &[C64], g: &mut [C64]| g[0] = h.iter().zip(&shape).map(|(a, b)| a * b).sum(),
                 1,
             )?;
             let fit = if planes > 1 { "static" } else { "one plane" };
