@@ -254,7 +254,7 @@ impl TachoProcessor {
             self.edges.pop_front();
         }
         if self.edges.len() == s.fit_edges
-            && let Some(e) = fit_speed(&self.edges, s.pulses_per_rev)
+            && let Some(e) = fit_speed(self.edges.make_contiguous(), s.pulses_per_rev)
         {
             speeds.push(e);
         }
@@ -263,19 +263,28 @@ impl TachoProcessor {
 
 /// Quadratic least-squares fit of shaft phase (pulse count) against edge time, exact for a
 /// constant acceleration; the speed at the window's mean time.
-fn fit_speed(edges: &VecDeque<(f64, f64)>, pulses_per_rev: u32) -> Option<SpeedEstimate> {
+fn fit_speed(edges: &[(f64, f64)], pulses_per_rev: u32) -> Option<SpeedEstimate> {
     let n = edges.len() as f64;
     let c = edges.iter().map(|e| e.0).sum::<f64>() / n;
     let t0 = edges.iter().map(|e| e.1).sum::<f64>() / n;
-    // count - c = a + b x + q x^2 with x = t - t0 (s)
-    let mut m = nalgebra::Matrix3::<f64>::zeros();
-    let mut r = nalgebra::Vector3::<f64>::zeros();
+    // count - c = a + b x + q x^2 with x = t - t0 (s): the normal equations' sums of
+    // (1, x, x^2) (1, x, x^2)^T and (1, x, x^2) (count - c), term by term
+    let (mut s1, mut s2, mut s3, mut s4) = (0.0, 0.0, 0.0, 0.0);
+    let (mut r0, mut r1, mut r2) = (0.0, 0.0, 0.0);
     for &(k, t) in edges {
         let x = t - t0;
-        let row = nalgebra::Vector3::new(1.0, x, x * x);
-        m += row * row.transpose();
-        r += row * (k - c);
+        let xx = x * x;
+        let y = k - c;
+        s1 += x;
+        s2 += xx;
+        s3 += x * xx;
+        s4 += xx * xx;
+        r0 += y;
+        r1 += x * y;
+        r2 += xx * y;
     }
+    let m = nalgebra::Matrix3::new(n, s1, s2, s1, s2, s3, s2, s3, s4);
+    let r = nalgebra::Vector3::new(r0, r1, r2);
     let inv = m.try_inverse()?;
     let p = inv * r;
     let residual: f64 = edges
