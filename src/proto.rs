@@ -61,14 +61,12 @@ fn fast_sample_block(mut buf: &[u8]) -> Option<Result<SampleBlock, prost::Decode
             (5, 0) => block.t0_ns = varint(&mut buf)?,
             (6, 2) if !seen_samples => {
                 seen_samples = true;
-                let data = bytes(&mut buf)?;
-                if data.len() % 4 != 0 {
+                let (words, rest) = bytes(&mut buf)?.as_chunks::<4>();
+                if !rest.is_empty() {
                     return None;
                 }
-                block.samples = data
-                    .chunks_exact(4)
-                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                    .collect();
+                // fixed-size words: the compiler makes this a vector copy
+                block.samples = words.iter().map(|&w| f32::from_le_bytes(w)).collect();
             }
             _ => return None,
         }

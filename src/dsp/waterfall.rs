@@ -124,7 +124,9 @@ impl Waterfall {
             freq_step_hz: self.freq_step_hz(),
             amplitude: self.output[..self.bins]
                 .iter()
-                .map(|c| (c.norm() * self.gain) as f32)
+                // |c| without hypot's guard against overflow, which these magnitudes never
+                // need (hypot is several times slower)
+                .map(|c| (c.norm_sqr().sqrt() * self.gain) as f32)
                 .collect(),
         })
     }
