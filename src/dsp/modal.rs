@@ -71,14 +71,32 @@ impl PeakEvidence<'_> {
 /// all a session keeps of each hit for the evidence.
 pub fn own_peak_near(bins: usize, frf_norm: impl Fn(usize) -> Option<f64>) -> Vec<bool> {
     let norms: Vec<Option<f64>> = (0..bins).map(frf_norm).collect();
+    // a sliding maximum: the window's candidates in falling order, the last of equals kept
+    // (as `Iterator::max_by` keeps it), so each bin enters and leaves once
+    let mut window = std::collections::VecDeque::with_capacity(2 * REPEAT_SEARCH_BINS + 1);
+    let mut entered = 0;
     (0..bins)
         .map(|k| {
-            let lo = k.saturating_sub(REPEAT_SEARCH_BINS);
             let hi = (k + REPEAT_SEARCH_BINS).min(bins.saturating_sub(1));
-            (lo..=hi)
-                .filter_map(|j| norms[j].map(|h| (j, h)))
-                .max_by(|a, b| a.1.total_cmp(&b.1))
-                .is_some_and(|(j, _)| j.abs_diff(k) <= REPEAT_TOLERANCE_BINS)
+            while entered <= hi {
+                if let Some(h) = norms[entered] {
+                    while window
+                        .back()
+                        .is_some_and(|&(_, b): &(usize, f64)| b.total_cmp(&h).is_le())
+                    {
+                        window.pop_back();
+                    }
+                    window.push_back((entered, h));
+                }
+                entered += 1;
+            }
+            let lo = k.saturating_sub(REPEAT_SEARCH_BINS);
+            while window.front().is_some_and(|&(j, _)| j < lo) {
+                window.pop_front();
+            }
+            window
+                .front()
+                .is_some_and(|&(j, _)| j.abs_diff(k) <= REPEAT_TOLERANCE_BINS)
         })
         .collect()
 }
@@ -229,6 +247,43 @@ pub fn identify_measured(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The definition, bin by bin: the window's last largest magnitude within the tolerance.
+    fn own_peak_near_by_definition(norms: &[Option<f64>]) -> Vec<bool> {
+        let bins = norms.len();
+        (0..bins)
+            .map(|k| {
+                let lo = k.saturating_sub(REPEAT_SEARCH_BINS);
+                let hi = (k + REPEAT_SEARCH_BINS).min(bins - 1);
+                (lo..=hi)
+                    .filter_map(|j| norms[j].map(|h| (j, h)))
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .is_some_and(|(j, _)| j.abs_diff(k) <= REPEAT_TOLERANCE_BINS)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_sliding_peak_search_is_the_definition() {
+        // coarse levels make ties, gaps make windows with few or no values
+        let mut state = 12345u64;
+        for bins in [0, 1, 2, 5, 13, 14, 40, 300] {
+            for _ in 0..20 {
+                let norms: Vec<Option<f64>> = (0..bins)
+                    .map(|_| {
+                        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                        let r = (state >> 33) % 8;
+                        (r != 0).then_some(r as f64)
+                    })
+                    .collect();
+                assert_eq!(
+                    own_peak_near(bins, |k| norms[k]),
+                    own_peak_near_by_definition(&norms),
+                    "{norms:?}"
+                );
+            }
+        }
+    }
 
     /// A peak is kept only where the data support it: a noise maximum in a dip (unusable
     /// bins) and a peak that no single hit repeats are dropped; a real mode stays.
