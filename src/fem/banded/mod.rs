@@ -172,13 +172,18 @@ impl BandPencil {
         if n < 8 || m.ncols() != n || k.shape() != (n, n) {
             return None;
         }
-        let order = reverse_cuthill_mckee(k, m);
+        let adjacency = pattern(k, m);
+        let order = reverse_cuthill_mckee(&adjacency);
         let mut position = vec![0; n];
         for (new, &old) in order.iter().enumerate() {
             position[old] = new;
         }
         let mut b = 0;
-        for_each_nonzero(k, m, |i, j| b = b.max(position[i].abs_diff(position[j])));
+        for (i, neighbours) in adjacency.iter().enumerate() {
+            for &j in neighbours {
+                b = b.max(position[i].abs_diff(position[j]));
+            }
+        }
         if b as f64 > MAX_BAND_SHARE * n as f64 {
             return None;
         }
@@ -302,21 +307,34 @@ fn for_each_nonzero(k: &DMatrix<f64>, m: &DMatrix<f64>, mut f: impl FnMut(usize,
         .as_slice()
         .chunks_exact(n)
         .zip(m.as_slice().chunks_exact(n));
+    // FE matrices are mostly zeros: runs of them are passed over a chunk at a time
+    const LANES: usize = 8;
     for (j, (kc, mc)) in columns.enumerate() {
-        for (i, (&kij, &mij)) in kc.iter().zip(mc).enumerate() {
-            if kij != 0.0 || mij != 0.0 {
-                f(i, j);
+        for (start, (kk, mm)) in kc
+            .chunks(LANES)
+            .zip(mc.chunks(LANES))
+            .enumerate()
+            .map(|(c, pair)| (c * LANES, pair))
+        {
+            let any = kk
+                .iter()
+                .zip(mm)
+                .fold(false, |any, (&kij, &mij)| any | (kij != 0.0) | (mij != 0.0));
+            if !any {
+                continue;
+            }
+            for (i, (&kij, &mij)) in kk.iter().zip(mm).enumerate() {
+                if kij != 0.0 || mij != 0.0 {
+                    f(start + i, j);
+                }
             }
         }
     }
 }
 
-/// A DOF order with a narrow band: reverse Cuthill-McKee on the pattern of `K + M`, each
-/// connected part started from a node of least degree.
-fn reverse_cuthill_mckee(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Vec<usize> {
-    let n = m.nrows();
-    // the symmetric pattern
-    let mut adjacency: Vec<Vec<usize>> = vec![Vec::new(); n];
+/// The symmetric pattern of `K + M` off the diagonal: each DOF's neighbours, ascending.
+fn pattern(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Vec<Vec<usize>> {
+    let mut adjacency: Vec<Vec<usize>> = vec![Vec::new(); m.nrows()];
     for_each_nonzero(k, m, |i, j| {
         if i != j {
             adjacency[i].push(j);
@@ -327,6 +345,13 @@ fn reverse_cuthill_mckee(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Vec<usize> {
         a.sort_unstable();
         a.dedup();
     }
+    adjacency
+}
+
+/// A DOF order with a narrow band: reverse Cuthill-McKee on the pattern (`pattern`), each
+/// connected part started from a node of least degree.
+fn reverse_cuthill_mckee(adjacency: &[Vec<usize>]) -> Vec<usize> {
+    let n = adjacency.len();
     let mut seen = vec![false; n];
     let mut order = Vec::with_capacity(n);
     while order.len() < n {
@@ -336,7 +361,7 @@ fn reverse_cuthill_mckee(k: &DMatrix<f64>, m: &DMatrix<f64>) -> Vec<usize> {
         else {
             break;
         };
-        let start = pseudo_peripheral(lowest, &adjacency, &seen);
+        let start = pseudo_peripheral(lowest, adjacency, &seen);
         seen[start] = true;
         let mut head = order.len();
         order.push(start);
