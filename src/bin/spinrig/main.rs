@@ -91,7 +91,22 @@ fn init_logging(cli: &Cli) {
     }
 }
 
+/// glibc's malloc grows a thread's heap by what is asked plus 128 kB, and gives back what is
+/// freed at its top: a replay's reader thread, whose sample blocks the analysis frees on
+/// another thread, then grows and shrinks its heap page by page, each step a system call, a
+/// TLB shootdown across the cores and fresh pages to fault in. Growing it 4 MB at a time took
+/// a fifth off a hammer replay's time after its set-up, at a few MB of resident memory.
+fn tune_allocator() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt sets one of glibc malloc's parameters; it is called before any other
+    // thread exists, and a refusal (return 0) only leaves the default in place
+    unsafe {
+        libc::mallopt(libc::M_TOP_PAD, 4 << 20);
+    }
+}
+
 fn main() -> ExitCode {
+    tune_allocator();
     let cli = Cli::parse();
     init_logging(&cli);
     let result = match &cli.command {
