@@ -20,19 +20,26 @@ pub enum ChannelRole {
 /// Lanes of the scans below: wide enough for the compiler to vectorise them.
 const LANES: usize = 16;
 
+/// The index of the first of `samples` that meets `pred`: chunks of `LANES` tested whole
+/// first, in the form the compiler vectorises, and only the chunk that holds it one by one.
+pub fn first_where<T: Copy>(samples: &[T], pred: impl Fn(T) -> bool) -> Option<usize> {
+    let mut chunks = samples.chunks_exact(LANES);
+    let mut start = 0;
+    for c in chunks.by_ref() {
+        if c.iter().fold(false, |any, &v| any | pred(v)) {
+            return c.iter().position(|&v| pred(v)).map(|k| start + k);
+        }
+        start += LANES;
+    }
+    let rest = chunks.remainder();
+    rest.iter().position(|&v| pred(v)).map(|k| start + k)
+}
+
 /// Whether every sample is finite (no NaN, no infinity).
 pub fn all_finite(samples: &[f32]) -> bool {
     // an exponent of all ones is an infinity or a NaN
     const EXPONENT: u32 = 0x7f80_0000;
-    let mut chunks = samples.chunks_exact(LANES);
-    for c in chunks.by_ref() {
-        if c.iter()
-            .fold(false, |any, x| any | (x.to_bits() & EXPONENT == EXPONENT))
-        {
-            return false;
-        }
-    }
-    chunks.remainder().iter().all(|x| x.is_finite())
+    first_where(samples, |x: f32| x.to_bits() & EXPONENT == EXPONENT).is_none()
 }
 
 /// The least and the greatest sample, when every sample is finite (`None` otherwise, and for
@@ -169,6 +176,28 @@ pub type Tallies = BTreeMap<String, ChannelTally>;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_chunked_search_finds_the_first_sample_as_a_plain_scan_does() {
+        for len in [0, 1, 15, 16, 17, 40, 100] {
+            for at in 0..len {
+                for second in [None, Some(at + 1), Some(at + 17)] {
+                    let mut xs = vec![0.5f32; len];
+                    xs[at] = 2.0;
+                    if let Some(b) = second.filter(|&b| b < len) {
+                        xs[b] = 3.0;
+                    }
+                    let plain = xs.iter().position(|&v| f64::from(v) >= 1.0);
+                    assert_eq!(
+                        first_where(&xs, |v| f64::from(v) >= 1.0),
+                        plain,
+                        "{len} {at}"
+                    );
+                }
+            }
+            assert_eq!(first_where(&vec![f32::NAN; len], |v| v >= 1.0), None);
+        }
+    }
 
     #[test]
     fn a_non_finite_sample_is_found_wherever_it_is() {

@@ -647,7 +647,6 @@ mod tests {
             "daq.sample_rate_hz=25600".to_string(),
         ];
         let out = super::apply_overrides(text, std::path::Path::new("x.toml"), &o).unwrap();
-        println!("{out}");
         assert_eq!(
             out,
             "# the bench\n[rig]\nname = \"b\" # its name\nmax_speed_rpm = 150000.0\n\n\

@@ -8,6 +8,8 @@
 //! from the pretrigger) is a second hit. A smooth pulse, however long (soft tips), falls below
 //! 1 % once and stays there, so it raises no alarm; a bounce of 5 % is caught.
 
+use crate::signal::first_where;
+
 /// What the trigger needs to know.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TriggerSettings {
@@ -166,7 +168,7 @@ impl HitTrigger {
             let held = self.pre_force.len();
             let mut from = i;
             if !self.armed {
-                match first_where(&force[i..n], |f| f.abs() < 0.5 * s.level_n) {
+                match first_where(&force[i..n], |v| f64::from(v).abs() < 0.5 * s.level_n) {
                     Some(k) => {
                         self.armed = true;
                         from += k;
@@ -176,7 +178,8 @@ impl HitTrigger {
             }
             // armed: the first sample at the level with a full pretrigger history behind it
             let from = from.max((i + p).saturating_sub(held)).min(n);
-            let fired = first_where(&force[from..n], |f| f >= s.level_n).map(|k| from + k);
+            let fired =
+                first_where(&force[from..n], |v| f64::from(v) >= s.level_n).map(|k| from + k);
             let end = fired.unwrap_or(n);
             keep_last(&mut self.pre_force, &force[i..end], p);
             keep_last(&mut self.pre_response, &response[i..end], p);
@@ -207,27 +210,6 @@ impl HitTrigger {
             i = j + 1;
         }
     }
-}
-
-/// The index of the first sample that meets `pred`: chunks tested whole first, in the form
-/// the compiler vectorises, and only the chunk that holds it sample by sample.
-fn first_where(samples: &[f32], pred: impl Fn(f64) -> bool) -> Option<usize> {
-    const LANES: usize = 16;
-    let mut chunks = samples.chunks_exact(LANES);
-    let mut start = 0;
-    for c in chunks.by_ref() {
-        if c.iter().fold(false, |any, &v| any | pred(f64::from(v))) {
-            return c
-                .iter()
-                .position(|&v| pred(f64::from(v)))
-                .map(|k| start + k);
-        }
-        start += LANES;
-    }
-    let rest = chunks.remainder();
-    rest.iter()
-        .position(|&v| pred(f64::from(v)))
-        .map(|k| start + k)
 }
 
 /// `history` followed by `samples`, of which only the last `keep` stay.
@@ -298,24 +280,6 @@ fn double_hit(force: &[f64], peak_at: usize, peak: f64, noise: f64, fs: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_chunked_search_finds_the_first_sample_as_a_plain_scan_does() {
-        for len in [0, 1, 15, 16, 17, 40, 100] {
-            for at in 0..len {
-                for second in [None, Some(at + 1), Some(at + 17)] {
-                    let mut xs = vec![0.5f32; len];
-                    xs[at] = 2.0;
-                    if let Some(b) = second.filter(|&b| b < len) {
-                        xs[b] = 3.0;
-                    }
-                    let plain = xs.iter().position(|&v| f64::from(v) >= 1.0);
-                    assert_eq!(first_where(&xs, |f| f >= 1.0), plain, "{len} {at}");
-                }
-            }
-            assert_eq!(first_where(&vec![f32::NAN; len], |f| f >= 1.0), None);
-        }
-    }
 
     fn settings() -> TriggerSettings {
         TriggerSettings {
