@@ -18,6 +18,13 @@ use std::time::{Duration, Instant};
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// An open chunk is closed once it holds this much uncompressed data.
 pub const MAX_CHUNK_BYTES: u64 = 8 << 20;
+/// The zstd level of the chunks: a fast (negative) level, at which zstd keeps its matches but
+/// stores the literals as they are. Recorded samples are noise-like f32 words, whose literals
+/// entropy coding barely shrinks: on a 170 s session level 3 makes the chunks 9 % smaller for
+/// about 15 times the compression and 10 times the decompression CPU of this level (`zstd -b3`
+/// against `zstd --fast=1 -b` on its chunks' data), and CPU is what a rig that records and
+/// analyses hundreds of channels at 51.2 kHz runs short of. Every zstd reader reads them.
+pub const ZSTD_LEVEL: i32 = -1;
 /// Topic prefix of raw channels.
 pub const DAQ_PREFIX: &str = "/daq/";
 
@@ -144,7 +151,9 @@ impl<W: Write + Seek> Recorder<W> {
         };
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
-            .compression_level(3)
+            // mcap takes the level as a u32 and hands zstd `level as i32`: the bits of a
+            // negative level come back unchanged (`chunks_are_written_at_the_fast_level`)
+            .compression_level(ZSTD_LEVEL as u32)
             .chunk_size(Some(MAX_CHUNK_BYTES))
             .profile("spinrig")
             .library(format!("spinrig {}", env!("CARGO_PKG_VERSION")))

@@ -60,6 +60,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
     let file = File::create(staged.partial()).map_err(|e| werr(mcap::McapError::Io(e)))?;
     let mut writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
+        .compression_level(crate::record::ZSTD_LEVEL as u32)
         .profile("spinrig")
         .library(format!("spinrig {} (recover)", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::with_capacity(1 << 20, file))

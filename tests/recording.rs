@@ -391,3 +391,43 @@ fn the_committed_recordings_replay_whole_and_gapless() {
     }
     assert!(total < 10_000_000, "recordings/ holds {total} bytes");
 }
+
+#[test]
+fn chunks_are_written_at_the_fast_level() {
+    // the recorder's level goes through mcap's u32 to zstd's i32: this holds that it arrives
+    // negative, where zstd stores the literals of noise-like samples as they are
+    let dir = tempfile::tempdir().unwrap();
+    let (cfg, text) = short_runup();
+    let options = SimOptions {
+        seed: Some(7),
+        ..Default::default()
+    };
+    let path = dir.path().join("runup.mcap");
+    record(&mut Simulation::new(&cfg, &text, &options).unwrap(), &path);
+    let bytes = std::fs::read(&path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let (compressed, plain) = summary
+        .chunk_indexes
+        .iter()
+        .fold((0u64, 0u64), |(c, p), i| {
+            (c + i.compressed_size, p + i.uncompressed_size)
+        });
+    let file_ratio = compressed as f64 / plain as f64;
+    // the same samples at the fast level and at zstd's default level 3
+    let words: Vec<u8> = Simulation::new(&cfg, &text, &options)
+        .unwrap()
+        .flat_map(|b| b.samples)
+        .flat_map(f32::to_le_bytes)
+        .collect();
+    let ratio =
+        |level| zstd::bulk::compress(&words, level).unwrap().len() as f64 / words.len() as f64;
+    let (fast, default) = (ratio(spinrig::record::ZSTD_LEVEL), ratio(3));
+    println!(
+        "chunks {file_ratio:.3} of their data; the samples alone: {fast:.3} fast, {default:.3} at level 3"
+    );
+    assert!(default < fast - 0.03, "the samples tell the levels apart");
+    assert!(
+        file_ratio > fast - 0.02,
+        "chunks at {file_ratio:.3}, fast level {fast:.3}"
+    );
+}
