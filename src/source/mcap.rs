@@ -220,7 +220,9 @@ impl McapReader<BufReader<File>> {
             file: path.to_path_buf(),
             source,
         })?;
-        Ok(Self::new(BufReader::with_capacity(1 << 20, f), path))
+        // small: the reader asks for chunks in pieces of up to 1 MB, which a buffer smaller
+        // than them passes straight to the file instead of copying them once more
+        Ok(Self::new(BufReader::with_capacity(64 << 10, f), path))
     }
 }
 
