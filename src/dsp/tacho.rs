@@ -5,8 +5,6 @@
 //! lag). One edge of a pulse much sharper than the sample period keeps about half a sample of
 //! timing error however it is interpolated; the fit over `fit_edges` edges averages it out.
 
-use std::collections::VecDeque;
-
 /// How to read the tacho.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TachoSettings {
@@ -75,7 +73,7 @@ pub struct TachoProcessor {
     /// Sample index and value of the previous sample.
     previous: Option<(u64, f64)>,
     /// Times of the accepted rising edges in the current fit window, s, with their pulse count.
-    edges: VecDeque<(f64, f64)>,
+    edges: FitWindow,
     pulse_count: f64,
     last_edge_s: Option<f64>,
     period_s: Option<f64>,
@@ -106,7 +104,7 @@ impl TachoProcessor {
             sample_rate_hz,
             armed: false,
             previous: None,
-            edges: VecDeque::new(),
+            edges: FitWindow::default(),
             pulse_count: 0.0,
             last_edge_s: None,
             period_s: None,
@@ -166,8 +164,8 @@ impl TachoProcessor {
                 };
                 let rest = &samples[k..end];
                 let found = match self.armed {
-                    true => rest.iter().position(|&v| f64::from(v) > s.high_v),
-                    false => rest.iter().position(|&v| f64::from(v) < s.low_v),
+                    true => crate::signal::first_where(rest, |v: f32| f64::from(v) > s.high_v),
+                    false => crate::signal::first_where(rest, |v: f32| f64::from(v) < s.low_v),
                 };
                 let next = found.map_or(end, |j| k + j);
                 if next > k {
@@ -249,15 +247,53 @@ impl TachoProcessor {
             time_s: t,
             after_gap: self.edges.is_empty(),
         });
-        self.edges.push_back((self.pulse_count, t));
-        if self.edges.len() > s.fit_edges {
-            self.edges.pop_front();
-        }
+        self.edges.push((self.pulse_count, t), s.fit_edges);
         if self.edges.len() == s.fit_edges
-            && let Some(e) = fit_speed(self.edges.make_contiguous(), s.pulses_per_rev)
+            && let Some(e) = fit_speed(self.edges.as_slice(), s.pulses_per_rev)
         {
             speeds.push(e);
         }
+    }
+}
+
+/// The last edges, at most a fit's worth, contiguous: a vector that drops its oldest edges in
+/// batches, so that a window is a slice without a copy at every edge.
+#[derive(Clone, Debug, Default)]
+struct FitWindow {
+    edges: Vec<(f64, f64)>,
+    start: usize,
+}
+
+impl FitWindow {
+    /// Edges dropped from the front at once.
+    const BATCH: usize = 64;
+
+    fn push(&mut self, edge: (f64, f64), cap: usize) {
+        self.edges.push(edge);
+        if self.len() > cap {
+            self.start += 1;
+        }
+        if self.start >= Self::BATCH {
+            self.edges.drain(..self.start);
+            self.start = 0;
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.edges.len() - self.start
+    }
+
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn clear(&mut self) {
+        self.edges.clear();
+        self.start = 0;
+    }
+
+    fn as_slice(&self) -> &[(f64, f64)] {
+        &self.edges[self.start..]
     }
 }
 
@@ -265,8 +301,10 @@ impl TachoProcessor {
 /// constant acceleration; the speed at the window's mean time.
 fn fit_speed(edges: &[(f64, f64)], pulses_per_rev: u32) -> Option<SpeedEstimate> {
     let n = edges.len() as f64;
-    let c = edges.iter().map(|e| e.0).sum::<f64>() / n;
-    let t0 = edges.iter().map(|e| e.1).sum::<f64>() / n;
+    let (c, t0) = edges
+        .iter()
+        .fold((-0.0, -0.0), |(c, t), e| (c + e.0, t + e.1));
+    let (c, t0) = (c / n, t0 / n);
     // count - c = a + b x + q x^2 with x = t - t0 (s): the normal equations' sums of
     // (1, x, x^2) (1, x, x^2)^T and (1, x, x^2) (count - c), term by term
     let (mut s1, mut s2, mut s3, mut s4) = (0.0, 0.0, 0.0, 0.0);
@@ -308,4 +346,24 @@ fn fit_speed(edges: &[(f64, f64)], pulses_per_rev: u32) -> Option<SpeedEstimate>
         std_rpm: Some(60.0 * (sigma2 * inv[(1, 1)]).sqrt() / ppr),
         line_amplitude: None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fit_window_is_the_last_edges_in_order() {
+        let mut w = FitWindow::default();
+        let all: Vec<(f64, f64)> = (0..1000).map(|i| (i as f64, 1e-3 * i as f64)).collect();
+        for (i, &e) in all.iter().enumerate() {
+            w.push(e, 33);
+            let from = (i + 1).saturating_sub(33);
+            assert_eq!(w.as_slice(), &all[from..=i], "after edge {i}");
+        }
+        // the dropped edges go in batches: what it holds stays bounded
+        assert!(w.edges.len() <= 33 + FitWindow::BATCH);
+        w.clear();
+        assert!(w.is_empty());
+    }
 }
