@@ -37,33 +37,38 @@ pub fn first_where<T: Copy>(samples: &[T], pred: impl Fn(T) -> bool) -> Option<u
 
 /// Whether every sample is finite (no NaN, no infinity).
 pub fn all_finite(samples: &[f32]) -> bool {
-    // an exponent of all ones is an infinity or a NaN
+    first_where(samples, non_finite_bits).is_none()
+}
+
+/// An exponent of all ones: an infinity or a NaN.
+fn non_finite_bits(x: f32) -> bool {
     const EXPONENT: u32 = 0x7f80_0000;
-    first_where(samples, |x: f32| x.to_bits() & EXPONENT == EXPONENT).is_none()
+    x.to_bits() & EXPONENT == EXPONENT
 }
 
 /// The least and the greatest sample, when every sample is finite (`None` otherwise, and for
-/// no samples).
+/// no samples). One pass: the extremes and the finite check share it.
 pub fn finite_range(samples: &[f32]) -> Option<(f32, f32)> {
-    if samples.is_empty() || !all_finite(samples) {
+    if samples.is_empty() {
         return None;
     }
     let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+    let mut bad = [false; LANES];
     let mut chunks = samples.chunks_exact(LANES);
     for c in chunks.by_ref() {
         for j in 0..LANES {
             // compare-and-select: the form a vector min and max take
             lo[j] = if c[j] < lo[j] { c[j] } else { lo[j] };
             hi[j] = if c[j] > hi[j] { c[j] } else { hi[j] };
+            bad[j] |= non_finite_bits(c[j]);
         }
     }
-    let lo = chunks
-        .remainder()
-        .iter()
-        .chain(&lo)
-        .fold(f32::INFINITY, |a, &x| a.min(x));
-    let hi = chunks
-        .remainder()
+    let rest = chunks.remainder();
+    if bad.contains(&true) || rest.iter().any(|&x| non_finite_bits(x)) {
+        return None;
+    }
+    let lo = rest.iter().chain(&lo).fold(f32::INFINITY, |a, &x| a.min(x));
+    let hi = rest
         .iter()
         .chain(&hi)
         .fold(f32::NEG_INFINITY, |a, &x| a.max(x));
