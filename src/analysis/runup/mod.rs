@@ -143,8 +143,9 @@ pub struct RunupAnalysis {
     max_one_x: f64,
     /// The 1X cut comes from the response's 1X line (no tacho): amplitude only.
     vibration_cut: bool,
-    /// The model's unit unbalance responses at each point of `one_x`.
-    one_x_units: Vec<Vec<C64>>,
+    /// The model's unit unbalance responses at each point of `one_x`, and the point as a
+    /// complex amplitude (the online balance fit reads both at every waterfall row).
+    one_x_units: Vec<(Vec<C64>, C64)>,
     one_x_stride: Stride,
     two_x_stride: Stride,
     trace_stride: Stride,
@@ -390,7 +391,8 @@ impl RunupAnalysis {
     fn on_one_x(&mut self, p: OrderPoint, out: &mut Vec<(&'static str, ResultMessage)>) {
         if self.one_x_stride.keep() {
             self.one_x.push(p);
-            self.one_x_units.push(self.model.unit_at(p.speed_rpm));
+            self.one_x_units
+                .push((self.model.unit_at(p.speed_rpm), p.complex()));
             if thin(&mut self.one_x, MAX_ORDER_POINTS) {
                 thin(&mut self.one_x_units, MAX_ORDER_POINTS);
                 self.one_x_stride.every *= 2;

@@ -388,7 +388,9 @@ pub(super) fn critical_settings(p: &crate::config::RunupProcessing) -> CriticalS
 /// and speed of its top.
 pub(super) struct Cut<'a> {
     pub(super) one_x: &'a [OrderPoint],
-    pub(super) units: &'a [Vec<C64>],
+    /// The model's unit responses at each point of `one_x`, and the point as a complex
+    /// amplitude.
+    pub(super) units: &'a [(Vec<C64>, C64)],
     pub(super) vibration: bool,
     pub(super) max_point: Option<(f64, f64)>,
 }
@@ -422,7 +424,7 @@ pub(super) fn balance_of(
         .iter()
         .zip(cut.units)
         .filter(|(p, _)| p.speed_rpm >= 0.1 * top && p.speed_rpm <= grid_top)
-        .map(|(p, h)| (h.as_slice(), p.complex()))
+        .map(|(_, (h, x))| (h.as_slice(), *x))
         .collect();
     if rows.len() < 4 || planes == 0 {
         return None;

@@ -51,10 +51,10 @@ impl RunupAnalysis {
             &branch_rpm,
         )?;
         let natural = std::mem::take(&mut model.natural_hz);
-        let units: Vec<Vec<C64>> = measured
+        let units: Vec<(Vec<C64>, C64)> = measured
             .order_1x
             .iter()
-            .map(|p| model.unit_at(p.speed_rpm))
+            .map(|p| (model.unit_at(p.speed_rpm), p.complex()))
             .collect();
         let cut = Cut {
             one_x: &measured.order_1x,
