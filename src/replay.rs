@@ -4,7 +4,7 @@
 //! lost is reported. `replay`, `accept`, `export` and `diagnose` read their files here.
 
 use crate::config::RigConfig;
-use crate::pipeline::checks::BlockChecks;
+use crate::pipeline::ingest::{Checked, CheckedEvents};
 use crate::pipeline::sources::{CandumpSource, FileSource, McapSource, is_candump};
 use crate::pipeline::{
     Driven, GivenConfig, PipelineError, Processing, SessionResults, SourceEvent, choose_config,
@@ -209,20 +209,68 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
             FileSource::Mcap(Box::new(s))
         }
     };
-    let mut events = Driven::new(source, options.realtime.then_some(1.0), None);
+    // blocks are checked and tallied where they are read
+    let mut events = CheckedEvents::new(Driven::new(source, options.realtime.then_some(1.0), None));
     let mut processing: Option<Processing> = None;
     let mut recorder: Option<Recorder<BufWriter<File>>> = None;
     let mut messages = Vec::new();
     let mut last_t0_ns = 0;
     let mut first_t0_ns = None;
-    let mut checks = BlockChecks::default();
-    let mut found = Vec::new();
     let not_analysed = |report: &mut ReplayReport, e: &dyn std::fmt::Display| {
         tracing::warn!(file = %file, "not analysed: {e}");
         report.analysis_error = Some(e.to_string());
     };
-    let mut consume = |events: &mut dyn Iterator<Item = SourceEvent>| -> Result<(), ReplayError> {
+    let mut consume = |events: &mut dyn Iterator<Item = Checked>| -> Result<(), ReplayError> {
         for event in events {
+            let event = match event {
+                Checked::Event(e) => e,
+                Checked::Contradiction(error) => {
+                    return Err(ReplayError::Block {
+                        file: path.to_path_buf(),
+                        error,
+                    });
+                }
+                Checked::Block {
+                    block: b,
+                    verdict,
+                    found,
+                } => {
+                    let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
+                    for e in found {
+                        *report.ingest_events.entry(e.kind.clone()).or_insert(0) += e.count;
+                        if report.ingest_notes.len() < INGEST_NOTES {
+                            report.ingest_notes.push(IngestNote {
+                                time_s: (e.t_ns as f64 - t0 as f64) * 1e-9,
+                                channel: e.channel,
+                                kind: e.kind,
+                                t_ns: e.t_ns,
+                                count: e.count,
+                                detail: e.detail,
+                            });
+                        } else {
+                            report.ingest_notes_left_off += 1;
+                        }
+                    }
+                    if let Some(used) = verdict.apply(&b) {
+                        last_t0_ns = last_t0_ns.max(used.t0_ns);
+                        if let Some(p) = processing.as_mut()
+                            && let Err(e) = p.push(&used, &mut messages)
+                        {
+                            not_analysed(&mut report, &e);
+                            processing = None;
+                        }
+                    }
+                    if let Some(rec) = recorder.as_mut() {
+                        // re-recorded as read: the checks find the same on the copy
+                        rec.write_block(&b)?;
+                        for (topic, m) in messages.drain(..) {
+                            rec.write_result(topic, &m, b.t0_ns)?;
+                        }
+                    }
+                    messages.clear();
+                    continue;
+                }
+            };
             match event {
                 SourceEvent::Session(session) => {
                     if report.session.is_empty() {
@@ -269,53 +317,8 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                         recorder = Some(Recorder::create_with(out.partial(), meta, "", 0)?);
                     }
                 }
-                SourceEvent::Block(b) => {
-                    let verdict =
-                        checks
-                            .check(&b, &mut found)
-                            .map_err(|error| ReplayError::Block {
-                                file: path.to_path_buf(),
-                                error,
-                            })?;
-                    let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
-                    for e in found.drain(..) {
-                        *report.ingest_events.entry(e.kind.clone()).or_insert(0) += e.count;
-                        if report.ingest_notes.len() < INGEST_NOTES {
-                            report.ingest_notes.push(IngestNote {
-                                time_s: (e.t_ns as f64 - t0 as f64) * 1e-9,
-                                channel: e.channel,
-                                kind: e.kind,
-                                t_ns: e.t_ns,
-                                count: e.count,
-                                detail: e.detail,
-                            });
-                        } else {
-                            report.ingest_notes_left_off += 1;
-                        }
-                    }
-                    if let Some(used) = verdict.apply(&b) {
-                        report
-                            .channels
-                            .entry(used.channel.clone())
-                            .or_default()
-                            .add(&used);
-                        last_t0_ns = last_t0_ns.max(used.t0_ns);
-                        if let Some(p) = processing.as_mut()
-                            && let Err(e) = p.push(&used, &mut messages)
-                        {
-                            not_analysed(&mut report, &e);
-                            processing = None;
-                        }
-                    }
-                    if let Some(rec) = recorder.as_mut() {
-                        // re-recorded as read: the checks find the same on the copy
-                        rec.write_block(&b)?;
-                        for (topic, m) in messages.drain(..) {
-                            rec.write_result(topic, &m, b.t0_ns)?;
-                        }
-                    }
-                    messages.clear();
-                }
+                // handed on checked, as `Checked::Block`
+                SourceEvent::Block(_) => {}
                 SourceEvent::Ingest(e) => {
                     *report.ingest_events.entry(e.kind.clone()).or_insert(0) += e.count;
                     if let Some(rec) = recorder.as_mut() {
@@ -340,6 +343,8 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
         false => read_ahead(events, consume),
     };
     consumed?;
+    let (events, tallies) = events.into_parts();
+    report.channels = tallies;
     if let Some(p) = &processing {
         match p.finish(&mut messages) {
             Ok(r) => {

@@ -2,6 +2,7 @@
 //! stream order, paced at a multiple of real time or as fast as possible, stopped after a
 //! given length of data, each stream ending with the reason it stopped.
 
+use super::ingest::Samples;
 use crate::proto::{IngestEvent, SampleBlock};
 use crate::session::Session;
 use std::time::{Duration, Instant};
@@ -233,23 +234,22 @@ const AHEAD_BATCHES: usize = 16;
 /// (`AHEAD_BATCHES`); when `consume` returns early the reading stops at its next batch. The
 /// source comes back with what `consume` gave. Meant for sources read as fast as possible: a
 /// paced source would be handed on in batches.
-pub fn read_ahead<S, T>(
+pub fn read_ahead<S, I, T>(
     events: S,
-    consume: impl FnOnce(&mut dyn Iterator<Item = SourceEvent>) -> T,
+    consume: impl FnOnce(&mut dyn Iterator<Item = I>) -> T,
 ) -> (S, T)
 where
-    S: Iterator<Item = SourceEvent> + Send,
+    S: Iterator<Item = I> + Send,
+    I: Samples + Send,
 {
     std::thread::scope(|scope| {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<SourceEvent>>(AHEAD_BATCHES);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<I>>(AHEAD_BATCHES);
         let reader = scope.spawn(move || {
             let mut events = events;
             let mut batch = Vec::with_capacity(AHEAD_BATCH_EVENTS);
             let mut samples = 0;
             for e in events.by_ref() {
-                if let SourceEvent::Block(b) = &e {
-                    samples += b.samples.len();
-                }
+                samples += e.samples();
                 batch.push(e);
                 if batch.len() >= AHEAD_BATCH_EVENTS || samples >= AHEAD_BATCH_SAMPLES {
                     samples = 0;

@@ -12,6 +12,7 @@
 pub mod checks;
 pub mod config;
 pub mod events;
+pub mod ingest;
 pub mod sources;
 
 pub use config::{ChosenConfig, GivenConfig, choose_config};
