@@ -236,9 +236,8 @@ impl HammerProcessor {
             report.reason = Some("record of the wrong length".into());
             return report;
         }
-        self.last_repeats = own_peak_near(self.repeats.len(), |k| {
-            self.spectra.last_frf(k).map(|h| h.norm())
-        });
+        // the squared magnitude: the same maxima without a division and a hypot per bin
+        self.last_repeats = own_peak_near(self.repeats.len(), |k| self.spectra.last_frf_power(k));
         for (r, &near) in self.repeats.iter_mut().zip(&self.last_repeats) {
             *r += u32::from(near);
         }

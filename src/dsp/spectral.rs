@@ -162,12 +162,12 @@ impl CrossSpectra {
             .collect())
     }
 
-    /// The last record's own FRF `X / F` at bin `k` (`None`: no record in the sums, no such
-    /// bin, or no force there).
-    pub fn last_frf(&self, k: usize) -> Option<C64> {
+    /// The squared magnitude of the last record's own FRF `X / F` at bin `k`, `|X|^2 / |F|^2`
+    /// (`None`: no record in the sums, no such bin, or no force there).
+    pub fn last_frf_power(&self, k: usize) -> Option<f64> {
         let r = self.last.as_ref()?;
-        let (f, x) = (r.force.get(k)?, r.response.get(k)?);
-        (f.norm_sqr() > 0.0).then(|| x / f)
+        let (f, x) = (r.force.get(k)?.norm_sqr(), r.response.get(k)?.norm_sqr());
+        (f > 0.0).then(|| x / f)
     }
 
     /// Response auto-power per bin, averaged over the records.
