@@ -37,13 +37,28 @@ pub fn first_where<T: Copy>(samples: &[T], pred: impl Fn(T) -> bool) -> Option<u
 
 /// Whether every sample is finite (no NaN, no infinity).
 pub fn all_finite(samples: &[f32]) -> bool {
-    first_where(samples, non_finite_bits).is_none()
+    let mut flags = [0u32; LANES];
+    let mut chunks = samples.chunks_exact(LANES);
+    for c in chunks.by_ref() {
+        for j in 0..LANES {
+            flags[j] |= non_finite_flag(c[j]);
+        }
+    }
+    finite_flags(&flags, chunks.remainder())
 }
 
-/// An exponent of all ones: an infinity or a NaN.
-fn non_finite_bits(x: f32) -> bool {
+/// Bit 31 set when `x` is an infinity or a NaN: only an exponent of all ones carries into it.
+/// Integer AND, ADD and OR: the lanes of a scan stay in vector registers.
+fn non_finite_flag(x: f32) -> u32 {
     const EXPONENT: u32 = 0x7f80_0000;
-    x.to_bits() & EXPONENT == EXPONENT
+    (x.to_bits() & EXPONENT) + 0x0080_0000
+}
+
+/// Whether the lanes' flags and the samples left over say every sample was finite.
+fn finite_flags(flags: &[u32], rest: &[f32]) -> bool {
+    let any =
+        rest.iter().fold(0, |a, &x| a | non_finite_flag(x)) | flags.iter().fold(0, |a, &f| a | f);
+    any & 0x8000_0000 == 0
 }
 
 /// The least and the greatest sample, when every sample is finite (`None` otherwise, and for
@@ -53,18 +68,18 @@ pub fn finite_range(samples: &[f32]) -> Option<(f32, f32)> {
         return None;
     }
     let (mut lo, mut hi) = ([f32::INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
-    let mut bad = [false; LANES];
+    let mut flags = [0u32; LANES];
     let mut chunks = samples.chunks_exact(LANES);
     for c in chunks.by_ref() {
         for j in 0..LANES {
             // compare-and-select: the form a vector min and max take
             lo[j] = if c[j] < lo[j] { c[j] } else { lo[j] };
             hi[j] = if c[j] > hi[j] { c[j] } else { hi[j] };
-            bad[j] |= non_finite_bits(c[j]);
+            flags[j] |= non_finite_flag(c[j]);
         }
     }
     let rest = chunks.remainder();
-    if bad.contains(&true) || rest.iter().any(|&x| non_finite_bits(x)) {
+    if !finite_flags(&flags, rest) {
         return None;
     }
     let lo = rest.iter().chain(&lo).fold(f32::INFINITY, |a, &x| a.min(x));
@@ -206,11 +221,24 @@ mod tests {
 
     #[test]
     fn a_non_finite_sample_is_found_wherever_it_is() {
+        // the extremes of the finite: the largest exponent short of all ones, subnormals, signs
+        let edge = [f32::MAX, -f32::MAX, f32::MIN_POSITIVE, 1e-45, -1e-45, -0.0];
+        for len in 0..40 {
+            let xs: Vec<f32> = (0..len).map(|i| edge[i % edge.len()]).collect();
+            assert!(all_finite(&xs), "len {len}");
+            assert_eq!(finite_range(&xs).is_some(), len > 0);
+        }
         for len in 0..40 {
             let clean: Vec<f32> = (0..len).map(|i| (i as f32 * 0.7).sin() * 3.0).collect();
             assert!(all_finite(&clean), "len {len}");
             for at in 0..len {
-                for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+                for bad in [
+                    f32::NAN,
+                    -f32::NAN,
+                    f32::from_bits(0x7f80_0001),
+                    f32::INFINITY,
+                    f32::NEG_INFINITY,
+                ] {
                     let mut xs = clean.clone();
                     xs[at] = bad;
                     assert!(!all_finite(&xs), "len {len}, {bad} at {at}");
