@@ -66,9 +66,10 @@ impl PeakEvidence<'_> {
 }
 
 /// Per bin `k` of `bins`: whether one hit's own FRF magnitude (`frf_norm`, `None` where it has
-/// none; any increasing function of the magnitude will do, such as its square) is largest within `REPEAT_TOLERANCE_BINS` of `k` over `k +- REPEAT_SEARCH_BINS`:
-/// that hit repeats a peak of the average at `k`. Summed over the hits as they come, this is
-/// all a session keeps of each hit for the evidence.
+/// none; any increasing function of the magnitude will do, such as its square) is largest
+/// within `REPEAT_TOLERANCE_BINS` of `k` over `k +- REPEAT_SEARCH_BINS`: that hit repeats a
+/// peak of the average at `k`. Summed over the hits as they come, this is all a session keeps
+/// of each hit for the evidence.
 pub fn own_peak_near(bins: usize, frf_norm: impl Fn(usize) -> Option<f64>) -> Vec<bool> {
     let norms: Vec<Option<f64>> = (0..bins).map(frf_norm).collect();
     // a sliding maximum: the window's candidates in falling order, the last of equals kept

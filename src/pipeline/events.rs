@@ -2,7 +2,6 @@
 //! stream order, paced at a multiple of real time or as fast as possible, stopped after a
 //! given length of data, each stream ending with the reason it stopped.
 
-use super::ingest::Samples;
 use crate::proto::{IngestEvent, SampleBlock};
 use crate::session::Session;
 use std::time::{Duration, Instant};
@@ -217,6 +216,21 @@ impl<S: Source> Iterator for Driven<S> {
                 Some(SourceEvent::Block(b))
             }
             Some(e) => Some(e),
+        }
+    }
+}
+
+/// The samples an item carries, which bound what a reading thread holds ahead
+/// (`read_ahead`).
+pub trait Samples {
+    fn samples(&self) -> usize;
+}
+
+impl Samples for SourceEvent {
+    fn samples(&self) -> usize {
+        match self {
+            SourceEvent::Block(b) => b.samples.len(),
+            _ => 0,
         }
     }
 }

@@ -3,7 +3,7 @@
 //! so that a replay's reading thread carries this work and its analysis thread only analyses.
 
 use super::checks::{BlockChecks, BlockError, Verdict};
-use super::events::SourceEvent;
+use super::events::{Samples, SourceEvent};
 use crate::proto::{IngestEvent, SampleBlock};
 use crate::signal::Tallies;
 
@@ -59,6 +59,7 @@ impl<S: Iterator<Item = SourceEvent>> Iterator for CheckedEvents<S> {
                 match self.checks.check(&block, &mut found) {
                     Ok(verdict) => {
                         if let Some(used) = verdict.apply(&block) {
+                            // the channel's name cloned only for its first block
                             match self.tallies.get_mut(&used.channel) {
                                 Some(t) => t.add(&used),
                                 None => self
@@ -81,20 +82,6 @@ impl<S: Iterator<Item = SourceEvent>> Iterator for CheckedEvents<S> {
                 }
             }
             other => Some(Checked::Event(other)),
-        }
-    }
-}
-
-/// The samples an item carries, which bound what a reading thread holds ahead.
-pub trait Samples {
-    fn samples(&self) -> usize;
-}
-
-impl Samples for SourceEvent {
-    fn samples(&self) -> usize {
-        match self {
-            SourceEvent::Block(b) => b.samples.len(),
-            _ => 0,
         }
     }
 }
