@@ -232,7 +232,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                 }
                 Checked::Block {
                     block: b,
-                    verdict,
+                    checkup,
                     found,
                 } => {
                     let t0 = *first_t0_ns.get_or_insert(b.t0_ns);
@@ -251,10 +251,10 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                             report.ingest_notes_left_off += 1;
                         }
                     }
-                    if let Some(used) = verdict.apply(&b) {
+                    if let Some(used) = checkup.apply(&b) {
                         last_t0_ns = last_t0_ns.max(used.t0_ns);
                         if let Some(p) = processing.as_mut()
-                            && let Err(e) = p.push(&used, &mut messages)
+                            && let Err(e) = p.push_checked(&used, checkup.finite, &mut messages)
                         {
                             not_analysed(&mut report, &e);
                             processing = None;

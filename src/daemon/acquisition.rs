@@ -4,7 +4,7 @@
 use super::{DaemonError, RunReport};
 use crate::analysis::ResultMessage;
 use crate::live::LiveView;
-use crate::pipeline::checks::{BlockChecks, Verdict};
+use crate::pipeline::checks::{BlockChecks, Checkup};
 use crate::pipeline::{ChosenConfig, Processing, SessionResults};
 use crate::proto::{IngestEvent, SampleBlock};
 use crate::record::Recorder;
@@ -78,8 +78,8 @@ impl Acquisition {
         b: &SampleBlock,
         live: &mut Option<LiveView>,
         report: &mut RunReport,
-    ) -> Result<Option<Verdict>, DaemonError> {
-        let verdict = match self.checks.check(b, &mut self.found) {
+    ) -> Result<Option<Checkup>, DaemonError> {
+        let checkup = match self.checks.check(b, &mut self.found) {
             Ok(v) => v,
             Err(e) => {
                 // it breaks the recording contract, so it cannot be recorded; the session's
@@ -107,7 +107,7 @@ impl Acquisition {
                 tracing::warn!(channel = %e.channel, kind = %e.kind, "{} (further ones are counted)", e.detail);
             }
         }
-        Ok(Some(verdict))
+        Ok(Some(checkup))
     }
 
     /// One block: checked, recorded, shown, and analysed unless `analyse` is false (the loop
@@ -119,7 +119,7 @@ impl Acquisition {
         live: &mut Option<LiveView>,
         report: &mut RunReport,
     ) -> Result<(), DaemonError> {
-        let Some(verdict) = self.ingest(b, live, report)? else {
+        let Some(checkup) = self.ingest(b, live, report)? else {
             return Ok(());
         };
         if self.analysis_error.is_some() || !analyse {
@@ -127,10 +127,13 @@ impl Acquisition {
             report.skipped_analysis += 1;
             return Ok(());
         }
-        let Some(used) = verdict.apply(b) else {
+        let Some(used) = checkup.apply(b) else {
             return Ok(());
         };
-        if let Err(e) = self.processing.push(&used, &mut self.messages) {
+        if let Err(e) = self
+            .processing
+            .push_checked(&used, checkup.finite, &mut self.messages)
+        {
             tracing::error!("the session is recorded but no longer analysed: {e}");
             self.analysis_error = Some(e.to_string());
         }

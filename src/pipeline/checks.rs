@@ -64,6 +64,21 @@ impl Verdict {
     }
 }
 
+/// A checked block: what to use of it, and whether every sample of that part is finite (so
+/// that the analysis need not scan it again).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Checkup {
+    pub verdict: Verdict,
+    pub finite: bool,
+}
+
+impl Checkup {
+    /// The block as it is to be used (`None`: not at all).
+    pub fn apply<'a>(self, b: &'a SampleBlock) -> Option<std::borrow::Cow<'a, SampleBlock>> {
+        self.verdict.apply(b)
+    }
+}
+
 #[derive(Clone, Debug)]
 struct ChannelState {
     unit: String,
@@ -100,7 +115,7 @@ impl BlockChecks {
         &mut self,
         b: &SampleBlock,
         events: &mut Vec<IngestEvent>,
-    ) -> Result<Verdict, BlockError> {
+    ) -> Result<Checkup, BlockError> {
         let block = self.channels.get(&b.channel).map_or(1, |s| s.blocks + 1);
         let error = |message: String| BlockError {
             channel: b.channel.clone(),
@@ -233,9 +248,15 @@ impl BlockChecks {
         let from = match verdict {
             Verdict::Use => 0,
             Verdict::From(k) => k,
-            Verdict::Drop => return Ok(verdict),
+            Verdict::Drop => {
+                return Ok(Checkup {
+                    verdict,
+                    finite: true,
+                });
+            }
         };
-        if let Some((count, first)) = non_finite(&b.samples[from.min(n)..]) {
+        let non_finite = non_finite(&b.samples[from.min(n)..]);
+        if let Some((count, first)) = non_finite {
             let at = first + from;
             events.push(event(
                 NON_FINITE,
@@ -247,7 +268,10 @@ impl BlockChecks {
                 ),
             ));
         }
-        Ok(verdict)
+        Ok(Checkup {
+            verdict,
+            finite: non_finite.is_none(),
+        })
     }
 }
 
@@ -266,7 +290,7 @@ mod tests {
         }
     }
 
-    fn run(blocks: &[SampleBlock]) -> (Vec<Result<Verdict, BlockError>>, Vec<IngestEvent>) {
+    fn run(blocks: &[SampleBlock]) -> (Vec<Result<Checkup, BlockError>>, Vec<IngestEvent>) {
         let mut c = BlockChecks::default();
         let mut ev = Vec::new();
         let v = blocks.iter().map(|b| c.check(b, &mut ev)).collect();
@@ -283,7 +307,7 @@ mod tests {
             block(150, 100), // overlaps 150..200
             block(400, 100), // a gap: used
         ]);
-        let v: Vec<Verdict> = v.into_iter().map(|x| x.unwrap()).collect();
+        let v: Vec<Verdict> = v.into_iter().map(|x| x.unwrap().verdict).collect();
         assert_eq!(
             v,
             [
@@ -334,12 +358,21 @@ mod tests {
         late.t0_ns += 3 * 365 * 86_400 * 1_000_000_000;
         let mut back = block(300, 100);
         back.t0_ns = 1;
-        let (v, ev) = run(&[block(0, 100), b, late, back]);
-        assert!(v.iter().all(|x| *x == Ok(Verdict::Use)));
+        // a non-finite sample in the part of an overlapping block already given is no event
+        let mut overlapping = block(350, 100);
+        overlapping.samples[20] = f32::NAN;
+        let (v, ev) = run(&[block(0, 100), b, late, back, overlapping]);
+        let v: Vec<Checkup> = v.into_iter().map(|x| x.unwrap()).collect();
+        let verdicts: Vec<Verdict> = v.iter().map(|c| c.verdict).collect();
+        assert_eq!(verdicts[..4], [Verdict::Use; 4]);
+        assert_eq!(verdicts[4], Verdict::From(50));
+        let finite: Vec<bool> = v.iter().map(|c| c.finite).collect();
+        assert_eq!(finite, [true, false, true, true, true]);
         assert_eq!(ev[0].kind, NON_FINITE);
         assert_eq!(ev[0].count, 2);
         assert_eq!(ev[0].t_ns, 5_000_000_000 + 107 * 1_000_000);
         assert_eq!(ev[1].kind, TIME_JUMP);
         assert_eq!(ev[2].kind, TIME_BACKWARD);
+        assert_eq!(ev.iter().filter(|e| e.kind == NON_FINITE).count(), 1);
     }
 }

@@ -2,7 +2,7 @@
 //! against its channel (`checks`) and tallied (`signal::ChannelTally`) before it is handed on,
 //! so that a replay's reading thread carries this work and its analysis thread only analyses.
 
-use super::checks::{BlockChecks, BlockError, Verdict};
+use super::checks::{BlockChecks, BlockError, Checkup};
 use super::events::{Samples, SourceEvent};
 use crate::proto::{IngestEvent, SampleBlock};
 use crate::signal::Tallies;
@@ -15,7 +15,7 @@ pub enum Checked {
     /// A block, what to do with it, and the ingest events its checks found.
     Block {
         block: SampleBlock,
-        verdict: Verdict,
+        checkup: Checkup,
         found: Vec<IngestEvent>,
     },
     /// A block that contradicts its channel (bad input): nothing after it is checked.
@@ -57,8 +57,8 @@ impl<S: Iterator<Item = SourceEvent>> Iterator for CheckedEvents<S> {
             SourceEvent::Block(block) => {
                 let mut found = Vec::new();
                 match self.checks.check(&block, &mut found) {
-                    Ok(verdict) => {
-                        if let Some(used) = verdict.apply(&block) {
+                    Ok(checkup) => {
+                        if let Some(used) = checkup.apply(&block) {
                             // the channel's name cloned only for its first block
                             match self.tallies.get_mut(&used.channel) {
                                 Some(t) => t.add(&used),
@@ -71,7 +71,7 @@ impl<S: Iterator<Item = SourceEvent>> Iterator for CheckedEvents<S> {
                         }
                         Some(Checked::Block {
                             block,
-                            verdict,
+                            checkup,
                             found,
                         })
                     }

@@ -236,6 +236,26 @@ impl Processing {
         b: &SampleBlock,
         out: &mut Vec<(&'static str, ResultMessage)>,
     ) -> Result<(), PipelineError> {
+        self.push_block(b, None, out)
+    }
+
+    /// `push` for a block that went through the block checks: `finite` is what they found
+    /// of its samples (`checks::Checkup`), which are not scanned again.
+    pub fn push_checked(
+        &mut self,
+        b: &SampleBlock,
+        finite: bool,
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) -> Result<(), PipelineError> {
+        self.push_block(b, Some(finite), out)
+    }
+
+    fn push_block(
+        &mut self,
+        b: &SampleBlock,
+        finite: Option<bool>,
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) -> Result<(), PipelineError> {
         self.facts(b)?;
         match &mut self.analysis {
             Analysis::Hammer(a) => {
@@ -254,7 +274,7 @@ impl Processing {
                 }
             }
             Analysis::Runup(a) => {
-                if checks::non_finite(&b.samples).is_some() {
+                if !finite.unwrap_or_else(|| checks::non_finite(&b.samples).is_none()) {
                     // left out of the speed, the orders and the waterfall: a gap to them
                     // (the checks counted it as an ingest event)
                     return Ok(());
