@@ -231,18 +231,32 @@ impl Campbell {
             .map_or(1, |t| t.get())
             .clamp(1, branches.len().max(1));
         let per_thread = branches.len().div_ceil(threads).max(1);
-        let followed: Vec<Option<Followed>> = std::thread::scope(|scope| {
+        // the speeds where the followed poles are checked against full decompositions, which
+        // need nothing of the following: they are made beside it
+        let mut check_at = vec![n / 2, n - 1];
+        check_at.dedup();
+        check_at.retain(|&i| i >= 1);
+        let (followed, mut full): (Vec<Option<Followed>>, Vec<_>) = std::thread::scope(|scope| {
+            let solves: Vec<_> = check_at
+                .iter()
+                .map(|&i| scope.spawn(move || sys.eigenmodes(speeds_rad_s[i])))
+                .collect();
             let handles: Vec<_> = branches
                 .chunks(per_thread)
                 .map(|part| scope.spawn(move || follow_branches(sys, part, speeds_rad_s)))
                 .collect();
-            handles
+            let followed = handles
                 .into_iter()
                 .flat_map(|h| match h.join() {
                     Ok(part) => part,
                     Err(_) => vec![None],
                 })
-                .collect()
+                .collect();
+            let full = solves
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+                .collect();
+            (followed, full)
         });
         let Some(followed) = followed.into_iter().collect::<Option<Vec<_>>>() else {
             return Ok(None);
@@ -259,10 +273,11 @@ impl Campbell {
                     }
                 }
             }
-            if [n / 2, n - 1].contains(&i) {
+            if let Some(k) = check_at.iter().position(|&c| c == i) {
                 let modes: Vec<(SystemMode, DVector<C64>)> =
                     followed.iter().map(|b| b[i - 1].clone()).collect();
-                if !agrees_with_full_solve(sys, speeds_rad_s[i], &modes, limit_hz)? {
+                let solved = std::mem::replace(&mut full[k], Ok(Vec::new()))?;
+                if !agrees_with_full_solve(&solved, &modes, limit_hz) {
                     return Ok(None);
                 }
             }
@@ -474,15 +489,13 @@ fn extrapolate(poles: &[C64], speeds: &[f64], speed: f64) -> C64 {
     }
 }
 
-/// Whether the followed `modes` at `speed` are poles of the full state matrix, and no whirl
-/// pole of it that was not followed has come to `limit_hz`.
+/// Whether the followed `modes` at a speed are poles of the full state matrix there (`full`,
+/// its decomposition), and no whirl pole of it that was not followed has come to `limit_hz`.
 fn agrees_with_full_solve(
-    sys: &super::system::LinearSystem,
-    speed: f64,
+    full: &[SystemMode],
     modes: &[(SystemMode, DVector<C64>)],
     limit_hz: f64,
-) -> Result<bool, FemError> {
-    let full = sys.eigenmodes(speed)?;
+) -> bool {
     let mut matched = vec![false; full.len()];
     for (m, _) in modes {
         let s = m.eigenvalue_elastic;
@@ -497,13 +510,13 @@ fn agrees_with_full_solve(
             .filter(|(_, f)| (f.eigenvalue_elastic - s).norm() <= 1e-7 * s.norm().max(1.0));
         match nearest {
             Some((k, _)) if !matched[k] => matched[k] = true,
-            _ => return Ok(false),
+            _ => return false,
         }
     }
-    Ok(full.iter().zip(&matched).all(|(f, &m)| {
+    full.iter().zip(&matched).all(|(f, &m)| {
         m || damping_ratio(f.eigenvalue) > RELAXATION_DAMPING_RATIO
             || f.eigenvalue.im.abs() / TAU > limit_hz
-    }))
+    })
 }
 
 /// Illinois regula falsi on a bracket `(speed, g, pole)` with `g(a) > 0 >= g(b)`.

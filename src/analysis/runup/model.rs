@@ -55,6 +55,10 @@ pub struct RunupModel {
     pub(super) natural_hz: Vec<(f64, Vec<f64>)>,
 }
 
+/// The model's forward critical speeds (rpm), its first flexural critical and burst speed
+/// (rpm), and its Campbell diagram.
+type Predicted = (Vec<f64>, Option<f64>, Option<f64>, CampbellReport);
+
 /// Damping ratio above which a pole is no whirl mode the waterfall could show (the O-rings'
 /// relaxation poles are overdamped).
 const MAX_WHIRL_DAMPING: f64 = 0.3;
@@ -110,21 +114,56 @@ impl RunupModel {
         let grid_top = response_only_to_rpm.map_or(rated, |t| t.clamp(GRID_STEP_RPM, rated));
         let solved_step_rpm = SOLVED_EVERY as f64 * GRID_STEP_RPM;
         let solved = (grid_top / solved_step_rpm).ceil() as usize + 2;
-        let mut solved_response = vec![Vec::with_capacity(solved); design.len()];
-        let mut solver = supported.system(Fidelity::Reduced).harmonic_solver();
-        for i in 0..solved {
-            let w = i as f64 * solved_step_rpm * RPM;
-            if w == 0.0 {
-                for row in &mut solved_response {
-                    row.push(C64::new(0.0, 0.0));
+        let solve_units = || -> Result<Vec<Vec<C64>>, AnalysisError> {
+            let mut solved_response = vec![Vec::with_capacity(solved); design.len()];
+            let mut solver = supported.system(Fidelity::Reduced).harmonic_solver();
+            for i in 0..solved {
+                let w = i as f64 * solved_step_rpm * RPM;
+                if w == 0.0 {
+                    for row in &mut solved_response {
+                        row.push(C64::new(0.0, 0.0));
+                    }
+                    continue;
                 }
-                continue;
+                let units = unit_responses(&mut solver, supported, &design, w, case_mass)?;
+                for (row, h) in solved_response.iter_mut().zip(units) {
+                    row.push(h);
+                }
             }
-            let units = unit_responses(&mut solver, supported, &design, w, case_mass)?;
-            for (row, h) in solved_response.iter_mut().zip(units) {
-                row.push(h);
-            }
-        }
+            Ok(solved_response)
+        };
+        // from the model built above: the Campbell sweep and the burst speed, not the whole
+        // of `spinrig predict`
+        let predict = || -> Result<Predicted, AnalysisError> {
+            let c = crate::predict::campbell(config, supported)?;
+            let forward = c
+                .critical_speeds
+                .iter()
+                .filter(|c| c.whirl == crate::fem::campbell::Whirl::Forward)
+                .map(|c| c.rpm)
+                .collect();
+            Ok((
+                forward,
+                c.first_flexural_critical_rpm,
+                crate::predict::burst(config).map(|b| b.burst_speed_rpm),
+                c.campbell,
+            ))
+        };
+        let (solved_response, predicted) = match response_only_to_rpm {
+            Some(_) => (solve_units()?, Ok(Predicted::default())),
+            // neither needs the other: the unit responses on a thread of their own (or here,
+            // after the sweep, where no thread can be had) while the sweep runs
+            None => std::thread::scope(|scope| {
+                let units = std::thread::Builder::new().spawn_scoped(scope, solve_units);
+                let predicted = predict();
+                let units = match units {
+                    Ok(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)),
+                    Err(_) => solve_units(),
+                };
+                units.map(|u| (u, predicted))
+            })?,
+        };
+        let (forward_criticals_rpm, first_flexural_rpm, burst_rpm, campbell) = predicted?;
         let n = (solved - 1) * SOLVED_EVERY + 1;
         let grid_rpm: Vec<f64> = (0..n).map(|i| i as f64 * GRID_STEP_RPM).collect();
         let unit_response = solved_response
@@ -135,27 +174,6 @@ impl RunupModel {
                     .collect()
             })
             .collect();
-        let (forward_criticals_rpm, first_flexural_rpm, burst_rpm, campbell) =
-            match response_only_to_rpm {
-                Some(_) => (Vec::new(), None, None, CampbellReport::default()),
-                None => {
-                    // from the model built above: the Campbell sweep and the burst speed,
-                    // not the whole of `spinrig predict`
-                    let c = crate::predict::campbell(config, supported)?;
-                    let forward = c
-                        .critical_speeds
-                        .iter()
-                        .filter(|c| c.whirl == crate::fem::campbell::Whirl::Forward)
-                        .map(|c| c.rpm)
-                        .collect();
-                    (
-                        forward,
-                        c.first_flexural_critical_rpm,
-                        crate::predict::burst(config).map(|b| b.burst_speed_rpm),
-                        c.campbell,
-                    )
-                }
-            };
         let planes_mm = config
             .unbalance
             .as_ref()
