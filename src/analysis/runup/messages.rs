@@ -27,9 +27,17 @@ impl RunupAnalysis {
         message: impl FnOnce() -> String,
         out: &mut Vec<(&'static str, ResultMessage)>,
     ) {
-        let active = self.alarm_active.entry(kind).or_insert(false);
+        // a few kinds, looked up at every speed estimate: a short list, searched once a call
+        let i = match self.alarm_active.iter().position(|(k, _)| *k == kind) {
+            Some(i) => i,
+            None => {
+                self.alarm_active.push((kind, false));
+                self.alarm_active.len() - 1
+            }
+        };
+        let active = self.alarm_active[i].1;
         let on = value > limit;
-        if on && !*active {
+        if on && !active {
             // the message is written only when the alarm is raised
             let message = message();
             tracing::warn!(kind, speed_rpm, "alarm: {message}");
@@ -56,11 +64,10 @@ impl RunupAnalysis {
         }
         // raised above the limit, cleared only below ALARM_CLEAR of it (noise at the limit
         // raises an alarm once, not at every point)
-        let active = self.alarm_active.entry(kind).or_insert(false);
         if on {
-            *active = true;
+            self.alarm_active[i].1 = true;
         } else if value < ALARM_CLEAR * limit {
-            *active = false;
+            self.alarm_active[i].1 = false;
         }
     }
 

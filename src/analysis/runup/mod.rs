@@ -22,7 +22,6 @@ use crate::fem::eigen::C64;
 use crate::proto as pb;
 use crate::rig::RigModel;
 use crate::signal::ChannelRole;
-use std::collections::BTreeMap;
 
 mod messages;
 mod model;
@@ -132,7 +131,8 @@ pub struct RunupAnalysis {
     summary: SpeedSummary,
     current: Option<SpeedEstimate>,
     max_point: Option<(f64, f64)>,
-    alarm_active: BTreeMap<&'static str, bool>,
+    /// Per alarm kind, whether it is raised.
+    alarm_active: Vec<(&'static str, bool)>,
     alarms: Vec<AlarmReport>,
     /// Predicted peaks (design unbalance) that trigger the online checks, and whether done.
     triggers: Vec<(f64, f64, bool)>,

@@ -94,7 +94,7 @@ impl RunupAnalysis {
             summary: SpeedSummary::default(),
             current: None,
             max_point: None,
-            alarm_active: BTreeMap::new(),
+            alarm_active: Vec::new(),
             alarms: Vec::new(),
             triggers,
             online: Vec::new(),
