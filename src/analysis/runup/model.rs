@@ -538,6 +538,12 @@ pub(super) fn balance_of(
         }
         100.0 * (res / tot.max(f64::MIN_POSITIVE)).sqrt()
     };
+    let fit_error_pct = misfit_pct(&unbalance);
+    // the same fit when the planes were told apart: its misfit is not computed again
+    let two_plane_fit_error_pct = match two_plane_unbalance == unbalance {
+        true => fit_error_pct,
+        false => misfit_pct(&two_plane_unbalance),
+    };
     Some(BalanceReport {
         planes: unbalance
             .iter()
@@ -554,8 +560,8 @@ pub(super) fn balance_of(
         limit_mm_s: acceptance.max_balance_grade_mm_s,
         design_grade_mm_s: m.design_grade_mm_s,
         fit,
-        fit_error_pct: misfit_pct(&unbalance),
-        two_plane_fit_error_pct: misfit_pct(&two_plane_unbalance),
+        fit_error_pct,
+        two_plane_fit_error_pct,
         points: rows.len(),
         predicted_one_x_at_max_speed: m.response(&unbalance, m.rated_speed_rpm).norm(),
         unbalance_std: std,
