@@ -94,8 +94,10 @@ pub struct ReplayReport {
     pub complete: bool,
     pub damage: Option<Damage>,
     pub wall_time_s: f64,
-    /// Of `wall_time_s`, the set-up of the session's analysis (the config's model and what
-    /// the analysis computes of it): the rest is reading and analysing the data.
+    /// Of `wall_time_s`, the set-up the session's analysis waited for before its first block
+    /// (the config's model and what the analysis computes of it at once; a run-up's Campbell
+    /// sweep goes on beside the analysis, unless the replay is recorded): the rest is reading
+    /// and analysing the data.
     pub setup_s: f64,
     /// The session's results: a hammer test's `hits`, `frf`, `modes`, `comparison`,
     /// `verdict`; a run-up's `speed`, `order_1x`, `order_2x`, `critical_speeds`, `balance`...
@@ -345,7 +347,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
     consumed?;
     let (events, tallies) = events.into_parts();
     report.channels = tallies;
-    if let Some(p) = &processing {
+    if let Some(p) = processing.as_mut() {
         match p.finish(&mut messages) {
             Ok(r) => {
                 report.analysis = Some(r);

@@ -44,7 +44,10 @@ fn analyse_channels(
     for b in sim.filter(|b| keep(&b.channel)) {
         a.push(&b, &mut messages);
     }
-    (a.finish(&mut messages), truth)
+    (
+        a.finish(&mut messages).expect("the analysis finishes"),
+        truth,
+    )
 }
 
 fn truth_peak_rpm(truth: &serde_json::Value) -> f64 {

@@ -88,9 +88,14 @@ enum Analysis {
 }
 
 impl Analysis {
-    fn new(rig: &RigModel, session: &Session) -> Result<Self, PipelineError> {
+    /// `emit`: results messages are wanted as the blocks come, so nothing of the set-up is
+    /// left to run beside the analysis (`RunupAnalysis::beside`).
+    fn new(rig: &Arc<RigModel>, session: &Session, emit: bool) -> Result<Self, PipelineError> {
         Ok(match session.points()? {
-            None => Analysis::Runup(Box::new(RunupAnalysis::new(rig)?)),
+            None => Analysis::Runup(Box::new(match emit {
+                true => RunupAnalysis::new(rig)?,
+                false => RunupAnalysis::beside(rig)?,
+            })),
             Some((excitation_mm, response_mm)) => Analysis::Hammer(Box::new(HammerAnalysis::new(
                 rig,
                 excitation_mm,
@@ -130,7 +135,7 @@ impl Processing {
     ) -> Result<Self, PipelineError> {
         let config = chosen.config();
         let model = chosen.model()?;
-        let analysis = Analysis::new(&model, session)?;
+        let analysis = Analysis::new(&model, session, emit)?;
         let mut needed = Vec::new();
         let roles: &[ChannelRole] = match session.test {
             TestKind::Hammer => &[ChannelRole::Force, ChannelRole::Response],
@@ -281,6 +286,9 @@ impl Processing {
                 }
                 let from = out.len();
                 a.push(b, out);
+                if let Some(e) = a.take_failure() {
+                    return Err(e.into());
+                }
                 if !self.emit {
                     out.truncate(from);
                     return Ok(());
@@ -327,7 +335,7 @@ impl Processing {
     /// The session's results (the last messages of a run-up go to `out`). A channel the
     /// processing needs that never came is a contradiction of the recording and the config.
     pub fn finish(
-        &self,
+        &mut self,
         out: &mut Vec<(&'static str, ResultMessage)>,
     ) -> Result<SessionResults, PipelineError> {
         if !self.seen.is_empty()
@@ -339,11 +347,11 @@ impl Processing {
                 self.seen.iter().cloned().collect::<Vec<_>>().join(", ")
             )));
         }
-        Ok(match &self.analysis {
+        Ok(match &mut self.analysis {
             Analysis::Hammer(a) => SessionResults::Hammer(Box::new(a.results())),
             Analysis::Runup(a) => {
                 let from = out.len();
-                let r = a.finish(out);
+                let r = a.finish(out)?;
                 if !self.emit {
                     out.truncate(from);
                 }

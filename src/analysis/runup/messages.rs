@@ -18,8 +18,33 @@ impl RunupAnalysis {
         })
     }
 
+    /// An alarm's limit held against `value` now (see `alarm_at`).
     pub(super) fn alarm(
         &mut self,
+        kind: &'static str,
+        s: (f64, f64),
+        value: f64,
+        limit: f64,
+        message: impl FnOnce() -> String,
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) {
+        let seq = self.next_alarm_seq();
+        self.alarm_at(seq, kind, s, value, limit, message, out);
+    }
+
+    /// The place of the next alarm check in the order of all of them.
+    pub(super) fn next_alarm_seq(&mut self) -> u64 {
+        self.alarm_calls += 1;
+        self.alarm_calls
+    }
+
+    /// An alarm's limit held against `value` at place `seq` of the checks: a check made late
+    /// (one that waited for the Campbell predictions) lists its alarm where it would have
+    /// stood.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn alarm_at(
+        &mut self,
+        seq: u64,
         kind: &'static str,
         (time_s, speed_rpm): (f64, f64),
         value: f64,
@@ -53,14 +78,19 @@ impl RunupAnalysis {
                     message: message.clone(),
                 }),
             ));
-            self.alarms.push(AlarmReport {
-                kind,
-                time_s,
-                speed_rpm,
-                value,
-                limit,
-                message,
-            });
+            let at = self.alarm_seqs.partition_point(|&q| q < seq);
+            self.alarm_seqs.insert(at, seq);
+            self.alarms.insert(
+                at,
+                AlarmReport {
+                    kind,
+                    time_s,
+                    speed_rpm,
+                    value,
+                    limit,
+                    message,
+                },
+            );
         }
         // raised above the limit, cleared only below ALARM_CLEAR of it (noise at the limit
         // raises an alarm once, not at every point)

@@ -134,6 +134,16 @@ pub struct RunupAnalysis {
     /// Per alarm kind, whether it is raised.
     alarm_active: Vec<(&'static str, bool)>,
     alarms: Vec<AlarmReport>,
+    /// Each alarm's place in the order of the alarm checks (`alarm_at`).
+    alarm_seqs: Vec<u64>,
+    alarm_calls: u64,
+    /// The Campbell predictions are in the model (`RunupModel::beside` computes them beside
+    /// the analysis) ...
+    criticals_known: bool,
+    /// ... and until they are, the separation-margin checks wait: (place, time s, speed rpm).
+    deferred_separation: Vec<(u64, f64, f64)>,
+    /// Why the Campbell predictions could not be made (the analysis is then given up).
+    failed: Option<AnalysisError>,
     /// Predicted peaks (design unbalance) that trigger the online checks, and whether done.
     triggers: Vec<(f64, f64, bool)>,
     online: Vec<CriticalCheck>,
@@ -161,6 +171,61 @@ impl RunupAnalysis {
         Self::with_model(&rig.config, RunupModel::new(rig)?)
     }
 
+    /// `new`, with the Campbell sweep made on a thread of its own while the analysis begins
+    /// (`RunupModel::beside`). The results are the same: what needs the sweep waits for it,
+    /// and the alarms it raises late are listed where they would have stood. The messages it
+    /// completes late come late, so a recorder or live view wants `new`.
+    pub fn beside(rig: &std::sync::Arc<RigModel>) -> Result<Self, AnalysisError> {
+        Self::with_model(&rig.config, RunupModel::beside(rig)?)
+    }
+
+    /// Why the analysis cannot go on (its Campbell predictions failed), once.
+    pub fn take_failure(&mut self) -> Option<AnalysisError> {
+        self.failed.take()
+    }
+
+    /// The Campbell predictions taken in (`wait`: waiting for them if need be), the online
+    /// checks made before them given their Campbell crossing, the separation checks that
+    /// waited for them made.
+    fn settle_criticals(&mut self, wait: bool, out: &mut Vec<(&'static str, ResultMessage)>) {
+        if self.criticals_known || !(wait || self.model.criticals_done()) {
+            return;
+        }
+        self.criticals_known = true;
+        if let Err(e) = self.model.settle_criticals() {
+            self.failed = Some(e);
+            return;
+        }
+        for i in 0..self.online.len() {
+            let rpm = self.online[i].predicted_rpm;
+            self.online[i].campbell_rpm = self.model.campbell_near(rpm);
+        }
+        for (seq, time_s, speed_rpm) in std::mem::take(&mut self.deferred_separation) {
+            self.separation_check(seq, (time_s, speed_rpm), out);
+        }
+    }
+
+    /// The speed held against the first flexural critical's separation margin.
+    fn separation_check(
+        &mut self,
+        seq: u64,
+        s: (f64, f64),
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) {
+        if let Some(flex) = self.model.criticals.first_flexural_rpm {
+            let margin = self.acceptance.min_separation_margin_pct;
+            let limit = flex / (1.0 + margin / 100.0);
+            let speed_rpm = s.1;
+            let msg = move || {
+                format!(
+                    "speed {speed_rpm:.0} rpm is inside the {margin} % separation margin of the \
+                     first flexural critical ({flex:.0} rpm)"
+                )
+            };
+            self.alarm_at(seq, "separation_margin", s, speed_rpm, limit, msg, out);
+        }
+    }
+
     /// The same session at `config`'s sample rate (the recording's): new processors, the
     /// model kept (it does not depend on the rate).
     pub fn resample(&mut self, config: &RigConfig) -> Result<(), AnalysisError> {
@@ -180,6 +245,9 @@ impl RunupAnalysis {
         block: &crate::proto::SampleBlock,
         out: &mut Vec<(&'static str, ResultMessage)>,
     ) {
+        if !self.criticals_known {
+            self.settle_criticals(false, out);
+        }
         let is_tacho = self.tacho_channel.as_deref() == Some(block.channel.as_str());
         let is_response = block.channel == self.response_channel;
         if !is_tacho && !is_response {
@@ -346,24 +414,10 @@ impl RunupAnalysis {
                 out,
             );
         }
-        if let Some(flex) = self.model.first_flexural_rpm {
-            let margin = self.acceptance.min_separation_margin_pct;
-            let limit = flex / (1.0 + margin / 100.0);
-            let msg = move || {
-                format!(
-                    "speed {:.0} rpm is inside the {margin} % separation margin of the first \
-                     flexural critical ({flex:.0} rpm)",
-                    s.speed_rpm
-                )
-            };
-            self.alarm(
-                "separation_margin",
-                (s.time_s, s.speed_rpm),
-                s.speed_rpm,
-                limit,
-                msg,
-                out,
-            );
+        let seq = self.next_alarm_seq();
+        match self.criticals_known {
+            true => self.separation_check(seq, (s.time_s, s.speed_rpm), out),
+            false => self.deferred_separation.push((seq, s.time_s, s.speed_rpm)),
         }
     }
 
@@ -550,7 +604,14 @@ impl RunupAnalysis {
     }
 
     /// The final results, and the end-of-session messages (critical speed checks, balance).
-    pub fn finish(&self, out: &mut Vec<(&'static str, ResultMessage)>) -> RunupResults {
+    pub fn finish(
+        &mut self,
+        out: &mut Vec<(&'static str, ResultMessage)>,
+    ) -> Result<RunupResults, AnalysisError> {
+        self.settle_criticals(true, out);
+        if let Some(e) = self.failed.take() {
+            return Err(e);
+        }
         let r = self.results();
         let end_s = self.one_x.last().map_or(0.0, |p| p.time_s);
         for c in &r.critical_speeds {
@@ -565,7 +626,7 @@ impl RunupAnalysis {
                 ResultMessage::Balance(self.balance_message(b, end_s)),
             ));
         }
-        r
+        Ok(r)
     }
 }
 
@@ -582,5 +643,84 @@ mod thin_tests {
         let steps: Vec<u32> = v.windows(2).map(|w| w[1] - w[0]).collect();
         assert!(steps.iter().all(|&d| d == steps[0]), "{steps:?}");
         assert_eq!(steps[0], 16);
+    }
+}
+
+#[cfg(test)]
+mod beside_tests {
+    use super::*;
+    use crate::proto::SampleBlock;
+
+    /// A short run-up whose acceptance limits raise every kind of alarm early: the separation
+    /// margin's among the others, while the Campbell predictions may still be coming.
+    fn session() -> (RigModel, Vec<SampleBlock>) {
+        let path = std::path::Path::new("etc-prototype.toml");
+        let overrides = [
+            "simulator.runup.profile=[{ramp_to_rpm=50000.0,rate_rad_s2=628.0},{hold_s=0.2}]",
+            "acceptance.min_separation_margin_pct=3000.0",
+            "acceptance.max_one_x=0.05",
+            "acceptance.max_balance_grade_mm_s=0.5",
+        ]
+        .map(String::from);
+        let text = crate::config::apply_overrides(crate::config::DEFAULT_CONFIG, path, &overrides)
+            .unwrap();
+        let config = RigConfig::parse(&text, path).unwrap();
+        let sim = crate::source::sim::Simulation::new(&config, &text, &Default::default()).unwrap();
+        let blocks = sim.collect();
+        (RigModel::build(&config).unwrap(), blocks)
+    }
+
+    /// The session analysed with the Campbell predictions held back until block `release`
+    /// (`None`: until the end), as if their thread were that slow.
+    fn held_back(rig: &RigModel, blocks: &[SampleBlock], release: Option<usize>) -> RunupResults {
+        let mut model = RunupModel::new(rig).unwrap();
+        let criticals = std::mem::take(&mut model.criticals);
+        let (gate, wait) = std::sync::mpsc::channel::<()>();
+        model.pending = Some(std::thread::spawn(move || {
+            let _ = wait.recv();
+            Ok(criticals)
+        }));
+        let mut a = RunupAnalysis::with_model(&rig.config, model).unwrap();
+        let mut gate = Some(gate);
+        let mut out = Vec::new();
+        for (i, b) in blocks.iter().enumerate() {
+            if Some(i) == release {
+                // the thread ends soon after: the analysis takes the predictions in as it goes
+                drop(gate.take());
+                while !a.model.criticals_done() {
+                    std::thread::yield_now();
+                }
+            }
+            a.push(b, &mut out);
+            out.clear();
+        }
+        drop(gate);
+        a.finish(&mut out).unwrap()
+    }
+
+    #[test]
+    fn predictions_made_beside_the_analysis_give_its_results_to_the_bit() {
+        let (rig, blocks) = session();
+        let mut a = RunupAnalysis::new(&rig).unwrap();
+        let mut out = Vec::new();
+        for b in &blocks {
+            a.push(b, &mut out);
+        }
+        let inline = a.finish(&mut out).unwrap();
+        let kinds: Vec<&str> = inline.alarms.iter().map(|x| x.kind).collect();
+        assert!(kinds.contains(&"separation_margin"), "{kinds:?}");
+        assert!(kinds.iter().any(|&k| k != "separation_margin"), "{kinds:?}");
+        assert!(!inline.online_critical_speeds.is_empty());
+        assert!(
+            inline
+                .online_critical_speeds
+                .iter()
+                .all(|c| c.campbell_rpm.is_some())
+        );
+        let inline = serde_json::to_value(&inline).unwrap();
+        for release in [None, Some(blocks.len() / 3)] {
+            let late = serde_json::to_value(held_back(&rig, &blocks, release)).unwrap();
+            assert!(late == inline, "released at block {release:?}");
+        }
     }
 }

@@ -43,10 +43,11 @@ pub struct RunupModel {
     pub(super) planes_mm: Vec<f64>,
     pub(super) rotor_mass_kg: f64,
     pub(super) rated_speed_rpm: f64,
-    pub(super) forward_criticals_rpm: Vec<f64>,
-    pub(super) first_flexural_rpm: Option<f64>,
     pub(super) burst_rpm: Option<f64>,
-    pub(super) campbell: CampbellReport,
+    /// The Campbell diagram's predictions (default until `pending` has given them).
+    pub(super) criticals: Criticals,
+    /// The same, being computed on a thread of their own (`RunupModel::beside`).
+    pub(super) pending: Option<std::thread::JoinHandle<Result<Criticals, AnalysisError>>>,
     /// How the rig is balanced, for the corrections the balance messages carry.
     pub(super) balancing: Option<crate::config::BalancingSpec>,
     pub(super) design_unbalance: Vec<C64>,
@@ -55,9 +56,47 @@ pub struct RunupModel {
     pub(super) natural_hz: Vec<(f64, Vec<f64>)>,
 }
 
-/// The model's forward critical speeds (rpm), its first flexural critical and burst speed
-/// (rpm), and its Campbell diagram.
-type Predicted = (Vec<f64>, Option<f64>, Option<f64>, CampbellReport);
+/// What the Campbell diagram predicts of a run-up: the forward critical speeds, the first
+/// flexural critical, and the diagram itself.
+#[derive(Clone, Debug, Default)]
+pub(super) struct Criticals {
+    pub(super) forward_rpm: Vec<f64>,
+    pub(super) first_flexural_rpm: Option<f64>,
+    pub(super) campbell: CampbellReport,
+}
+
+impl Criticals {
+    /// From the model built above: the Campbell sweep and its critical speeds, not the whole
+    /// of `spinrig predict`.
+    fn of(
+        config: &crate::config::RigConfig,
+        supported: &crate::fem::supported::SupportedRotor,
+    ) -> Result<Self, AnalysisError> {
+        let c = crate::predict::campbell(config, supported)?;
+        Ok(Self {
+            forward_rpm: c
+                .critical_speeds
+                .iter()
+                .filter(|c| c.whirl == crate::fem::campbell::Whirl::Forward)
+                .map(|c| c.rpm)
+                .collect(),
+            first_flexural_rpm: c.first_flexural_critical_rpm,
+            campbell: c.campbell,
+        })
+    }
+}
+
+/// Where a model's Campbell predictions are made.
+#[derive(Clone, Copy)]
+pub(super) enum CriticalsAt<'a> {
+    /// Nowhere: the unbalance response only, on a grid to this speed (rpm).
+    Nowhere(f64),
+    /// In the build.
+    Here,
+    /// On a thread of their own, beside whatever follows the build (the model is shared
+    /// with it).
+    Beside(&'a std::sync::Arc<RigModel>),
+}
 
 /// Damping ratio above which a pole is no whirl mode the waterfall could show (the O-rings'
 /// relaxation poles are overdamped).
@@ -65,7 +104,29 @@ const MAX_WHIRL_DAMPING: f64 = 0.3;
 
 impl RunupModel {
     pub fn new(rig: &RigModel) -> Result<Self, AnalysisError> {
-        Self::build(rig, None, &[])
+        Self::build(rig, CriticalsAt::Here, &[])
+    }
+
+    /// `new`, with the Campbell sweep on a thread of its own: the model is ready for the
+    /// analysis once its unbalance responses are, and `criticals_done` tells when the rest
+    /// is (`settle_criticals` waits for it).
+    pub fn beside(rig: &std::sync::Arc<RigModel>) -> Result<Self, AnalysisError> {
+        Self::build(rig, CriticalsAt::Beside(rig), &[])
+    }
+
+    /// Whether the Campbell predictions are in `criticals` or may be taken in without
+    /// waiting.
+    pub(super) fn criticals_done(&self) -> bool {
+        self.pending.as_ref().is_none_or(|h| h.is_finished())
+    }
+
+    /// The Campbell predictions taken in from their thread (waiting for it); once only, so
+    /// that an error is given once.
+    pub(super) fn settle_criticals(&mut self) -> Result<(), AnalysisError> {
+        if let Some(h) = self.pending.take() {
+            self.criticals = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?;
+        }
+        Ok(())
     }
 
     /// The model for holding a measured run-up against (`diagnose`): the unbalance response
@@ -73,7 +134,7 @@ impl RunupModel {
     /// Campbell diagram, burst or critical-speed prediction (half a second, and the diagnosis
     /// evaluates many models).
     pub fn for_response(rig: &RigModel, top_rpm: f64) -> Result<Self, AnalysisError> {
-        Self::build(rig, Some(top_rpm), &[])
+        Self::build(rig, CriticalsAt::Nowhere(top_rpm), &[])
     }
 
     /// `for_response` with the natural frequencies of the whirl modes at `natural_at_rpm` (the
@@ -83,14 +144,18 @@ impl RunupModel {
         top_rpm: f64,
         natural_at_rpm: &[f64],
     ) -> Result<Self, AnalysisError> {
-        Self::build(rig, Some(top_rpm), natural_at_rpm)
+        Self::build(rig, CriticalsAt::Nowhere(top_rpm), natural_at_rpm)
     }
 
     pub(super) fn build(
         model: &RigModel,
-        response_only_to_rpm: Option<f64>,
+        criticals_at: CriticalsAt<'_>,
         natural_at_rpm: &[f64],
     ) -> Result<Self, AnalysisError> {
+        let response_only_to_rpm = match criticals_at {
+            CriticalsAt::Nowhere(top_rpm) => Some(top_rpm),
+            _ => None,
+        };
         let config = &model.config;
         let rig = &config.rig.name;
         let case_mass = config.rig.case_mass_kg.ok_or_else(|| {
@@ -132,38 +197,45 @@ impl RunupModel {
             }
             Ok(solved_response)
         };
-        // from the model built above: the Campbell sweep and the burst speed, not the whole
-        // of `spinrig predict`
-        let predict = || -> Result<Predicted, AnalysisError> {
-            let c = crate::predict::campbell(config, supported)?;
-            let forward = c
-                .critical_speeds
-                .iter()
-                .filter(|c| c.whirl == crate::fem::campbell::Whirl::Forward)
-                .map(|c| c.rpm)
-                .collect();
-            Ok((
-                forward,
-                c.first_flexural_critical_rpm,
-                crate::predict::burst(config).map(|b| b.burst_speed_rpm),
-                c.campbell,
-            ))
-        };
-        let (solved_response, predicted) = match response_only_to_rpm {
-            Some(_) => (solve_units()?, Ok(Predicted::default())),
-            // neither needs the other: the unit responses on a thread of their own (or here,
-            // after the sweep, where no thread can be had) while the sweep runs
-            None => std::thread::scope(|scope| {
+        // the Campbell predictions and the unit responses need nothing of each other: the one on
+        // a thread of its own while the other is solved (both here, in turn, where no thread
+        // can be had)
+        let here = || -> Result<(Vec<Vec<C64>>, Criticals), AnalysisError> {
+            std::thread::scope(|scope| {
                 let units = std::thread::Builder::new().spawn_scoped(scope, solve_units);
-                let predicted = predict();
+                let criticals = Criticals::of(config, supported);
                 let units = match units {
                     Ok(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)),
                     Err(_) => solve_units(),
                 };
-                units.map(|u| (u, predicted))
-            })?,
+                units.and_then(|u| Ok((u, criticals?)))
+            })
         };
-        let (forward_criticals_rpm, first_flexural_rpm, burst_rpm, campbell) = predicted?;
+        let (solved_response, criticals, pending) = match criticals_at {
+            CriticalsAt::Nowhere(_) => (solve_units()?, Criticals::default(), None),
+            CriticalsAt::Here => {
+                let (units, criticals) = here()?;
+                (units, criticals, None)
+            }
+            CriticalsAt::Beside(rig) => {
+                let rig = std::sync::Arc::clone(rig);
+                let beside = std::thread::Builder::new().spawn(move || match &rig.supported {
+                    Some(supported) => Criticals::of(&rig.config, supported),
+                    None => Ok(Criticals::default()),
+                });
+                match beside {
+                    Ok(h) => (solve_units()?, Criticals::default(), Some(h)),
+                    Err(_) => {
+                        let (units, criticals) = here()?;
+                        (units, criticals, None)
+                    }
+                }
+            }
+        };
+        let burst_rpm = match response_only_to_rpm {
+            Some(_) => None,
+            None => crate::predict::burst(config).map(|b| b.burst_speed_rpm),
+        };
         let n = (solved - 1) * SOLVED_EVERY + 1;
         let grid_rpm: Vec<f64> = (0..n).map(|i| i as f64 * GRID_STEP_RPM).collect();
         let unit_response = solved_response
@@ -186,10 +258,9 @@ impl RunupModel {
             planes_mm,
             rotor_mass_kg: model.rotor_mass_kg(),
             rated_speed_rpm: rated,
-            forward_criticals_rpm,
-            first_flexural_rpm,
             burst_rpm,
-            campbell,
+            criticals,
+            pending,
             balancing: config.balancing.clone(),
             design_unbalance: design
                 .iter()
@@ -274,7 +345,8 @@ impl RunupModel {
 
     /// The nearest forward Campbell crossing to `rpm`.
     pub(super) fn campbell_near(&self, rpm: f64) -> Option<f64> {
-        self.forward_criticals_rpm
+        self.criticals
+            .forward_rpm
             .iter()
             .copied()
             .min_by(|a, b| (a - rpm).abs().total_cmp(&(b - rpm).abs()))
@@ -326,18 +398,20 @@ impl RunupModel {
             balance,
             prediction: RunupPrediction {
                 rated_speed_rpm: m.rated_speed_rpm,
-                forward_critical_speeds_rpm: m.forward_criticals_rpm.clone(),
-                first_flexural_critical_rpm: m.first_flexural_rpm,
+                forward_critical_speeds_rpm: m.criticals.forward_rpm.clone(),
+                first_flexural_critical_rpm: m.criticals.first_flexural_rpm,
                 burst_speed_rpm: m.burst_rpm,
                 separation_margin_pct: m
+                    .criticals
                     .first_flexural_rpm
                     .map(|f| 100.0 * f / m.rated_speed_rpm - 100.0),
                 run_separation_margin_pct: m
+                    .criticals
                     .first_flexural_rpm
                     .filter(|_| measured.speed.max_speed_rpm > 0.0)
                     .map(|f| 100.0 * f / top - 100.0),
             },
-            campbell: m.campbell.clone(),
+            campbell: m.criticals.campbell.clone(),
             acceptance: limits.acceptance.clone(),
             max_one_x_limit: limits.acceptance.max_one_x,
             predicted_curve: m
