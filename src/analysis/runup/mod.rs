@@ -699,6 +699,40 @@ mod beside_tests {
     }
 
     #[test]
+    fn predictions_that_fail_beside_the_analysis_end_it_with_their_message() {
+        let (rig, blocks) = session();
+        let mut model = RunupModel::new(&rig).unwrap();
+        model.pending = Some(std::thread::spawn(|| {
+            Err(AnalysisError::Config("the sweep failed here".into()))
+        }));
+        let mut a = RunupAnalysis::with_model(&rig.config, model).unwrap();
+        let mut out = Vec::new();
+        // taken in as the blocks come, once its thread is done: the failure is given once
+        while !a.model.criticals_done() {
+            std::thread::yield_now();
+        }
+        a.push(&blocks[0], &mut out);
+        let e = a.take_failure().map(|e| e.to_string());
+        assert_eq!(e.as_deref(), Some("the sweep failed here"));
+        assert!(a.take_failure().is_none());
+        // held back to the end, the failure is the finish's
+        let mut model = RunupModel::new(&rig).unwrap();
+        let (gate, wait) = std::sync::mpsc::channel::<()>();
+        model.pending = Some(std::thread::spawn(move || {
+            let _ = wait.recv();
+            Err(AnalysisError::Config("the sweep failed late".into()))
+        }));
+        let mut a = RunupAnalysis::with_model(&rig.config, model).unwrap();
+        for b in &blocks {
+            a.push(b, &mut out);
+            assert!(a.take_failure().is_none());
+        }
+        drop(gate);
+        let e = a.finish(&mut out).err().map(|e| e.to_string());
+        assert_eq!(e.as_deref(), Some("the sweep failed late"));
+    }
+
+    #[test]
     fn predictions_made_beside_the_analysis_give_its_results_to_the_bit() {
         let (rig, blocks) = session();
         let mut a = RunupAnalysis::new(&rig).unwrap();
