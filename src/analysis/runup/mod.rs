@@ -137,10 +137,8 @@ pub struct RunupAnalysis {
     /// Each alarm's place in the order of the alarm checks (`alarm_at`).
     alarm_seqs: Vec<u64>,
     alarm_calls: u64,
-    /// The Campbell predictions are in the model (`RunupModel::beside` computes them beside
-    /// the analysis) ...
-    criticals_known: bool,
-    /// ... and until they are, the separation-margin checks wait: (place, time s, speed rpm).
+    /// While the model's Campbell predictions are being made (`RunupModel::beside`), the
+    /// separation-margin checks wait: (place, time s, speed rpm).
     deferred_separation: Vec<(u64, f64, f64)>,
     /// Why the Campbell predictions could not be made (the analysis is then given up).
     failed: Option<AnalysisError>,
@@ -188,10 +186,9 @@ impl RunupAnalysis {
     /// checks made before them given their Campbell crossing, the separation checks that
     /// waited for them made.
     fn settle_criticals(&mut self, wait: bool, out: &mut Vec<(&'static str, ResultMessage)>) {
-        if self.criticals_known || !(wait || self.model.criticals_done()) {
+        if !self.model.criticals_pending() || !(wait || self.model.criticals_done()) {
             return;
         }
-        self.criticals_known = true;
         if let Err(e) = self.model.settle_criticals() {
             self.failed = Some(e);
             return;
@@ -245,9 +242,7 @@ impl RunupAnalysis {
         block: &crate::proto::SampleBlock,
         out: &mut Vec<(&'static str, ResultMessage)>,
     ) {
-        if !self.criticals_known {
-            self.settle_criticals(false, out);
-        }
+        self.settle_criticals(false, out);
         let is_tacho = self.tacho_channel.as_deref() == Some(block.channel.as_str());
         let is_response = block.channel == self.response_channel;
         if !is_tacho && !is_response {
@@ -415,9 +410,9 @@ impl RunupAnalysis {
             );
         }
         let seq = self.next_alarm_seq();
-        match self.criticals_known {
-            true => self.separation_check(seq, (s.time_s, s.speed_rpm), out),
-            false => self.deferred_separation.push((seq, s.time_s, s.speed_rpm)),
+        match self.model.criticals_pending() {
+            false => self.separation_check(seq, (s.time_s, s.speed_rpm), out),
+            true => self.deferred_separation.push((seq, s.time_s, s.speed_rpm)),
         }
     }
 

@@ -114,6 +114,11 @@ impl RunupModel {
         Self::build(rig, CriticalsAt::Beside(rig), &[])
     }
 
+    /// Whether the Campbell predictions are still to be taken in from their thread.
+    pub(super) fn criticals_pending(&self) -> bool {
+        self.pending.is_some()
+    }
+
     /// Whether the Campbell predictions are in `criticals` or may be taken in without
     /// waiting.
     pub(super) fn criticals_done(&self) -> bool {
@@ -152,10 +157,6 @@ impl RunupModel {
         criticals_at: CriticalsAt<'_>,
         natural_at_rpm: &[f64],
     ) -> Result<Self, AnalysisError> {
-        let response_only_to_rpm = match criticals_at {
-            CriticalsAt::Nowhere(top_rpm) => Some(top_rpm),
-            _ => None,
-        };
         let config = &model.config;
         let rig = &config.rig.name;
         let case_mass = config.rig.case_mass_kg.ok_or_else(|| {
@@ -176,7 +177,10 @@ impl RunupModel {
                 "rig '{rig}': [unbalance] (planes and balance grade) is needed for a run-up"
             ))
         })?;
-        let grid_top = response_only_to_rpm.map_or(rated, |t| t.clamp(GRID_STEP_RPM, rated));
+        let grid_top = match criticals_at {
+            CriticalsAt::Nowhere(top_rpm) => top_rpm.clamp(GRID_STEP_RPM, rated),
+            _ => rated,
+        };
         let solved_step_rpm = SOLVED_EVERY as f64 * GRID_STEP_RPM;
         let solved = (grid_top / solved_step_rpm).ceil() as usize + 2;
         let solve_units = || -> Result<Vec<Vec<C64>>, AnalysisError> {
@@ -232,9 +236,9 @@ impl RunupModel {
                 }
             }
         };
-        let burst_rpm = match response_only_to_rpm {
-            Some(_) => None,
-            None => crate::predict::burst(config).map(|b| b.burst_speed_rpm),
+        let burst_rpm = match criticals_at {
+            CriticalsAt::Nowhere(_) => None,
+            _ => crate::predict::burst(config).map(|b| b.burst_speed_rpm),
         };
         let n = (solved - 1) * SOLVED_EVERY + 1;
         let grid_rpm: Vec<f64> = (0..n).map(|i| i as f64 * GRID_STEP_RPM).collect();

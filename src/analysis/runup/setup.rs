@@ -98,7 +98,6 @@ impl RunupAnalysis {
             alarms: Vec::new(),
             alarm_seqs: Vec::new(),
             alarm_calls: 0,
-            criticals_known: false,
             deferred_separation: Vec::new(),
             failed: None,
             triggers,
