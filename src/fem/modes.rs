@@ -16,7 +16,7 @@
 //! by under 1e-4 of its size.
 
 use super::FemError;
-use super::banded::{lowest_modes, shifted_solve};
+use super::banded::Pencil;
 use super::eigen::{C64, SymmetricModes, symmetric_generalized};
 use super::products::mul_vec;
 use super::rotor::Rotor;
@@ -56,7 +56,8 @@ impl FreeFreeModes {
     ) -> Result<Self, FemError> {
         let m = rotor.matrices();
         let cut = (2.0 * std::f64::consts::PI * max_freq_hz).powi(2);
-        let modes = lowest_modes(&m.stiffness, &m.mass, cut, 0)?;
+        let mut pencil = Pencil::new(&m.stiffness, &m.mass)?;
+        let modes = pencil.lowest_modes(cut, 0)?;
         if modes.eigenvalues.len() == m.mass.nrows() {
             return Ok(Self::from_modes(&m, modes, None));
         }
@@ -73,7 +74,7 @@ impl FreeFreeModes {
             .iter()
             .map(|&d| DVector::from_fn(n, |i, _| f64::from(i == d)))
             .collect();
-        let mut columns = shifted_solve(&m.stiffness, &m.mass, -shift, &units)?;
+        let mut columns = pencil.shifted_solve(-shift, &units)?;
         for (col, &d) in columns.iter_mut().zip(residual_dofs) {
             for (r, &mu) in modes.eigenvalues.iter().enumerate() {
                 let x = modes.vectors.column(r);

@@ -13,14 +13,12 @@ pub fn congruence(a: &DMatrix<f64>, v: &DMatrix<f64>) -> DMatrix<f64> {
     let mut va = DMatrix::<f64>::zeros(r, n);
     for (i, col) in a.as_slice().chunks_exact(n).enumerate() {
         let out = &mut va.as_mut_slice()[i * r..(i + 1) * r];
-        for (j, &aji) in col.iter().enumerate() {
-            if aji != 0.0 {
-                let row = &vt.as_slice()[j * r..(j + 1) * r];
-                for (o, &x) in out.iter_mut().zip(row) {
-                    *o += aji * x;
-                }
+        for_each_nonzero(col, |j, aji| {
+            let row = &vt.as_slice()[j * r..(j + 1) * r];
+            for (o, &x) in out.iter_mut().zip(row) {
+                *o += aji * x;
             }
-        }
+        });
     }
     // va = V^T A (r x n); V^T A V = va V
     let p = va * v;
@@ -41,6 +39,23 @@ pub fn mul_vec(a: &DMatrix<f64>, x: &DVector<f64>) -> DVector<f64> {
         }
     }
     y
+}
+
+/// Calls `f(i, x[i])` for each nonzero `x[i]`, in order; runs of zeros passed over a chunk
+/// at a time (a column of a beam's matrix is zero but for a few entries).
+fn for_each_nonzero(x: &[f64], mut f: impl FnMut(usize, f64)) {
+    const LANES: usize = 8;
+    for (c, chunk) in x.chunks(LANES).enumerate() {
+        // branch-free over the chunk, so that it vectorises
+        if !chunk.iter().fold(false, |any, &v| any | (v != 0.0)) {
+            continue;
+        }
+        for (i, &v) in chunk.iter().enumerate() {
+            if v != 0.0 {
+                f(c * LANES + i, v);
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@
 //! projected; each speed then needs only a small state-space eigen-solve.
 
 use super::FemError;
-use super::banded::{lowest_modes, shifted_solve};
+use super::banded::{Pencil, shifted_solve};
 use super::eigen::{C64, real_mul, real_tr_mul, symmetric_generalized};
 use super::products::{congruence, mul_vec};
 use super::rotor::{PointMass, Rotor, RotorMatrices};
@@ -75,8 +75,16 @@ impl SupportedRotor {
             )));
         }
         let rotor_matrices = rotor.matrices();
-        let full = LinearSystem::new(assemble(&rotor, &rotor_matrices, &supports))?;
-        let (basis, kept_modes) = ritz_basis(&full, supports.len(), rotor.dof_count(), options)?;
+        let matrices = assemble(&rotor, &rotor_matrices, &supports);
+        // one band form of (K, M) checks the mass and gives the reduction's modes and static
+        // deflections
+        let mut pencil = Pencil::new(&matrices.stiffness, &matrices.mass)?;
+        if !pencil.mass_positive_definite() {
+            return Err(super::system::not_positive_definite());
+        }
+        let (basis, kept_modes) =
+            ritz_basis(&mut pencil, supports.len(), rotor.dof_count(), options)?;
+        let full = LinearSystem::with_positive_mass(matrices);
         let reduced = full.project(&basis)?;
         Ok(Self {
             rotor,
@@ -286,16 +294,15 @@ fn assemble(rotor: &Rotor, rm: &RotorMatrices, supports: &[Support]) -> SystemMa
 }
 
 fn ritz_basis(
-    full: &LinearSystem,
+    pencil: &mut Pencil<'_>,
     supports: usize,
     shaft_dofs: usize,
     options: ReductionOptions,
 ) -> Result<(DMatrix<f64>, usize), FemError> {
-    let m = &full.matrices.mass;
-    let k = &full.matrices.stiffness;
+    let (k, m) = pencil.matrices();
     let n = m.nrows();
     let cut = (2.0 * std::f64::consts::PI * options.max_mode_freq_hz).powi(2);
-    let modes = lowest_modes(k, m, cut, 1)?;
+    let modes = pencil.lowest_modes(cut, 1)?;
     let kept = modes.eigenvalues.len();
     let mut columns: Vec<DVector<f64>> = (0..kept)
         .map(|j| modes.vectors.column(j).into_owned())
@@ -308,7 +315,7 @@ fn ritz_basis(
             f
         })
         .collect();
-    for mut x in shifted_solve(k, m, 0.0, &unit_forces)? {
+    for mut x in pencil.shifted_solve(0.0, &unit_forces)? {
         // M-orthogonalise against what is kept (the columns are M-orthonormal; twice, which
         // is enough for the cancellation of a vector the modes nearly span); drop it if
         // nothing new is left

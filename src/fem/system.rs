@@ -323,6 +323,10 @@ impl SystemMode {
     }
 }
 
+pub(super) fn not_positive_definite() -> FemError {
+    FemError::Numerical("mass matrix is not positive definite".into())
+}
+
 pub fn damping_ratio(s: C64) -> f64 {
     let n = s.norm();
     if n > 0.0 { -s.re / n } else { 0.0 }
@@ -345,15 +349,18 @@ impl LinearSystem {
         // checked on the band factors (the mass' inverse is formed only if the state matrix
         // is asked for)
         if !super::banded::positive_definite(&matrices.mass) {
-            return Err(FemError::Numerical(
-                "mass matrix is not positive definite".into(),
-            ));
+            return Err(not_positive_definite());
         }
-        Ok(Self {
+        Ok(Self::with_positive_mass(matrices))
+    }
+
+    /// A system whose mass the caller has found positive definite.
+    pub(super) fn with_positive_mass(matrices: SystemMatrices) -> Self {
+        Self {
             matrices,
             state_parts: std::sync::OnceLock::new(),
             state_terms: std::sync::OnceLock::new(),
-        })
+        }
     }
 
     fn state_parts(&self) -> &StateParts {

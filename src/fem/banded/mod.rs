@@ -18,7 +18,6 @@
 
 use super::FemError;
 use super::eigen::{SymmetricModes, symmetric_generalized};
-use super::products::mul_vec;
 use nalgebra::{DMatrix, DVector};
 
 mod spectrum;
@@ -54,26 +53,7 @@ pub fn lowest_modes(
     max_eigenvalue: f64,
     min_count: usize,
 ) -> Result<SymmetricModes, FemError> {
-    let n = m.nrows();
-    if k.nrows() != n || k.ncols() != n || m.ncols() != n {
-        return Err(FemError::Numerical(format!(
-            "pencil of a {}x{} stiffness and a {}x{} mass",
-            k.nrows(),
-            k.ncols(),
-            n,
-            m.ncols()
-        )));
-    }
-    match BandPencil::new(k, m) {
-        Some(mut p) => match p.lowest(max_eigenvalue, min_count) {
-            Some(modes) => Ok(modes),
-            None => {
-                tracing::debug!("band eigen-solver failed its checks; dense solver used");
-                dense_lowest(k, m, max_eigenvalue, min_count)
-            }
-        },
-        None => dense_lowest(k, m, max_eigenvalue, min_count),
-    }
+    Pencil::new(k, m)?.lowest_modes(max_eigenvalue, min_count)
 }
 
 /// Whether the symmetric matrix `a` is positive definite: every pivot of its band `LDL^T`
@@ -93,41 +73,121 @@ pub fn shifted_solve(
     sigma: f64,
     rhs: &[DVector<f64>],
 ) -> Result<Vec<DVector<f64>>, FemError> {
-    if let Some(mut p) = BandPencil::new(k, m)
-        && p.factor(sigma).is_some()
-    {
-        let mut x = vec![0.0; p.n];
-        let solved: Vec<DVector<f64>> = rhs
-            .iter()
-            .map(|b| {
+    Pencil::new(k, m)?.shifted_solve(sigma, rhs)
+}
+
+/// A symmetric pencil `(K, M)` made ready once for its lowest modes and for solves of
+/// `K - sigma M` (a model needs both of the same matrices): its band form when the band is
+/// narrow, and the dense matrices for what the band cannot do.
+pub struct Pencil<'a> {
+    k: &'a DMatrix<f64>,
+    m: &'a DMatrix<f64>,
+    band: Option<BandPencil>,
+}
+
+impl<'a> Pencil<'a> {
+    /// `K` and `M` square, of one order.
+    pub fn new(k: &'a DMatrix<f64>, m: &'a DMatrix<f64>) -> Result<Self, FemError> {
+        let n = m.nrows();
+        if k.nrows() != n || k.ncols() != n || m.ncols() != n {
+            return Err(FemError::Numerical(format!(
+                "pencil of a {}x{} stiffness and a {}x{} mass",
+                k.nrows(),
+                k.ncols(),
+                n,
+                m.ncols()
+            )));
+        }
+        Ok(Self {
+            k,
+            m,
+            band: BandPencil::new(k, m),
+        })
+    }
+
+    /// `K` and `M`.
+    pub fn matrices(&self) -> (&'a DMatrix<f64>, &'a DMatrix<f64>) {
+        (self.k, self.m)
+    }
+
+    /// Whether `M` is positive definite (as `positive_definite(M)`).
+    pub fn mass_positive_definite(&mut self) -> bool {
+        match &mut self.band {
+            Some(p) => {
+                p.work.copy_from_slice(&p.m);
+                p.eliminate() == Some(0)
+            }
+            None => self.m.clone().cholesky().is_some(),
+        }
+    }
+
+    /// As `lowest_modes`.
+    pub fn lowest_modes(
+        &mut self,
+        max_eigenvalue: f64,
+        min_count: usize,
+    ) -> Result<SymmetricModes, FemError> {
+        let (k, m) = (self.k, self.m);
+        match &mut self.band {
+            Some(p) => match p.lowest(max_eigenvalue, min_count) {
+                Some(modes) => Ok(modes),
+                None => {
+                    tracing::debug!("band eigen-solver failed its checks; dense solver used");
+                    dense_lowest(k, m, max_eigenvalue, min_count)
+                }
+            },
+            None => dense_lowest(k, m, max_eigenvalue, min_count),
+        }
+    }
+
+    /// As `shifted_solve`.
+    pub fn shifted_solve(
+        &mut self,
+        sigma: f64,
+        rhs: &[DVector<f64>],
+    ) -> Result<Vec<DVector<f64>>, FemError> {
+        let (k, m) = (self.k, self.m);
+        if let Some(p) = &mut self.band
+            && p.factor(sigma).is_some()
+        {
+            let n = p.n;
+            let (mut x, mut kx, mut mx) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+            let mut solved = Vec::with_capacity(rhs.len());
+            // no pivoting: kept only when every solution satisfies its equations
+            let mut accurate = true;
+            for b in rhs {
                 for (new, &old) in p.order.iter().enumerate() {
                     x[new] = b[old];
                 }
                 p.solve(&mut x);
-                let mut out = DVector::zeros(p.n);
+                p.mul(&p.k, &x, &mut kx);
+                p.mul(&p.m, &x, &mut mx);
+                let (mut r2, mut x2, mut b2) = (0.0f64, 0.0f64, 0.0f64);
+                for (new, &old) in p.order.iter().enumerate() {
+                    r2 += (kx[new] - sigma * mx[new] - b[old]).powi(2);
+                    x2 += x[new] * x[new];
+                    b2 += b[old] * b[old];
+                }
+                let scale = b2.sqrt().max(p.k_bound * x2.sqrt());
+                accurate &= r2.is_finite() && r2.sqrt() <= RESIDUAL_STALLED_REL * scale;
+                let mut out = DVector::zeros(n);
                 for (new, &old) in p.order.iter().enumerate() {
                     out[old] = x[new];
                 }
-                out
-            })
-            .collect();
-        // no pivoting: kept only when every solution satisfies its equations
-        let accurate = solved.iter().zip(rhs).all(|(x, b)| {
-            let r = mul_vec(k, x) - mul_vec(m, x) * sigma - b;
-            let scale = b.norm().max(p.k_bound * x.norm());
-            r.iter().all(|v| v.is_finite()) && r.norm() <= RESIDUAL_STALLED_REL * scale
-        });
-        if accurate {
-            return Ok(solved);
+                solved.push(out);
+            }
+            if accurate {
+                return Ok(solved);
+            }
         }
+        let lu = (k - m * sigma).lu();
+        rhs.iter()
+            .map(|b| {
+                lu.solve(b)
+                    .ok_or_else(|| FemError::Numerical(format!("K - {sigma:e} M is singular")))
+            })
+            .collect()
     }
-    let lu = (k - m * sigma).lu();
-    rhs.iter()
-        .map(|b| {
-            lu.solve(b)
-                .ok_or_else(|| FemError::Numerical(format!("K - {sigma:e} M is singular")))
-        })
-        .collect()
 }
 
 fn dense_lowest(
@@ -214,28 +274,24 @@ impl BandPencil {
     /// Factors `K - sigma M = L D L^T` (no pivoting) into `work`; the number of negative
     /// pivots, or `None` when a pivot vanishes.
     fn factor(&mut self, sigma: f64) -> Option<usize> {
-        let (n, b, w) = (self.n, self.b, self.b + 1);
         for (a, (k, m)) in self.work.iter_mut().zip(self.k.iter().zip(&self.m)) {
             *a = k - sigma * m;
         }
+        self.eliminate()
+    }
+
+    /// Factors the band matrix in `work` in place, `L D L^T` (no pivoting); the number of
+    /// negative pivots, or `None` when a pivot vanishes.
+    fn eliminate(&mut self) -> Option<usize> {
+        let (n, w) = (self.n, self.b + 1);
         let a = &mut self.work;
         let mut negative = 0;
+        // right-looking: each column, once final, updates the columns after it in the band, so
+        // that the next pivot waits for one update only (the elimination is a chain of pivots;
+        // the order of every entry's updates is the left-looking one's, and so is the result)
         for j in 0..n {
-            // column j of L times D, from the columns before it in the band
-            let (done, rest) = a.split_at_mut(j * w);
-            let col = &mut rest[..w];
-            for c in j.saturating_sub(b)..j {
-                let prior = &done[c * w..(c + 1) * w];
-                let dl = prior[j - c] * prior[0];
-                if dl == 0.0 {
-                    continue;
-                }
-                // rows j..c+w of column c update rows j.. of column j
-                let len = (c + w).min(n) - j;
-                for (x, l) in col[..len].iter_mut().zip(&prior[j - c..j - c + len]) {
-                    *x -= l * dl;
-                }
-            }
+            let (head, tail) = a.split_at_mut((j + 1) * w);
+            let col = &mut head[j * w..];
             let d = col[0];
             if d == 0.0 || !d.is_finite() {
                 return None;
@@ -246,6 +302,17 @@ impl BandPencil {
             let below = (n - j).min(w);
             let inv = 1.0 / d;
             col[1..below].iter_mut().for_each(|x| *x *= inv);
+            for t in 1..below {
+                let dl = col[t] * d;
+                if dl == 0.0 {
+                    continue;
+                }
+                // rows j+t.. of column j update column j+t
+                let target = &mut tail[(t - 1) * w..(t - 1) * w + (below - t)];
+                for (x, l) in target.iter_mut().zip(&col[t..below]) {
+                    *x -= l * dl;
+                }
+            }
         }
         Some(negative)
     }
@@ -538,5 +605,104 @@ mod tests {
             - &m * &modes.vectors
                 * DMatrix::from_diagonal(&DVector::from_vec(modes.eigenvalues.clone()));
         assert!(r.norm() < 1e-9);
+    }
+
+    /// The prototype's two pencils (the supported system of the reduction, the free rotor of
+    /// the hammer test) and their cut-offs.
+    fn prototype_pencils() -> Vec<(&'static str, DMatrix<f64>, DMatrix<f64>, f64)> {
+        let cfg = crate::config::RigConfig::parse(
+            crate::config::DEFAULT_CONFIG,
+            std::path::Path::new("prototype.toml"),
+        )
+        .unwrap();
+        let rig = crate::rig::RigModel::build(&cfg).unwrap();
+        let supported = rig.supported.as_ref().unwrap();
+        let full = &supported.full.matrices;
+        let free = rig.free_rotor().matrices();
+        let w2 = |f_hz: f64| (2.0 * std::f64::consts::PI * f_hz).powi(2);
+        vec![
+            (
+                "supported",
+                full.stiffness.clone(),
+                full.mass.clone(),
+                w2(cfg.analysis.reduction_max_mode_freq_hz),
+            ),
+            ("free", free.stiffness, free.mass, w2(40e3)),
+        ]
+    }
+
+    /// The band `LDL^T` the textbook's way: each column from the columns before it
+    /// (left-looking), the elimination `eliminate` replaced.
+    fn left_looking(p: &BandPencil, sigma: f64) -> (Option<usize>, Vec<f64>) {
+        let (n, b, w) = (p.n, p.b, p.b + 1);
+        let mut a: Vec<f64> = p.k.iter().zip(&p.m).map(|(k, m)| k - sigma * m).collect();
+        let mut negative = 0;
+        for j in 0..n {
+            let (done, rest) = a.split_at_mut(j * w);
+            let col = &mut rest[..w];
+            for c in j.saturating_sub(b)..j {
+                let prior = &done[c * w..(c + 1) * w];
+                let dl = prior[j - c] * prior[0];
+                if dl == 0.0 {
+                    continue;
+                }
+                let len = (c + w).min(n) - j;
+                for (x, l) in col[..len].iter_mut().zip(&prior[j - c..j - c + len]) {
+                    *x -= l * dl;
+                }
+            }
+            let d = col[0];
+            if d == 0.0 || !d.is_finite() {
+                return (None, a);
+            }
+            if d < 0.0 {
+                negative += 1;
+            }
+            let below = (n - j).min(w);
+            let inv = 1.0 / d;
+            col[1..below].iter_mut().for_each(|x| *x *= inv);
+        }
+        (Some(negative), a)
+    }
+
+    #[test]
+    fn the_right_looking_elimination_gives_the_left_looking_factors_to_the_bit() {
+        for (name, k, m, cut) in prototype_pencils() {
+            let mut p = BandPencil::new(&k, &m).unwrap();
+            // below the spectrum, among the modes (negative pivots), past the cut-off
+            for share in [-1e-3, 1e-4, 0.02, 0.3, 0.97, 2.5] {
+                let sigma = share * cut;
+                let (count, factors) = left_looking(&p, sigma);
+                assert_eq!(p.factor(sigma), count, "{name} at {share} of the cut-off");
+                let same = p
+                    .work
+                    .iter()
+                    .zip(&factors)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{name} at {share} of the cut-off: factors differ");
+                if share >= 0.02 {
+                    assert!(count.is_some_and(|c| c > 0), "{name} at {share}: {count:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_pencil_checks_its_mass_as_a_lone_matrix_is_checked() {
+        let (k, m) = chain(30, true);
+        let mut indefinite = m.clone();
+        indefinite[(7, 7)] = -0.5;
+        for mass in [m, indefinite] {
+            let expected = positive_definite(&mass);
+            assert_eq!(
+                Pencil::new(&k, &mass).unwrap().mass_positive_definite(),
+                expected
+            );
+        }
+        assert!(!positive_definite(&{
+            let mut a = DMatrix::identity(30, 30);
+            a[(3, 3)] = -1.0;
+            a
+        }));
     }
 }
