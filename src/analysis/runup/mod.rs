@@ -30,7 +30,7 @@ mod results;
 mod setup;
 
 pub use model::RunupModel;
-use model::{Cut, GRID_STEP_RPM, Limits, balance_of, checks, critical_settings};
+use model::{Cut, GRID_STEP_RPM, Limits, balance_of, checks, critical_settings, measured_peaks};
 pub use results::{
     AlarmReport, BalanceReport, ChannelOrders, CriticalCheck, PlaneReport, RunupPrediction,
     RunupResults, SpeedSummary, SweepPeak,
@@ -474,12 +474,13 @@ impl RunupAnalysis {
             }
             self.triggers[i].2 = true;
             let balance = self.balance();
+            let limits = self.limits();
+            let measured = measured_peaks(limits.critical, self.vibration_cut, &self.one_x);
             let checks = checks(
                 &self.model,
-                &self.limits(),
-                self.vibration_cut,
+                &limits,
                 "run-up",
-                &self.one_x,
+                (&self.one_x, &measured),
                 balance.as_ref(),
                 p.time_s,
             );

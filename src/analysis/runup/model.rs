@@ -374,18 +374,16 @@ impl RunupModel {
         let mut peaks = Vec::new();
         let mut critical_speeds = Vec::new();
         for (sweep, pts) in sweeps(cut) {
-            for k in measured_peaks(limits.critical, cut.vibration, &pts) {
-                peaks.push(SweepPeak { sweep, peak: k });
-            }
+            let measured = measured_peaks(limits.critical, cut.vibration, &pts);
             critical_speeds.extend(checks(
                 m,
                 limits,
-                cut.vibration,
                 sweep,
-                &pts,
+                (&pts, &measured),
                 balance.as_ref(),
                 end_s,
             ));
+            peaks.extend(measured.into_iter().map(|k| SweepPeak { sweep, peak: k }));
         }
         let u = balance
             .as_ref()
@@ -650,13 +648,13 @@ pub(super) fn balance_of(
 }
 
 /// The predicted critical speeds of the fitted response, within the sweep's speeds, each
-/// with the measured critical nearest to it.
+/// with the measured critical nearest to it (`measured`: the peaks of `points`,
+/// `measured_peaks`).
 pub(super) fn checks(
     m: &RunupModel,
     limits: &Limits<'_>,
-    vibration: bool,
     sweep: &'static str,
-    points: &[OrderPoint],
+    (points, measured): (&[OrderPoint], &[MeasuredPeak]),
     balance: Option<&BalanceReport>,
     time_s: f64,
 ) -> Vec<CriticalCheck> {
@@ -673,7 +671,6 @@ pub(super) fn checks(
     .into_iter()
     .filter(|k| k.critical && k.speed_rpm <= top && k.speed_rpm >= bottom)
     .collect();
-    let measured = measured_peaks(limits.critical, vibration, points);
     let tol = limits.acceptance.critical_speed_tolerance_pct;
     predicted
         .iter()
