@@ -18,7 +18,7 @@
 use super::FemError;
 use super::banded::Pencil;
 use super::eigen::{C64, SymmetricModes, symmetric_generalized};
-use super::products::mul_vec;
+use super::products::ColumnSpans;
 use super::rotor::Rotor;
 use nalgebra::{DMatrix, DVector};
 
@@ -96,13 +96,14 @@ impl FreeFreeModes {
             .map(|&mu| mu.max(0.0).sqrt() / (2.0 * std::f64::consts::PI))
             .collect();
         let rigid_count = freqs_hz.iter().take_while(|&&f| f < RIGID_FREQ_HZ).count();
+        let hysteretic = ColumnSpans::of(&m.hysteretic);
         let modal_loss_factors = (0..freqs_hz.len())
             .map(|r| {
                 if r < rigid_count {
                     return 0.0;
                 }
                 let x = modes.vectors.column(r).into_owned();
-                x.dot(&mul_vec(&m.hysteretic, &x)) / modes.eigenvalues[r]
+                x.dot(&hysteretic.mul_vec(&x)) / modes.eigenvalues[r]
             })
             .collect();
         Self {

@@ -41,6 +41,54 @@ pub fn mul_vec(a: &DMatrix<f64>, x: &DVector<f64>) -> DVector<f64> {
     y
 }
 
+/// A matrix with the rows from the first to the last nonzero of each column: products that
+/// use it many times pass over the zeros outside once.
+pub struct ColumnSpans<'a> {
+    a: &'a DMatrix<f64>,
+    /// `[start, end)` of each column.
+    spans: Vec<(usize, usize)>,
+}
+
+impl<'a> ColumnSpans<'a> {
+    pub fn of(a: &'a DMatrix<f64>) -> Self {
+        let n = a.nrows();
+        let spans = a
+            .as_slice()
+            .chunks_exact(n.max(1))
+            .map(|col| match col.iter().position(|&v| v != 0.0) {
+                Some(start) => (
+                    start,
+                    col.iter().rposition(|&v| v != 0.0).map_or(start, |e| e) + 1,
+                ),
+                None => (0, 0),
+            })
+            .collect();
+        Self { a, spans }
+    }
+
+    /// `A x`, as `mul_vec` (which adds the zeros' products too).
+    pub fn mul_vec(&self, x: &DVector<f64>) -> DVector<f64> {
+        let n = self.a.nrows();
+        let mut y = DVector::zeros(n);
+        let out = y.as_mut_slice();
+        for ((col, &(start, end)), &xj) in self
+            .a
+            .as_slice()
+            .chunks_exact(n.max(1))
+            .zip(&self.spans)
+            .zip(x.iter())
+        {
+            if xj == 0.0 {
+                continue;
+            }
+            for (yi, &aij) in out[start..end].iter_mut().zip(&col[start..end]) {
+                *yi += aij * xj;
+            }
+        }
+        y
+    }
+}
+
 /// Calls `f(i, x[i])` for each nonzero `x[i]`, in order; runs of zeros passed over a chunk
 /// at a time (a column of a beam's matrix is zero but for a few entries).
 fn for_each_nonzero(x: &[f64], mut f: impl FnMut(usize, f64)) {
@@ -84,5 +132,13 @@ mod tests {
         assert!((dense - sparse).norm() < 1e-12);
         let x = DVector::from_fn(n, |i, _| (i as f64 - 4.0) * 0.3);
         assert!((&a * &x - mul_vec(&a, &x)).norm() < 1e-12);
+        assert_eq!(ColumnSpans::of(&a).mul_vec(&x), mul_vec(&a, &x));
+        // a zero column, and a column with a zero inside its span
+        a.column_mut(4).fill(0.0);
+        a[(3, 4)] = 1.5;
+        a[(6, 4)] = -2.0;
+        assert_eq!(ColumnSpans::of(&a).mul_vec(&x), mul_vec(&a, &x));
+        a.column_mut(4).fill(0.0);
+        assert_eq!(ColumnSpans::of(&a).mul_vec(&x), mul_vec(&a, &x));
     }
 }

@@ -13,7 +13,7 @@
 use super::FemError;
 use super::banded::{Pencil, shifted_solve};
 use super::eigen::{C64, real_mul, real_tr_mul, symmetric_generalized};
-use super::products::{congruence, mul_vec};
+use super::products::{ColumnSpans, congruence};
 use super::rotor::{PointMass, Rotor, RotorMatrices};
 use super::support::Support;
 use super::system::{LinearSystem, SystemMatrices};
@@ -315,18 +315,19 @@ fn ritz_basis(
             f
         })
         .collect();
+    let mass = ColumnSpans::of(m);
     for mut x in pencil.shifted_solve(0.0, &unit_forces)? {
         // M-orthogonalise against what is kept (the columns are M-orthonormal; twice, which
         // is enough for the cancellation of a vector the modes nearly span); drop it if
         // nothing new is left
-        let mut mx = mul_vec(m, &x);
+        let mut mx = mass.mul_vec(&x);
         let start = x.dot(&mx).sqrt();
         for _ in 0..2 {
             let projections: Vec<f64> = columns.iter().map(|c| c.dot(&mx)).collect();
             for (c, p) in columns.iter().zip(projections) {
                 x.axpy(-p, c, 1.0);
             }
-            mx = mul_vec(m, &x);
+            mx = mass.mul_vec(&x);
         }
         let left = x.dot(&mx).sqrt();
         if left > 1e-8 * start {

@@ -333,21 +333,27 @@ impl BandPencil {
     fn solve(&self, x: &mut [f64]) {
         let (n, w) = (self.n, self.b + 1);
         let a = &self.work;
+        // (slices, so that the loops hold no index checks; the order of the operations on
+        // every entry is the plain loops')
         for j in 0..n {
-            let xj = x[j];
-            for i in (j + 1)..(j + w).min(n) {
-                x[i] -= a[j * w + (i - j)] * xj;
+            let len = w.min(n - j);
+            let (head, tail) = x.split_at_mut(j + 1);
+            let xj = head[j];
+            for (xi, l) in tail[..len - 1].iter_mut().zip(&a[j * w + 1..j * w + len]) {
+                *xi -= l * xj;
             }
         }
-        for j in 0..n {
-            x[j] /= a[j * w];
+        for (xj, d) in x.iter_mut().zip(a.chunks_exact(w)) {
+            *xj /= d[0];
         }
         for j in (0..n).rev() {
-            let mut s = x[j];
-            for i in (j + 1)..(j + w).min(n) {
-                s -= a[j * w + (i - j)] * x[i];
+            let len = w.min(n - j);
+            let (head, tail) = x.split_at_mut(j + 1);
+            let mut s = head[j];
+            for (xi, l) in tail[..len - 1].iter().zip(&a[j * w + 1..j * w + len]) {
+                s -= l * xi;
             }
-            x[j] = s;
+            head[j] = s;
         }
     }
 
@@ -355,13 +361,18 @@ impl BandPencil {
     fn mul(&self, band: &[f64], x: &[f64], y: &mut [f64]) {
         let (n, w) = (self.n, self.b + 1);
         y.iter_mut().for_each(|v| *v = 0.0);
+        // (as in `solve`: slices, and every entry's sum in the plain loop's order)
         for j in 0..n {
-            y[j] += band[j * w] * x[j];
-            for i in (j + 1)..(j + w).min(n) {
-                let a = band[j * w + (i - j)];
-                y[i] += a * x[j];
-                y[j] += a * x[i];
+            let len = w.min(n - j);
+            let col = &band[j * w..j * w + len];
+            let (xs, ys) = (&x[j..j + len], &mut y[j..j + len]);
+            let xj = xs[0];
+            let mut yj = ys[0] + col[0] * xj;
+            for ((yi, &xi), &a) in ys[1..].iter_mut().zip(&xs[1..]).zip(&col[1..]) {
+                *yi += a * xj;
+                yj += a * xi;
             }
+            ys[0] = yj;
         }
     }
 }
@@ -704,5 +715,61 @@ mod tests {
             a[(3, 3)] = -1.0;
             a
         }));
+    }
+
+    /// The band solve and product as plain indexed loops, which `solve` and `mul` replaced.
+    fn plain_solve(p: &BandPencil, x: &mut [f64]) {
+        let (n, w) = (p.n, p.b + 1);
+        let a = &p.work;
+        for j in 0..n {
+            let xj = x[j];
+            for i in (j + 1)..(j + w).min(n) {
+                x[i] -= a[j * w + (i - j)] * xj;
+            }
+        }
+        for j in 0..n {
+            x[j] /= a[j * w];
+        }
+        for j in (0..n).rev() {
+            let mut s = x[j];
+            for i in (j + 1)..(j + w).min(n) {
+                s -= a[j * w + (i - j)] * x[i];
+            }
+            x[j] = s;
+        }
+    }
+
+    fn plain_mul(p: &BandPencil, band: &[f64], x: &[f64], y: &mut [f64]) {
+        let (n, w) = (p.n, p.b + 1);
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for j in 0..n {
+            y[j] += band[j * w] * x[j];
+            for i in (j + 1)..(j + w).min(n) {
+                let a = band[j * w + (i - j)];
+                y[i] += a * x[j];
+                y[j] += a * x[i];
+            }
+        }
+    }
+
+    #[test]
+    fn band_solves_and_products_keep_the_plain_loops_bits() {
+        for (name, k, m, cut) in prototype_pencils() {
+            let mut p = BandPencil::new(&k, &m).unwrap();
+            let x: Vec<f64> = (0..p.n).map(|i| ((i * 7919) % 113) as f64 - 50.0).collect();
+            let same =
+                |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(u, v)| u.to_bits() == v.to_bits());
+            for band in [&p.k, &p.m] {
+                let (mut a, mut b) = (vec![0.0; p.n], vec![0.0; p.n]);
+                p.mul(band, &x, &mut a);
+                plain_mul(&p, band, &x, &mut b);
+                assert!(same(&a, &b), "{name}: products differ");
+            }
+            p.factor(0.3 * cut).unwrap();
+            let (mut a, mut b) = (x.clone(), x.clone());
+            p.solve(&mut a);
+            plain_solve(&p, &mut b);
+            assert!(same(&a, &b), "{name}: solutions differ");
+        }
     }
 }
