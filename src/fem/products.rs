@@ -58,7 +58,7 @@ impl<'a> ColumnSpans<'a> {
             .map(|col| match col.iter().position(|&v| v != 0.0) {
                 Some(start) => (
                     start,
-                    col.iter().rposition(|&v| v != 0.0).map_or(start, |e| e) + 1,
+                    col.iter().rposition(|&v| v != 0.0).unwrap_or(start) + 1,
                 ),
                 None => (0, 0),
             })
