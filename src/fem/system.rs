@@ -222,9 +222,11 @@ impl HarmonicSolver<'_> {
             b.swap(k, self.pivots[k]);
         }
         for k in 0..n {
-            let bk = b[k];
-            let (lr, li) = (&self.re[k * n..(k + 1) * n], &self.im[k * n..(k + 1) * n]);
-            for ((x, &r), &i) in b.iter_mut().zip(lr).zip(li).skip(k + 1) {
+            let (head, tail) = b.split_at_mut(k + 1);
+            let bk = head[k];
+            let below = k * n + k + 1..(k + 1) * n;
+            let (lr, li) = (&self.re[below.clone()], &self.im[below]);
+            for ((x, &r), &i) in tail.iter_mut().zip(lr).zip(li) {
                 *x -= C64::new(r, i) * bk;
             }
         }
