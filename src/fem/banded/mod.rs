@@ -59,10 +59,7 @@ pub fn lowest_modes(
 /// Whether the symmetric matrix `a` is positive definite: every pivot of its band `LDL^T`
 /// positive (its dense Cholesky factor's existence when the band is too wide).
 pub fn positive_definite(a: &DMatrix<f64>) -> bool {
-    match BandPencil::new(a, a) {
-        Some(mut p) => p.factor(0.0) == Some(0),
-        None => a.clone().cholesky().is_some(),
-    }
+    Pencil::new(a, a).is_ok_and(|mut p| p.mass_positive_definite())
 }
 
 /// Solutions `x` of `(K - sigma M) x = b` for each `b` of `rhs`, from band factors (from a
@@ -110,7 +107,8 @@ impl<'a> Pencil<'a> {
         (self.k, self.m)
     }
 
-    /// Whether `M` is positive definite (as `positive_definite(M)`).
+    /// Whether `M` is positive definite: every pivot of its band `LDL^T` positive (its dense
+    /// Cholesky factor's existence when the band is too wide).
     pub fn mass_positive_definite(&mut self) -> bool {
         match &mut self.band {
             Some(p) => {
@@ -700,21 +698,22 @@ mod tests {
 
     #[test]
     fn a_pencil_checks_its_mass_as_a_lone_matrix_is_checked() {
+        // the mass checked in the order the stiffness' pattern gives, and alone
         let (k, m) = chain(30, true);
         let mut indefinite = m.clone();
         indefinite[(7, 7)] = -0.5;
-        for mass in [m, indefinite] {
-            let expected = positive_definite(&mass);
+        for (mass, expected) in [(m, true), (indefinite, false)] {
             assert_eq!(
                 Pencil::new(&k, &mass).unwrap().mass_positive_definite(),
                 expected
             );
+            assert_eq!(positive_definite(&mass), expected);
         }
-        assert!(!positive_definite(&{
-            let mut a = DMatrix::identity(30, 30);
-            a[(3, 3)] = -1.0;
-            a
-        }));
+        // too small for a band: the dense Cholesky factor
+        assert!(positive_definite(&DMatrix::identity(4, 4)));
+        assert!(!positive_definite(&DMatrix::from_diagonal_element(
+            4, 4, -1.0
+        )));
     }
 
     /// The band solve and product as plain indexed loops, which `solve` and `mul` replaced.
