@@ -235,7 +235,9 @@ impl Samples for SourceEvent {
     }
 }
 
-/// Events a reading thread hands on at once: at most this many ...
+/// Events a reading thread hands on at once: at most this many (the first batch holds one
+/// event and each next one twice as many, up to this, so that a session's first events, which
+/// its consumer sets up from, do not wait for the blocks behind them) ...
 const AHEAD_BATCH_EVENTS: usize = 64;
 /// ... or as many as hold this many samples.
 const AHEAD_BATCH_SAMPLES: usize = 1 << 16;
@@ -261,12 +263,13 @@ where
         let reader = scope.spawn(move || {
             let mut events = events;
             let mut batch = Vec::with_capacity(AHEAD_BATCH_EVENTS);
-            let mut samples = 0;
+            let (mut samples, mut limit) = (0, 1);
             for e in events.by_ref() {
                 samples += e.samples();
                 batch.push(e);
-                if batch.len() >= AHEAD_BATCH_EVENTS || samples >= AHEAD_BATCH_SAMPLES {
+                if batch.len() >= limit || samples >= AHEAD_BATCH_SAMPLES {
                     samples = 0;
+                    limit = (2 * limit).min(AHEAD_BATCH_EVENTS);
                     let full =
                         std::mem::replace(&mut batch, Vec::with_capacity(AHEAD_BATCH_EVENTS));
                     if tx.send(full).is_err() {
@@ -341,6 +344,40 @@ mod tests {
             left > 100_000 - 3 - (AHEAD_BATCHES + 2) * AHEAD_BATCH_EVENTS,
             "{left}"
         );
+    }
+
+    #[test]
+    fn the_first_event_read_ahead_is_handed_on_before_the_next_is_read() {
+        // a source whose second event waits for the consumer to have the first: were the first
+        // held back for a batch, the source would wait in vain
+        let (got_first, first_seen) = std::sync::mpsc::channel::<()>();
+        let waited_in_vain = std::sync::atomic::AtomicBool::new(false);
+        let flag = &waited_in_vain;
+        let mut left = blocks(200, 10);
+        let mut read = 0;
+        let source = std::iter::from_fn(move || {
+            read += 1;
+            if read == 2
+                && first_seen
+                    .recv_timeout(std::time::Duration::from_secs(10))
+                    .is_err()
+            {
+                flag.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+            left.next()
+        });
+        let (_, n) = read_ahead(source, |events| {
+            let mut n = 0;
+            for _ in events {
+                if n == 0 {
+                    let _ = got_first.send(());
+                }
+                n += 1;
+            }
+            n
+        });
+        assert_eq!(n, 200);
+        assert!(!waited_in_vain.load(std::sync::atomic::Ordering::Relaxed));
     }
 
     #[test]

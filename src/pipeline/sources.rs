@@ -94,6 +94,10 @@ impl Iterator for McapSource {
         if self.error.is_some() {
             return None;
         }
+        if !self.announced && !self.metadata.is_empty() {
+            // the prelude found the session: its consumer sets up while the first chunk is read
+            return Some(self.announce());
+        }
         loop {
             let item = match self.reader.next()? {
                 Ok(i) => i,
