@@ -44,6 +44,12 @@ const SPEED_PUBLISH_S: f64 = 0.01;
 const TRACE_STEP_S: f64 = 0.1;
 /// Waterfall rows kept for the report and the plots (the oldest are dropped beyond).
 const MAX_ROWS: usize = 4000;
+
+/// A waterfall row's peaks off the orders, Hz, as the report lists them: the power smoothed
+/// over 60 Hz, highest within 400 Hz, at least 10 times the row's median, above 200 Hz.
+fn waterfall_peaks(row: &WaterfallRow) -> Vec<f64> {
+    row_peaks(row, 60.0, 400.0, 10.0, 200.0)
+}
 /// Order points kept per order and channel; past it every other point is dropped, so a
 /// daemon left at speed for hours stays bounded (65 536 points are 18 min at 60 krpm in
 /// 16-revolution blocks; the cut keeps its whole speed range at half the density).
@@ -128,6 +134,8 @@ pub struct RunupAnalysis {
     one_x: Vec<OrderPoint>,
     two_x: Vec<OrderPoint>,
     rows: Vec<WaterfallRow>,
+    /// Each kept row's peaks (`row_peaks`), found as the row came: the report lists them all.
+    row_peaks_hz: Vec<Vec<f64>>,
     summary: SpeedSummary,
     current: Option<SpeedEstimate>,
     max_point: Option<(f64, f64)>,
@@ -522,7 +530,9 @@ impl RunupAnalysis {
         ));
         if self.rows.len() == MAX_ROWS {
             self.rows.remove(0);
+            self.row_peaks_hz.remove(0);
         }
+        self.row_peaks_hz.push(waterfall_peaks(&row));
         self.rows.push(row);
         // the balance estimate at every row, once the 1X is well above zero speed
         let first_trigger = self.triggers.first().map_or(f64::INFINITY, |t| t.0);
@@ -570,11 +580,8 @@ impl RunupAnalysis {
             waterfall_peaks: self
                 .rows
                 .iter()
-                .flat_map(|row| {
-                    row_peaks(row, 60.0, 400.0, 10.0, 200.0)
-                        .into_iter()
-                        .map(|f| (row.speed_rpm, f))
-                })
+                .zip(&self.row_peaks_hz)
+                .flat_map(|(row, peaks)| peaks.iter().map(|&f| (row.speed_rpm, f)))
                 .collect(),
             waterfall_freq_step_hz: self.waterfall.freq_step_hz(),
             online_critical_speeds: self.online.clone(),
