@@ -44,16 +44,16 @@ const SPEED_PUBLISH_S: f64 = 0.01;
 const TRACE_STEP_S: f64 = 0.1;
 /// Waterfall rows kept for the report and the plots (the oldest are dropped beyond).
 const MAX_ROWS: usize = 4000;
+/// Order points kept per order and channel; past it every other point is dropped, so a
+/// daemon left at speed for hours stays bounded (65 536 points are 18 min at 60 krpm in
+/// 16-revolution blocks; the cut keeps its whole speed range at half the density).
+const MAX_ORDER_POINTS: usize = 1 << 16;
 
 /// A waterfall row's peaks off the orders, Hz, as the report lists them: the power smoothed
 /// over 60 Hz, highest within 400 Hz, at least 10 times the row's median, above 200 Hz.
 fn waterfall_peaks(row: &WaterfallRow) -> Vec<f64> {
     row_peaks(row, 60.0, 400.0, 10.0, 200.0)
 }
-/// Order points kept per order and channel; past it every other point is dropped, so a
-/// daemon left at speed for hours stays bounded (65 536 points are 18 min at 60 krpm in
-/// 16-revolution blocks; the cut keeps its whole speed range at half the density).
-const MAX_ORDER_POINTS: usize = 1 << 16;
 
 /// Keeps every other element of `v` once it holds more than `cap`.
 fn thin<T>(v: &mut Vec<T>, cap: usize) -> bool {
