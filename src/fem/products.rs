@@ -25,22 +25,6 @@ pub fn congruence(a: &DMatrix<f64>, v: &DMatrix<f64>) -> DMatrix<f64> {
     (&p + p.transpose()) * 0.5
 }
 
-/// `A x`.
-pub fn mul_vec(a: &DMatrix<f64>, x: &DVector<f64>) -> DVector<f64> {
-    let n = a.nrows();
-    let mut y = DVector::zeros(n);
-    let out = y.as_mut_slice();
-    for (col, &xj) in a.as_slice().chunks_exact(n).zip(x.iter()) {
-        if xj == 0.0 {
-            continue;
-        }
-        for (yi, &aij) in out.iter_mut().zip(col) {
-            *yi += aij * xj;
-        }
-    }
-    y
-}
-
 /// A matrix with the rows from the first to the last nonzero of each column: products that
 /// use it many times pass over the zeros outside once.
 pub struct ColumnSpans<'a> {
@@ -66,7 +50,7 @@ impl<'a> ColumnSpans<'a> {
         Self { a, spans }
     }
 
-    /// `A x`, as `mul_vec` (which adds the zeros' products too).
+    /// `A x`, each entry summed in column order, the zeros outside the spans left out.
     pub fn mul_vec(&self, x: &DVector<f64>) -> DVector<f64> {
         let n = self.a.nrows();
         let mut y = DVector::zeros(n);
@@ -109,6 +93,22 @@ fn for_each_nonzero(x: &[f64], mut f: impl FnMut(usize, f64)) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `A x` over every entry of each column, the order `ColumnSpans::mul_vec` keeps.
+    fn mul_vec(a: &DMatrix<f64>, x: &DVector<f64>) -> DVector<f64> {
+        let n = a.nrows();
+        let mut y = DVector::zeros(n);
+        let out = y.as_mut_slice();
+        for (col, &xj) in a.as_slice().chunks_exact(n).zip(x.iter()) {
+            if xj == 0.0 {
+                continue;
+            }
+            for (yi, &aij) in out.iter_mut().zip(col) {
+                *yi += aij * xj;
+            }
+        }
+        y
+    }
 
     #[test]
     fn sparse_products_equal_the_dense_ones() {
