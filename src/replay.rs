@@ -95,9 +95,9 @@ pub struct ReplayReport {
     pub damage: Option<Damage>,
     pub wall_time_s: f64,
     /// Of `wall_time_s`, the set-up the session's analysis waited for before its first block
-    /// (the config's model and what the analysis computes of it at once; a run-up's Campbell
-    /// sweep goes on beside the analysis, unless the replay is recorded): the rest is reading
-    /// and analysing the data.
+    /// (the session's config chosen and parsed, its model and what the analysis computes of it
+    /// at once; a run-up's Campbell sweep goes on beside the analysis, unless the replay is
+    /// recorded): the rest is reading and analysing the data.
     pub setup_s: f64,
     /// The session's results: a hammer test's `hits`, `frf`, `modes`, `comparison`,
     /// `verdict`; a run-up's `speed`, `order_1x`, `order_2x`, `critical_speeds`, `balance`...
@@ -279,6 +279,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                         report.session = session.fields();
                     }
                     if options.analyse {
+                        let setting_up = Instant::now();
                         // a log's session carries the config it was decoded with
                         let chosen = match &decode_config {
                             Some(c) => Ok(c.clone()),
@@ -291,7 +292,6 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
                         {
                             return Err(e.into());
                         }
-                        let setting_up = Instant::now();
                         let set_up = chosen
                             .and_then(|c| Processing::new(&c, &session, options.record.is_some()));
                         report.setup_s += setting_up.elapsed().as_secs_f64();

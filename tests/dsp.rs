@@ -12,8 +12,8 @@ fn floats(v: &serde_json::Value, key: &str) -> Vec<f64> {
         .collect()
 }
 
-#[test]
-fn h1_and_coherence_match_scipy_to_1e6() {
+/// The fixture's records, windowed, in a `CrossSpectra`; and the fixture.
+fn scipy_spectra() -> (CrossSpectra, serde_json::Value) {
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/tests/fixtures/scipy-spectral.json"
@@ -33,6 +33,12 @@ fn h1_and_coherence_match_scipy_to_1e6() {
         let yw: Vec<f64> = ys.iter().zip(&w).map(|(a, b)| a * b).collect();
         cs.add(&xw, &yw).unwrap();
     }
+    (cs, v)
+}
+
+#[test]
+fn h1_and_coherence_match_scipy_to_1e6() {
+    let (cs, v) = scipy_spectra();
     let (h1, coh) = (cs.h1().unwrap(), cs.coherence().unwrap());
     let (re, im, c, f) = (
         floats(&v, "h1_re"),
@@ -64,6 +70,27 @@ fn h1_and_coherence_match_scipy_to_1e6() {
             .zip(&before)
             .any(|(a, b)| (a - b).abs() > 1e-6)
     );
+}
+
+/// Hv is its definition, the geometric mean of |H1| and |H2| with the phase of H1, on the
+/// fixture's noisy records (coherence well under 1 in places, so the three differ).
+#[test]
+fn hv_is_the_geometric_mean_of_h1_and_h2_with_the_phase_of_h1() {
+    let (cs, _) = scipy_spectra();
+    let (h1, h2, hv) = (cs.h1().unwrap(), cs.h2().unwrap(), cs.hv().unwrap());
+    let mut worst: f64 = 0.0;
+    let mut spread: f64 = 0.0;
+    for k in 1..hv.len() {
+        let want =
+            spinrig::fem::eigen::C64::from_polar((h1[k].norm() * h2[k].norm()).sqrt(), h1[k].arg());
+        worst = worst.max((hv[k] - want).norm() / want.norm());
+        spread = spread.max(h2[k].norm() / h1[k].norm());
+        // |H1| <= |Hv| <= |H2|: coherence is at most 1
+        assert!(h1[k].norm() <= hv[k].norm() * (1.0 + 1e-12), "bin {k}");
+        assert!(hv[k].norm() <= h2[k].norm() * (1.0 + 1e-12), "bin {k}");
+    }
+    println!("Hv against its definition: worst relative {worst:.2e}; |H2|/|H1| up to {spread:.2}");
+    assert!(worst < 1e-13 && spread > 1.5);
 }
 
 /// A 2-DOF system (ground - k1 - m1 - k2 - m2, damping C = beta K) in closed form: its driving

@@ -169,15 +169,16 @@ pub fn fit_mode(freqs_hz: &[f64], h: &[C64], k: usize, tau_s: Option<f64>) -> Op
     let (f, hh) = (&freqs_hz[lo..hi], &h[lo..hi]);
     let df = freqs_hz.get(1).copied().unwrap_or(1.0);
     // start: parabolic peak, damping from the half-power width (at least a bin)
-    let mag: Vec<f64> = h.iter().map(|v| v.norm()).collect();
-    let (a, b, c) = (mag[k - 1], mag[k], mag[k + 1]);
+    // magnitudes near the peak only: a fit looks at a few bins of the whole FRF
+    let mag = |j: usize| h[j].norm();
+    let (a, b, c) = (mag(k - 1), mag(k), mag(k + 1));
     let d = 0.5 * (a - c) / (a - 2.0 * b + c);
     let f0 = freqs_hz[k] + d.clamp(-0.5, 0.5) * df;
     let half = b / std::f64::consts::SQRT_2;
     let mut width = 0.0;
     for dir in [-1i64, 1] {
         let mut j = k as i64;
-        while j > 0 && (j as usize) < mag.len() - 1 && mag[j as usize] > half {
+        while j > 0 && (j as usize) < h.len() - 1 && mag(j as usize) > half {
             j += dir;
         }
         width += (j - k as i64).unsigned_abs() as f64 * df;

@@ -152,13 +152,15 @@ impl CrossSpectra {
             .collect())
     }
 
-    /// Hv: magnitude sqrt(|H1| |H2|), phase of H1.
+    /// Hv: magnitude sqrt(|H1| |H2|), phase of H1. With |H1| = |G_fx| / G_ff and
+    /// |H2| = G_xx / |G_fx|, that is G_fx sqrt(G_xx / (G_ff |G_fx|^2)): no polar form.
     pub fn hv(&self) -> Result<Vec<C64>, SpectralError> {
-        let (h1, h2) = (self.h1()?, self.h2()?);
-        Ok(h1
+        self.check()?;
+        Ok(self
+            .g_fx
             .iter()
-            .zip(&h2)
-            .map(|(a, b)| C64::from_polar((a.norm() * b.norm()).sqrt(), a.arg()))
+            .zip(self.g_ff.iter().zip(&self.g_xx))
+            .map(|(&fx, (&ff, &xx))| fx * (xx / (ff * fx.norm_sqr())).sqrt())
             .collect())
     }
 
