@@ -68,6 +68,12 @@ pub struct IngestNote {
 /// Ingest events listed one by one (the rest only counted, in `ingest_events`).
 const INGEST_NOTES: usize = 20;
 
+/// Files from this size on are decoded on a thread of their own, ahead of their analysis;
+/// smaller ones on the analysis' thread, where each block's memory serves the next one. The
+/// thread costs its start, its hand-offs and the first touch of the blocks in flight (up to
+/// 4 MB), which only a long session earns back (docs/performance.md, "Reading ahead").
+const READ_AHEAD_FROM_BYTES: u64 = 48 << 20;
+
 /// What a replay read, and what it could not.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct ReplayReport {
@@ -335,9 +341,10 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
         }
         Ok(())
     };
-    // a file is decoded on a thread of its own, ahead of its analysis; a paced replay
-    // reads as it goes
-    let (events, consumed) = match options.realtime {
+    // a long file is decoded on a thread of its own, ahead of its analysis; a paced replay
+    // and a short file are read as they go
+    let long = std::fs::metadata(path).is_ok_and(|m| m.len() >= READ_AHEAD_FROM_BYTES);
+    let (events, consumed) = match options.realtime || !long {
         true => {
             let r = consume(&mut events);
             (events, r)
