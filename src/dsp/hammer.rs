@@ -69,8 +69,9 @@ pub struct HammerProcessor {
     response_window: Vec<f64>,
     pending: BTreeMap<u64, Pair>,
     records: Vec<HitRecord>,
-    /// Per bin: the accepted hits whose own FRF peaks there (`modal::own_peak_near`), and
-    /// the last hit's share (to take it out again if it is rejected).
+    /// Per bin: the accepted hits whose own FRF peaks there (`modal::own_peak_near`, in the
+    /// band only: no mode is looked for outside it), and the last hit's share, from the band's
+    /// first bin (to take it out again if it is rejected).
     repeats: Vec<u32>,
     last_repeats: Vec<bool>,
     hits: Vec<HitReport>,
@@ -236,9 +237,13 @@ impl HammerProcessor {
             report.reason = Some("record of the wrong length".into());
             return report;
         }
-        // the squared magnitude: the same maxima without a division and a hypot per bin
-        self.last_repeats = own_peak_near(self.repeats.len(), |k| self.spectra.last_frf_power(k));
-        for (r, &near) in self.repeats.iter_mut().zip(&self.last_repeats) {
+        // the squared magnitude: the same maxima without a division and a hypot per bin; in
+        // the band, the only bins whose evidence a mode is asked for
+        let (lo, hi) = self.band;
+        self.last_repeats = own_peak_near(self.repeats.len(), lo..hi, |k| {
+            self.spectra.last_frf_power(k)
+        });
+        for (r, &near) in self.repeats.iter_mut().skip(lo).zip(&self.last_repeats) {
             *r += u32::from(near);
         }
         let hit_noise = r.response_noise * r.response_noise * self.window_energy;
@@ -266,7 +271,12 @@ impl HammerProcessor {
         };
         if blamed {
             self.spectra.remove_last();
-            for (r, &near) in self.repeats.iter_mut().zip(&self.last_repeats) {
+            for (r, &near) in self
+                .repeats
+                .iter_mut()
+                .skip(self.band.0)
+                .zip(&self.last_repeats)
+            {
                 *r -= u32::from(near);
             }
             self.noise_power -= hit_noise;

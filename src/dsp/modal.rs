@@ -65,22 +65,30 @@ impl PeakEvidence<'_> {
     }
 }
 
-/// Per bin `k` of `bins`: whether one hit's own FRF magnitude (`frf_norm`, `None` where it has
-/// none; any increasing function of the magnitude will do, such as its square) is largest
-/// within `REPEAT_TOLERANCE_BINS` of `k` over `k +- REPEAT_SEARCH_BINS`: that hit repeats a
-/// peak of the average at `k`. Summed over the hits as they come, this is all a session keeps
-/// of each hit for the evidence.
-pub fn own_peak_near(bins: usize, frf_norm: impl Fn(usize) -> Option<f64>) -> Vec<bool> {
-    let norms: Vec<Option<f64>> = (0..bins).map(frf_norm).collect();
+/// Per bin `k` of `range` (of `bins`): whether one hit's own FRF magnitude (`frf_norm`, `None`
+/// where it has none; any increasing function of the magnitude will do, such as its square) is
+/// largest within `REPEAT_TOLERANCE_BINS` of `k` over `k +- REPEAT_SEARCH_BINS`: that hit
+/// repeats a peak of the average at `k`. Summed over the hits as they come, this is all a
+/// session keeps of each hit for the evidence; `frf_norm` is asked only of the bins the
+/// windows of `range` reach.
+pub fn own_peak_near(
+    bins: usize,
+    range: std::ops::Range<usize>,
+    frf_norm: impl Fn(usize) -> Option<f64>,
+) -> Vec<bool> {
+    let range = range.start.min(bins)..range.end.min(bins);
+    let from = range.start.saturating_sub(REPEAT_SEARCH_BINS);
+    let to = (range.end + REPEAT_SEARCH_BINS).min(bins);
+    let norms: Vec<Option<f64>> = (from..to).map(frf_norm).collect();
     // a sliding maximum: the window's candidates in falling order, the last of equals kept
     // (as `Iterator::max_by` keeps it), so each bin enters and leaves once
     let mut window = std::collections::VecDeque::with_capacity(2 * REPEAT_SEARCH_BINS + 1);
-    let mut entered = 0;
-    (0..bins)
+    let mut entered = from;
+    range
         .map(|k| {
             let hi = (k + REPEAT_SEARCH_BINS).min(bins.saturating_sub(1));
             while entered <= hi {
-                if let Some(h) = norms[entered] {
+                if let Some(h) = norms[entered - from] {
                     while window
                         .back()
                         .is_some_and(|&(_, b): &(usize, f64)| b.total_cmp(&h).is_le())
@@ -278,11 +286,22 @@ mod tests {
                         (r != 0).then_some(r as f64)
                     })
                     .collect();
-                assert_eq!(
-                    own_peak_near(bins, |k| norms[k]),
-                    own_peak_near_by_definition(&norms),
-                    "{norms:?}"
-                );
+                let all = own_peak_near_by_definition(&norms);
+                assert_eq!(own_peak_near(bins, 0..bins, |k| norms[k]), all, "{norms:?}");
+                // a part of the bins, as the hammer asks for its band: the same values, and
+                // no bin asked for beyond the windows' reach
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                let a = (state >> 33) as usize % (bins + 1);
+                let b = a + (state >> 40) as usize % (bins + 1 - a);
+                let asked = std::cell::Cell::new((usize::MAX, 0));
+                let part = own_peak_near(bins, a..b, |k| {
+                    let (lo, hi) = asked.get();
+                    asked.set((lo.min(k), hi.max(k)));
+                    norms[k]
+                });
+                assert_eq!(part, all[a..b], "{a}..{b} of {norms:?}");
+                let (lo, hi) = asked.get();
+                assert!(a == b || (lo + REPEAT_SEARCH_BINS >= a && hi < b + REPEAT_SEARCH_BINS));
             }
         }
     }
@@ -303,11 +322,12 @@ mod tests {
             .collect();
         let all = vec![true; h.len()];
         // each hit's own FRF: the mode everywhere; the bump in none of them
-        let repeats: Vec<u32> =
-            own_peak_near(freqs.len(), |k| freqs.get(k).map(|&f| mode(f).norm()))
-                .into_iter()
-                .map(|near| 4 * u32::from(near))
-                .collect();
+        let repeats: Vec<u32> = own_peak_near(freqs.len(), 0..freqs.len(), |k| {
+            freqs.get(k).map(|&f| mode(f).norm())
+        })
+        .into_iter()
+        .map(|near| 4 * u32::from(near))
+        .collect();
         let evidence = PeakEvidence {
             usable: &all,
             hits: 4,
