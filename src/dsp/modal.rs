@@ -20,7 +20,7 @@
 
 use crate::fem::eigen::C64;
 use crate::optim::{Bound, least_squares};
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use std::f64::consts::PI;
 
 /// One identified mode.
@@ -118,28 +118,37 @@ fn basis(w: f64, wr: f64, zeta: f64) -> C64 {
     C64::new(-w * w, 0.0) / C64::new(wr * wr - w * w, 2.0 * zeta * wr * w)
 }
 
-/// Residuals of the separable fit at `(f_r, zeta)`: the linear part solved by least squares.
+/// Residuals of the separable fit at `(f_r, zeta)`, real and imaginary parts bin by bin: the
+/// linear part, `h ~ A g + R` with complex `A` and `R`, solved by its 2x2 normal equations
+/// (`None` where `g` is the same in every bin and they are singular).
 fn residuals(freqs_hz: &[f64], h: &[C64], fr: f64, zeta: f64) -> Option<DVector<f64>> {
     let wr = 2.0 * PI * fr;
-    let n = freqs_hz.len();
-    // real unknowns: Re A, Im A, Re R, Im R; rows: real and imaginary parts
-    let mut a = DMatrix::zeros(2 * n, 4);
-    let mut b = DVector::zeros(2 * n);
-    for (i, (&f, &hv)) in freqs_hz.iter().zip(h).enumerate() {
-        let g = basis(2.0 * PI * f, wr, zeta);
-        // (Ar + j Ai) g = (Ar g.re - Ai g.im) + j (Ar g.im + Ai g.re)
-        a[(2 * i, 0)] = g.re;
-        a[(2 * i, 1)] = -g.im;
-        a[(2 * i + 1, 0)] = g.im;
-        a[(2 * i + 1, 1)] = g.re;
-        a[(2 * i, 2)] = 1.0;
-        a[(2 * i + 1, 3)] = 1.0;
-        b[2 * i] = hv.re;
-        b[2 * i + 1] = hv.im;
+    let g = |f: f64| basis(2.0 * PI * f, wr, zeta);
+    let zero = C64::new(0.0, 0.0);
+    // [sum |g|^2, sum conj(g); sum g, n] [A; R] = [sum conj(g) h; sum h]
+    let (mut gg, mut sg, mut sgh, mut sh) = (0.0, zero, zero, zero);
+    for (&f, &hk) in freqs_hz.iter().zip(h) {
+        let gk = g(f);
+        gg += gk.norm_sqr();
+        sg += gk;
+        sgh += gk.conj() * hk;
+        sh += hk;
     }
-    let svd = a.clone().svd(true, true);
-    let x = svd.solve(&b, 1e-12).ok()?;
-    Some(a * x - b)
+    let n = freqs_hz.len().min(h.len()) as f64;
+    // n sum |g|^2 - |sum g|^2 >= 0 (Cauchy-Schwarz), 0 only for a constant g
+    let det = n * gg - sg.norm_sqr();
+    if det.is_nan() || det <= 1e-12 * n * gg {
+        return None;
+    }
+    let a = (sgh * n - sg.conj() * sh) / det;
+    let r = (sh * gg - sg * sgh) / det;
+    Some(DVector::from_iterator(
+        2 * n as usize,
+        freqs_hz.iter().zip(h).flat_map(|(&f, &hk)| {
+            let e = a * g(f) + r - hk;
+            [e.re, e.im]
+        }),
+    ))
 }
 
 /// Indices of peaks of `|h|` inside `band_hz`: local maxima over +/- 4 bins standing at least
@@ -257,6 +266,59 @@ pub fn identify_measured(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The separable fit's linear part as four real unknowns (Re A, Im A, Re R, Im R) solved
+    /// by SVD: the reference for the 2x2 complex normal equations of `residuals`.
+    fn residuals_by_svd(freqs_hz: &[f64], h: &[C64], fr: f64, zeta: f64) -> DVector<f64> {
+        let n = freqs_hz.len();
+        let mut a = nalgebra::DMatrix::zeros(2 * n, 4);
+        let mut b = DVector::zeros(2 * n);
+        for (i, (&f, &hv)) in freqs_hz.iter().zip(h).enumerate() {
+            let g = basis(2.0 * PI * f, 2.0 * PI * fr, zeta);
+            a[(2 * i, 0)] = g.re;
+            a[(2 * i, 1)] = -g.im;
+            a[(2 * i + 1, 0)] = g.im;
+            a[(2 * i + 1, 1)] = g.re;
+            a[(2 * i, 2)] = 1.0;
+            a[(2 * i + 1, 3)] = 1.0;
+            b[2 * i] = hv.re;
+            b[2 * i + 1] = hv.im;
+        }
+        let x = a.clone().svd(true, true).solve(&b, 1e-12).unwrap();
+        a * x - b
+    }
+
+    #[test]
+    fn the_normal_equations_give_the_least_squares_residuals() {
+        // a noisy mode near 2968 Hz, fitted at start values off the truth, and a constant g
+        let df = 6.25;
+        let freqs: Vec<f64> = (460..485).map(|k| k as f64 * df).collect();
+        let mut rng = crate::rng::Rng::new(3);
+        let h: Vec<C64> = freqs
+            .iter()
+            .map(|&f| {
+                C64::new(1.3, -0.4) * basis(2.0 * PI * f, 2.0 * PI * 2968.0, 2e-3)
+                    + C64::new(0.2 + 0.05 * rng.normal(), 0.05 * rng.normal())
+            })
+            .collect();
+        let mut worst: f64 = 0.0;
+        for (fr, zeta) in [
+            (2968.0, 2e-3),
+            (2960.0, 5e-3),
+            (2990.0, 1e-4),
+            (1000.0, 0.3),
+        ] {
+            let (ours, svd) = (
+                residuals(&freqs, &h, fr, zeta).unwrap(),
+                residuals_by_svd(&freqs, &h, fr, zeta),
+            );
+            worst = worst.max((&ours - &svd).norm() / svd.norm());
+        }
+        println!("normal equations against SVD: worst relative residual difference {worst:.1e}");
+        assert!(worst < 1e-10, "{worst:e}");
+        // one bin: g is the same everywhere, the normal equations are singular
+        assert!(residuals(&freqs[..1], &h[..1], 2968.0, 2e-3).is_none());
+    }
 
     /// The definition, bin by bin: the window's last largest magnitude within the tolerance.
     fn own_peak_near_by_definition(norms: &[Option<f64>]) -> Vec<bool> {
