@@ -177,6 +177,15 @@ pub fn replay_analysed(path: &Path, given: &GivenConfig) -> Result<ReplayReport,
 }
 
 pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, ReplayError> {
+    replay_reading_ahead_from(path, options, READ_AHEAD_FROM_BYTES)
+}
+
+/// `replay`, a file of `read_ahead_from_bytes` or more read ahead on a thread of its own.
+fn replay_reading_ahead_from(
+    path: &Path,
+    options: &ReplayOptions,
+    read_ahead_from_bytes: u64,
+) -> Result<ReplayReport, ReplayError> {
     let started = Instant::now();
     if let Some(out) = &options.record
         && crate::output::same_file(path, out)
@@ -343,7 +352,7 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
     };
     // a long file is decoded on a thread of its own, ahead of its analysis; a paced replay
     // and a short file are read as they go
-    let long = std::fs::metadata(path).is_ok_and(|m| m.len() >= READ_AHEAD_FROM_BYTES);
+    let long = std::fs::metadata(path).is_ok_and(|m| m.len() >= read_ahead_from_bytes);
     let (events, consumed) = match options.realtime || !long {
         true => {
             let r = consume(&mut events);
@@ -454,4 +463,42 @@ pub fn replay(path: &Path, options: &ReplayOptions) -> Result<ReplayReport, Repl
     }
     report.wall_time_s = started.elapsed().as_secs_f64();
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The report less its timings.
+    fn results(r: &ReplayReport) -> serde_json::Value {
+        let mut v = serde_json::to_value(r).unwrap();
+        let m = v.as_object_mut().unwrap();
+        m.remove("wall_time_s");
+        m.remove("setup_s");
+        v
+    }
+
+    /// A file read ahead on a thread of its own and one read on the analysis' thread give
+    /// the same report: the committed recordings are under the size that takes the thread,
+    /// so both ways are asked for here.
+    #[test]
+    fn reading_ahead_or_not_gives_the_same_report() {
+        let options = ReplayOptions {
+            analyse: true,
+            ..Default::default()
+        };
+        for name in [
+            "hammer-collocated.mcap",
+            "runup-60krpm.mcap",
+            "can-session.log",
+        ] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("recordings")
+                .join(name);
+            let ahead = replay_reading_ahead_from(&path, &options, 0).unwrap();
+            let inline = replay_reading_ahead_from(&path, &options, u64::MAX).unwrap();
+            assert!(ahead.analysis.is_some(), "{name}");
+            assert_eq!(results(&ahead), results(&inline), "{name}");
+        }
+    }
 }

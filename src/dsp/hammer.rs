@@ -243,9 +243,7 @@ impl HammerProcessor {
         self.last_repeats = own_peak_near(self.repeats.len(), lo..hi, |k| {
             self.spectra.last_frf_power(k)
         });
-        for (r, &near) in self.repeats.iter_mut().skip(lo).zip(&self.last_repeats) {
-            *r += u32::from(near);
-        }
+        self.count_last_repeats(true);
         let hit_noise = r.response_noise * r.response_noise * self.window_energy;
         self.noise_power += hit_noise;
         report.accepted = true;
@@ -271,19 +269,24 @@ impl HammerProcessor {
         };
         if blamed {
             self.spectra.remove_last();
-            for (r, &near) in self
-                .repeats
-                .iter_mut()
-                .skip(self.band.0)
-                .zip(&self.last_repeats)
-            {
-                *r -= u32::from(near);
-            }
+            self.count_last_repeats(false);
             self.noise_power -= hit_noise;
             report.accepted = false;
             report.reason = Some(Rejection::LowCoherence { worst, at_hz }.text());
         }
         report
+    }
+
+    /// Adds the last hit's own peaks (`last_repeats`, from the band's first bin) to the
+    /// evidence, or takes them out again.
+    fn count_last_repeats(&mut self, add: bool) {
+        let band = self.repeats.iter_mut().skip(self.band.0);
+        for (r, &near) in band.zip(&self.last_repeats) {
+            match add {
+                true => *r += u32::from(near),
+                false => *r -= u32::from(near),
+            }
+        }
     }
 
     /// The averaged FRF (`None` before the first accepted hit).

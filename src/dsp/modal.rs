@@ -123,32 +123,33 @@ fn basis(w: f64, wr: f64, zeta: f64) -> C64 {
 /// (`None` where `g` is the same in every bin and they are singular).
 fn residuals(freqs_hz: &[f64], h: &[C64], fr: f64, zeta: f64) -> Option<DVector<f64>> {
     let wr = 2.0 * PI * fr;
-    let g = |f: f64| basis(2.0 * PI * f, wr, zeta);
+    let n = freqs_hz.len().min(h.len());
+    // the basis bin by bin, kept in the output until the residuals take its place
+    let mut out = DVector::zeros(2 * n);
     let zero = C64::new(0.0, 0.0);
     // [sum |g|^2, sum conj(g); sum g, n] [A; R] = [sum conj(g) h; sum h]
     let (mut gg, mut sg, mut sgh, mut sh) = (0.0, zero, zero, zero);
-    for (&f, &hk) in freqs_hz.iter().zip(h) {
-        let gk = g(f);
-        gg += gk.norm_sqr();
-        sg += gk;
-        sgh += gk.conj() * hk;
+    for (k, (&f, &hk)) in freqs_hz.iter().zip(h).enumerate() {
+        let g = basis(2.0 * PI * f, wr, zeta);
+        (out[2 * k], out[2 * k + 1]) = (g.re, g.im);
+        gg += g.norm_sqr();
+        sg += g;
+        sgh += g.conj() * hk;
         sh += hk;
     }
-    let n = freqs_hz.len().min(h.len()) as f64;
+    let nf = n as f64;
     // n sum |g|^2 - |sum g|^2 >= 0 (Cauchy-Schwarz), 0 only for a constant g
-    let det = n * gg - sg.norm_sqr();
-    if det.is_nan() || det <= 1e-12 * n * gg {
+    let det = nf * gg - sg.norm_sqr();
+    if det.is_nan() || det <= 1e-12 * nf * gg {
         return None;
     }
-    let a = (sgh * n - sg.conj() * sh) / det;
+    let a = (sgh * nf - sg.conj() * sh) / det;
     let r = (sh * gg - sg * sgh) / det;
-    Some(DVector::from_iterator(
-        2 * n as usize,
-        freqs_hz.iter().zip(h).flat_map(|(&f, &hk)| {
-            let e = a * g(f) + r - hk;
-            [e.re, e.im]
-        }),
-    ))
+    for (k, &hk) in h[..n].iter().enumerate() {
+        let e = a * C64::new(out[2 * k], out[2 * k + 1]) + r - hk;
+        (out[2 * k], out[2 * k + 1]) = (e.re, e.im);
+    }
+    Some(out)
 }
 
 /// Indices of peaks of `|h|` inside `band_hz`: local maxima over +/- 4 bins standing at least

@@ -133,9 +133,9 @@ pub struct RunupAnalysis {
     waterfall: Waterfall,
     one_x: Vec<OrderPoint>,
     two_x: Vec<OrderPoint>,
-    rows: Vec<WaterfallRow>,
-    /// Each kept row's peaks (`row_peaks`), found as the row came: the report lists them all.
-    row_peaks_hz: Vec<Vec<f64>>,
+    /// The kept rows, each with its peaks (`waterfall_peaks`), found as the row came: the
+    /// report lists them all.
+    rows: Vec<(WaterfallRow, Vec<f64>)>,
     summary: SpeedSummary,
     current: Option<SpeedEstimate>,
     max_point: Option<(f64, f64)>,
@@ -530,10 +530,9 @@ impl RunupAnalysis {
         ));
         if self.rows.len() == MAX_ROWS {
             self.rows.remove(0);
-            self.row_peaks_hz.remove(0);
         }
-        self.row_peaks_hz.push(waterfall_peaks(&row));
-        self.rows.push(row);
+        let peaks_hz = waterfall_peaks(&row);
+        self.rows.push((row, peaks_hz));
         // the balance estimate at every row, once the 1X is well above zero speed
         let first_trigger = self.triggers.first().map_or(f64::INFINITY, |t| t.0);
         if let Some(p) = self.one_x.last().copied()
@@ -580,7 +579,6 @@ impl RunupAnalysis {
             waterfall_peaks: self
                 .rows
                 .iter()
-                .zip(&self.row_peaks_hz)
                 .flat_map(|(row, peaks)| peaks.iter().map(|&f| (row.speed_rpm, f)))
                 .collect(),
             waterfall_freq_step_hz: self.waterfall.freq_step_hz(),
@@ -600,7 +598,7 @@ impl RunupAnalysis {
                 })
                 .collect(),
             acceptance: self.acceptance.clone(),
-            waterfall: self.rows.clone(),
+            waterfall: self.rows.iter().map(|(row, _)| row.clone()).collect(),
             ..RunupResults::default()
         };
         self.model.held(&self.limits(), &self.cut(), measured)

@@ -91,7 +91,6 @@ impl RunupAnalysis {
             one_x: Vec::new(),
             two_x: Vec::new(),
             rows: Vec::new(),
-            row_peaks_hz: Vec::new(),
             summary: SpeedSummary::default(),
             current: None,
             max_point: None,
